@@ -241,42 +241,34 @@ def node_quat(state: FibreState, i: int) -> wp.quat:
 
 
 @wp.func
-def node_bond_loads(model: FibreModel, state: FibreState, loads: FibreLoads, i: int):
-    """Node i: loads of its (up to two) bonds + gravity-free external loads [N, N m].
+def fibre_bond_loads(model: FibreModel, state: FibreState, loads: FibreLoads, fibre: int):
+    """All nodes of fibre ``fibre``: external loads + the loads of their (up to two) bonds
+    [N, N m] (gravity and contacts are added by the caller).
 
-    Each bond is evaluated by both of its nodes (no atomics: bitwise repeatable)."""
+    One thread owns the whole fibre, so each bond is evaluated once, walking root to tip, and
+    each node orientation exp(residual) q once (node_quat); node k gets its left bond's load
+    before its right one's, F_k = F_ext - F_(k-1,k) + F_(k,k+1), the same order of additions as
+    evaluating both bonds per node, so results are bitwise unchanged (fibre advance 4.3 -> see
+    benchmarks/README.md)."""
     npf = model.nodes_per_fibre
-    k = i % npf
+    base = fibre * npf
     segments = npf - 1
-    bond_left = (i / npf) * segments + k - 1
-    force = loads.node_external_force[i]
-    torque = loads.node_external_torque[i]
-    if k > 0:  # bond (i-1, i): this node is b
-        load = bond_load(
-            state.node_position[i - 1],
-            node_quat(state, i - 1),
-            state.node_velocity[i - 1],
-            state.node_angular_velocity[i - 1],
-            state.node_position[i],
-            node_quat(state, i),
-            state.node_velocity[i],
-            state.node_angular_velocity[i],
-            model.bond_rest_length[bond_left],
-            model.bond_stiffness_translation[bond_left],
-            model.bond_damping_translation[bond_left],
-            model.bond_stiffness_rotation[bond_left],
-        )
-        force = force - load.force
-        torque = torque + load.torque_b
-    if k < segments:  # bond (i, i+1): this node is a
-        b = bond_left + 1
+    for k in range(npf):
+        i = base + k
+        loads.node_force[i] = loads.node_external_force[i]
+        loads.node_torque[i] = loads.node_external_torque[i]
+    q_a = node_quat(state, base)
+    for k in range(segments):
+        i = base + k
+        b = fibre * segments + k
+        q_b = node_quat(state, i + 1)
         load = bond_load(
             state.node_position[i],
-            node_quat(state, i),
+            q_a,
             state.node_velocity[i],
             state.node_angular_velocity[i],
             state.node_position[i + 1],
-            node_quat(state, i + 1),
+            q_b,
             state.node_velocity[i + 1],
             state.node_angular_velocity[i + 1],
             model.bond_rest_length[b],
@@ -284,10 +276,11 @@ def node_bond_loads(model: FibreModel, state: FibreState, loads: FibreLoads, i: 
             model.bond_damping_translation[b],
             model.bond_stiffness_rotation[b],
         )
-        force = force + load.force
-        torque = torque + load.torque_a
-    loads.node_force[i] = force
-    loads.node_torque[i] = torque
+        loads.node_force[i] = loads.node_force[i] + load.force
+        loads.node_torque[i] = loads.node_torque[i] + load.torque_a
+        loads.node_force[i + 1] = loads.node_force[i + 1] - load.force
+        loads.node_torque[i + 1] = loads.node_torque[i + 1] + load.torque_b
+        q_a = q_b
 
 
 @wp.func
@@ -518,14 +511,14 @@ def _make_advance_kernel(with_wall: bool, rigid: bool, with_contact: bool):
             total = fibre_root_torque[fibre]
         for s in range(steps):
             angle = carrier.angle + carrier.omega * dt * float(s)
+            if wp.static(not rigid):
+                fibre_bond_loads(model, state, loads, fibre)
             for k in range(npf):
                 i = base + k
                 if wp.static(rigid):
                     fibre_rigid_pose(model, state, carrier, angle, i)
                     loads.node_force[i] = loads.node_external_force[i]
                     loads.node_torque[i] = loads.node_external_torque[i]
-                else:
-                    node_bond_loads(model, state, loads, i)
                 if wp.static(with_contact):
                     node_segment_loads(model, loads, segment_loads, i)
                 loads.node_force[i] = loads.node_force[i] + model.node_mass[i] * carrier.gravity
