@@ -5,7 +5,11 @@ Parametrised by environment variables (the full 10^6 steps take hours on one CPU
 ``WARPSCREW_SOAK_STEPS`` (default 1_000_000), ``WARPSCREW_SOAK_PARTICLES`` (default: the
 scene's fill count), ``WARPSCREW_SOAK_SCENE`` (default ``flexible_screw``),
 ``WARPSCREW_SOAK_DEVICE`` (default ``cpu``), ``WARPSCREW_SOAK_REPORT`` (a JSON file for the
-figures). docs/reliability.md records the runs actually made.
+figures), ``WARPSCREW_SOAK_DIR`` (a folder that outlives the test: the checkpoint lives there,
+written every ``WARPSCREW_SOAK_CHECKPOINT_STEPS`` steps, and a later run of the test resumes
+from it, so a run longer than one sitting is made in segments; CPU resume is bitwise, so the
+segments are one run. Each segment appends its figures to ``segments.jsonl`` there).
+docs/reliability.md records the runs actually made.
 """
 
 from __future__ import annotations
@@ -15,6 +19,7 @@ import math
 import os
 import time
 import tracemalloc
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -38,18 +43,32 @@ def test_soak(tmp_path):
     particles = os.environ.get("WARPSCREW_SOAK_PARTICLES")
     if particles:
         scene = scene.with_overrides({"fills.0.count": particles})
-    sim = ws.Simulation(scene, device=os.environ.get("WARPSCREW_SOAK_DEVICE", "cpu"))
-    ckpt = tmp_path / "soak.ckpt"
-    warm = max(1, steps // 10)
-    every_ckpt = max(1, steps // 5)
+    device = os.environ.get("WARPSCREW_SOAK_DEVICE", "cpu")
+    keep = os.environ.get("WARPSCREW_SOAK_DIR")
+    folder = Path(keep) if keep else tmp_path
+    folder.mkdir(parents=True, exist_ok=True)
+    ckpt = folder / "soak.ckpt"
+    every_ckpt = int(os.environ.get("WARPSCREW_SOAK_CHECKPOINT_STEPS", "0")) or max(1, steps // 5)
+    if keep and ckpt.exists():  # a later segment of the same run
+        sim = ws.Simulation.resume(str(ckpt), device=device, scene=scene)
+    else:
+        sim = ws.Simulation(scene, device=device)
+    start_step = sim.step_count
+    assert start_step < steps, f"{ckpt} is already at step {start_step} >= {steps}"
+    # warm-up (kernel compilation, first allocations) before the memory baseline
+    warm = (
+        min(max(1, steps // 10), steps - start_step - 1)
+        if start_step == 0
+        else min(1000, steps - start_step - 1)
+    )
     tracemalloc.start()
-    sim.run(duration=warm * sim.dt, checkpoint=str(ckpt),
-            checkpoint_every=every_ckpt * sim.dt)
+    if warm > 0:
+        sim.run(duration=warm * sim.dt, checkpoint=str(ckpt), checkpoint_every=every_ckpt * sim.dt)
     heap0, rss0 = tracemalloc.get_traced_memory()[0], _rss_bytes()
     frames0 = len(sim.results.series.get("time", []))
     t0 = time.perf_counter()
-    sim.run(duration=(steps - warm) * sim.dt, checkpoint=str(ckpt),
-            checkpoint_every=every_ckpt * sim.dt)
+    measured = steps - sim.step_count
+    sim.run(duration=measured * sim.dt, checkpoint=str(ckpt), checkpoint_every=every_ckpt * sim.dt)
     wall = time.perf_counter() - t0
     heap1, heap_peak = tracemalloc.get_traced_memory()
     rss1 = _rss_bytes()
@@ -74,18 +93,30 @@ def test_soak(tmp_path):
     back = ws.Simulation.resume(str(ckpt))
     assert back.step_count == (steps // every_ckpt) * every_ckpt
     report = {
-        "scene": scene.name, "particles": sim.model.particle_count,
+        "scene": scene.name,
+        "particles": sim.model.particle_count,
         "fibres": 0 if sim.fibres is None else sim.fibres.system.fibre_count,
-        "device": sim.device, "dt": sim.dt, "steps": steps, "frames": frames,
-        "wall_s_after_warmup": wall, "steps_after_warmup": steps - warm,
-        "ms_per_step": 1e3 * wall / max(steps - warm, 1),
-        "heap_growth_bytes": heap1 - heap0, "heap_peak_bytes": heap_peak,
-        "heap_growth_allowed_bytes": allowed, "rss_growth_bytes": rss1 - rss0,
-        "rss_end_bytes": rss1, "checkpoint_bytes": ckpt.stat().st_size,
+        "device": sim.device,
+        "dt": sim.dt,
+        "steps": steps,
+        "frames": frames,
+        "segment_first_step": start_step,
+        "wall_s_after_warmup": wall,
+        "steps_after_warmup": measured,
+        "ms_per_step": 1e3 * wall / max(measured, 1),
+        "heap_growth_bytes": heap1 - heap0,
+        "heap_peak_bytes": heap_peak,
+        "heap_growth_allowed_bytes": allowed,
+        "rss_growth_bytes": rss1 - rss0,
+        "rss_end_bytes": rss1,
+        "checkpoint_bytes": ckpt.stat().st_size,
         "simulated_s": sim.time,
-        "projected_hours_for_1e6_steps": 1e6 * wall / max(steps - warm, 1) / 3600,
+        "projected_hours_for_1e6_steps": 1e6 * wall / max(measured, 1) / 3600,
     }
     print(json.dumps(report, indent=1))
+    if keep:
+        with open(folder / "segments.jsonl", "a") as f:
+            f.write(json.dumps(report) + "\n")
     out = os.environ.get("WARPSCREW_SOAK_REPORT")
     if out:
         with open(out, "w") as f:
