@@ -498,12 +498,15 @@ def _make_advance_kernel(with_wall: bool, rigid: bool, with_contact: bool):
         steps: int,
         accumulate: int,
         fibre_root_torque: wp.array(dtype=wp.float64),
+        first_fibre: int,
     ):
         """``steps`` inner steps of length dt [s] for one fibre; fibre_root_torque <- the sum
         over the steps of the drive torque [N m] (divide by steps for the mean), added to the
         value already there when ``accumulate`` != 0 (one launch per inner step with fibre-fibre
-        contact, whose segment loads are held over the ``steps`` of one launch)."""
-        fibre = wp.tid()
+        contact, whose segment loads are held over the ``steps`` of one launch). Fibres are
+        independent here, so CPU threads may take disjoint ranges (``first_fibre``: the first
+        of this launch, warpscrew/parallel.py)."""
+        fibre = wp.tid() + first_fibre
         npf = model.nodes_per_fibre
         base = fibre * npf
         total = wp.float64(0.0)

@@ -28,6 +28,7 @@ from dataclasses import dataclass
 import numpy as np
 import warp as wp
 
+from .parallel import Launcher
 from .errors import CapacityError, SceneError, StabilityError
 from .kernels import fibre as kf
 from .scene import Fibre, Material, Settings, Tube
@@ -315,6 +316,7 @@ class FibreSystem:
         scale = settings.fibre_axial_stiffness_scale if treatment == "axial_scaled" else 1.0
         self = cls()
         self.device = wp.get_device(device)
+        self.launcher = Launcher(str(self.device), 1)  # Simulation passes its own
         self.settings = settings
         self.treatment = treatment
         self.fibre_count = len(fibres)
@@ -755,10 +757,11 @@ class FibreSystem:
             self._launch_advance(h, 1, 1 if s else 0)
 
     def _launch_advance(self, h: float, steps: int, accumulate: int) -> None:
-        wp.launch(
+        # a fibre's inner steps take ~20 us per fibre on one core: 16 fibres per thread at least
+        self.launcher.launch(
             self._kernel,
-            dim=self.fibre_count,
-            device=self.device,
+            self.fibre_count,
+            min_chunk=16,
             inputs=[
                 self._model,
                 self._state,

@@ -42,12 +42,15 @@ class Simulation:
         device: ``"cpu"`` or ``"cuda"`` / ``"cuda:N"``. The same kernels run on both; CPU runs are
             bitwise repeatable, and so are GPU runs of particles without fibres (the force loop
             gathers, no atomics).
+        threads: CPU threads for the kernels that are split over index ranges
+            (warpscrew/parallel.py); default ``WARPSCREW_THREADS`` or every available core.
+            CPU runs are bitwise repeatable for a given thread count. Ignored on CUDA.
 
     Attributes: ``dt`` [s], ``time`` [s], ``step_count``, ``results``
     (:class:`~warpscrew.probes.Results`), ``time_step_report``.
     """
 
-    def __init__(self, scene: Scene, device: str = "cpu") -> None:
+    def __init__(self, scene: Scene, device: str = "cpu", threads: int | None = None) -> None:
         _init_warp()
         if not isinstance(scene, Scene):
             raise SceneError("Simulation", "scene", type(scene).__name__, "a warpscrew.Scene")
@@ -59,6 +62,10 @@ class Simulation:
         except Exception:  # noqa: BLE001  (Warp raises several types for an unknown device)
             raise SceneError("Simulation", "device", device,
                              "'cpu' or an available CUDA device ('cuda:0')") from None
+        from .parallel import Launcher, resolve_threads
+
+        self.threads = resolve_threads(self.device, threads)
+        self.launcher = Launcher(self.device, self.threads)
         self.scene = scene
         self._preflight()  # before any allocation: memory, initial overlaps, fibre design
         screw_geometry = None
@@ -83,6 +90,8 @@ class Simulation:
             from .coupling import build_fibres
 
             self.fibres = build_fibres(self)
+            if self.fibres is not None:
+                self.fibres.system.launcher = self.launcher
         self.dt = self._combined_dt()
         self.state = State(self.model, scene.settings.contacts_per_particle)
         self.time = 0.0
