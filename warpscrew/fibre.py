@@ -28,9 +28,9 @@ from dataclasses import dataclass
 import numpy as np
 import warp as wp
 
-from .parallel import Launcher
 from .errors import CapacityError, SceneError, StabilityError
 from .kernels import fibre as kf
+from .parallel import Launcher
 from .scene import Fibre, Material, Settings, Tube
 
 SHEAR_COEFFICIENT = 0.9
