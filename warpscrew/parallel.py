@@ -76,8 +76,14 @@ class Launcher:
         bounds = [dim * k // parts for k in range(parts + 1)]
         return [(bounds[k], bounds[k + 1] - bounds[k]) for k in range(parts)]
 
-    def launch(self, kernel: Any, dim: int, inputs: list, outputs: list | None = None,
-               min_chunk: int = MIN_CHUNK) -> None:
+    def launch(
+        self,
+        kernel: Any,
+        dim: int,
+        inputs: list,
+        outputs: list | None = None,
+        min_chunk: int = MIN_CHUNK,
+    ) -> None:
         """``kernel`` over indices 0..dim-1 (its last input, ``first``, is appended); ranges
         of at least ``min_chunk`` indices (lower it for kernels with much work per index)."""
         outputs = outputs or []
@@ -89,8 +95,14 @@ class Launcher:
             wp.load_module(kernel.module, device=self.device)
             self._loaded.add(id(kernel))
         futures = [
-            self._pool.submit(wp.launch, kernel, count, inputs=[*inputs, first],
-                              outputs=outputs, device=self.device)
+            self._pool.submit(
+                wp.launch,
+                kernel,
+                count,
+                inputs=[*inputs, first],
+                outputs=outputs,
+                device=self.device,
+            )
             for first, count in parts[1:]
         ]
         first, count = parts[0]
