@@ -1183,3 +1183,20 @@ def particle_contact_stiffness(
                     nn = wp.outer(n, n) * (k_n - k_t) + wp.identity(n=3, dtype=float) * k_t
                     wp.atomic_add(node_stiffness, a, (1.0 - t) * nn)
                     wp.atomic_add(node_stiffness, b, t * nn)
+
+
+@wp.kernel(module="unique", enable_backward=False)
+def fibre_torque_accumulate(
+    fibre_root_torque: wp.array(dtype=wp.float64),
+    fibre_count: int,
+    substeps: int,
+    torque_sum: wp.array(dtype=wp.float64),
+):
+    """torque_sum[0] += (sum of fibre_root_torque over the fibres, in index order) / substeps
+    [N m]: the mean drive torque of the last outer step, added on the device so that no
+    device-to-host copy is needed per step. One thread, fixed order, float64: bitwise equal to
+    the host loop it replaces."""
+    total = wp.float64(0.0)
+    for f in range(fibre_count):
+        total = total + fibre_root_torque[f]
+    torque_sum[0] = torque_sum[0] + total / wp.float64(substeps)

@@ -88,6 +88,8 @@ class FibreCoupling:
         if screw is not None and len(screw.fibre_nodes0):
             self._prebend(screw, len(scene.fibres))
         self.sim = sim
+        # the drive torque of the fibres is summed on the device, read at probe cadence
+        self._torque_device = wp.zeros(1, dtype=wp.float64, device=sim.device)
         self._torque_sum = 0.0
         self._torque_steps = 0
         self._build(sim)
@@ -218,8 +220,18 @@ class FibreCoupling:
         angle = self._angle_fn(t0) if self._angle_fn else 0.0
         omega = self._omega_fn(t0 + 0.5 * sim.dt) if self._omega_fn else 0.0
         self.system.substep(sim.dt, angle, omega)
-        self._torque_sum += self.system.root_torque()
+        self.system.accumulate_root_torque(self._torque_device)
         self._torque_steps += 1
+
+    @property
+    def _torque_sum(self) -> float:
+        """Sum of the per-step mean fibre drive torques since the last probe [N m] (a copy
+        from the device; checkpoints save and restore it)."""
+        return float(self._torque_device.numpy()[0])
+
+    @_torque_sum.setter
+    def _torque_sum(self, value: float) -> None:
+        self._torque_device.fill_(float(value))
 
     def mean_root_torque(self) -> float:
         """Mean fibre drive torque since the previous call [N m]."""

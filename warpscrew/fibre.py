@@ -892,6 +892,18 @@ class FibreSystem:
             total += float(value)
         return total / self._substeps_done
 
+    def accumulate_root_torque(self, torque_sum: wp.array) -> None:
+        """torque_sum[0] += :meth:`root_torque` [N m], on the device (no copy to the host)."""
+        if self._substeps_done == 0:
+            return
+        wp.launch(
+            kf.fibre_torque_accumulate,
+            1,
+            inputs=[self.fibre_root_torque, self.fibre_count, int(self._substeps_done)],
+            outputs=[torque_sum],
+            device=self.device,
+        )
+
     def root_torque_per_fibre(self) -> np.ndarray:
         """(n_fibres,) drive torque of each fibre averaged over the last substep() [N m]."""
         return self.fibre_root_torque.numpy() / max(self._substeps_done, 1)
