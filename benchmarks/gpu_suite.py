@@ -17,40 +17,63 @@ import time
 import numpy as np
 
 
-def settling_bed(n: int, device: str, steps: int) -> dict:
-    import warpscrew as ws
+def bytes_per_sphere_step(entries: float, touching: float, wall_slots: int) -> float:
+    """The bytes the step's kernels move per sphere, as we count them (float32 state):
 
-    r = 0.001
-    spacing = 2.2 * r
-    side = int(round(n ** (1 / 3) * 0.8))
-    nz = int(np.ceil(n / side**2))
-    idx = np.arange(n)
-    pos = np.stack([(idx % side), (idx // side) % side, idx // side**2], 1) * spacing + 2 * r
-    b = ws.SceneBuilder(gravity=(0, 0, -9.81), name=f"bed{n}")
-    b.add_material("bead", youngs_modulus=5e6, poisson_ratio=0.3, density=2500.0)
-    b.set_interaction("bead", "bead", restitution=0.5, friction=0.5, rolling_friction=0.01)
-    b.add_spheres(positions=pos, radii=r, material="bead")
-    lx = side * spacing + 2 * r
-    b.add_box(lo=(0, 0, 0), hi=(lx, lx, nz * spacing + 4 * r), material="bead")
-    b.set_time_step(rayleigh_fraction=0.2)
-    b.set_output(every_steps=10**9)
-    sim = ws.Simulation(b.build(), device=device)
-    sim.step(50)
+    kick-drift 112 B (m, I, r, F, T, rolling budget read; x, v, w read and written), the
+    displacement check 24 B (x, x at build), the wall kernel 80 + 24 per wall slot (r, m,
+    material, x, v, w read; F, T, rolling, contact count written; one tangential spring read and
+    written per wall), the pair kernel 48 B for the sphere itself plus, per list entry, 44 B
+    (index 4, spring read and written 24, x_j 12, r_j 4) and, per touching entry, 32 B more (v_j,
+    w_j, m_j, material_j), and the kick 84 B (m, I, F, T, rolling read; v, w read and written).
+    Caches make the real traffic lower (x_j is shared by ~12 spheres): this is the bound a
+    kernel would move with no reuse, so bandwidth fractions computed from it are upper bounds.
+    """
+    return 112 + 24 + (80 + 24 * wall_slots) + 48 + 44 * entries + 32 * touching + 84
+
+
+def settling_bed(n: int, device: str, steps: int, warmup: int = 0, pair_list: str = "auto") -> dict:
+    """The peer benchmark's dense bed (benchmarks/peers/bed.py, same scene and dt as the
+    LIGGGHTS deck): ``warmup`` untimed steps (settling), then ``steps`` timed ones."""
+    import warpscrew as ws
+    from benchmarks import settling_bed as sb
+    from benchmarks.peers import bed as bedmod
+
+    bed = bedmod.make_bed(n)
+    scene = sb.build_scene(bed).with_overrides(
+        {"settings.pair_list": pair_list, "output.every_steps": 10**9}
+    )
+    t_init = time.perf_counter()
+    sim = ws.Simulation(scene, device=device)
+    t_init = time.perf_counter() - t_init
+    sim.step(max(warmup, 50))
     sim.synchronize()
     t0 = time.perf_counter()
     sim.step(steps)
     sim.synchronize()
     wall = time.perf_counter() - t0
     z = sim.positions()[:, 2]
+    counts = sim.state.neighbour_count.numpy()
+    entries = float(counts.mean())
+    touching = sim.contact_count() / max(bed.n, 1)
+    nbytes = bytes_per_sphere_step(entries, touching, 5)
+    rate = bed.n * steps / wall
     return {
-        "case": "settling_bed",
-        "n": n,
+        "case": f"bed_{pair_list}",
+        "n": bed.n,
         "steps": steps,
+        "warmup": warmup,
         "dt": sim.dt,
+        "init_s": t_init,
         "wall_s": wall,
-        "sphere_steps_per_s": n * steps / wall,
+        "sphere_steps_per_s": rate,
         "mean_z": float(z.mean()),
         "rebuilds": sim.rebuild_count,
+        "list_entries_per_sphere": entries,
+        "contacts_per_sphere": touching,
+        "bytes_per_sphere_step": nbytes,
+        "bytes_per_s": rate * nbytes,
+        "half_list": bool(sim.half_list),
         "device": sim.device,
     }
 
@@ -143,14 +166,17 @@ def main() -> None:
     p.add_argument("--fractions", default="", help="e.g. 0.2,0.15,0.1: screw stability runs")
     p.add_argument("--stability-duration", type=float, default=0.15)
     p.add_argument("--bandwidth", action="store_true")
+    p.add_argument("--warmup", type=int, default=2000, help="bed settling steps before timing")
+    p.add_argument("--pair-lists", default="auto", help="e.g. full,half")
     a = p.parse_args()
     import warp as wp
 
     wp.init()
     rows = []
     for n in [int(s) for s in a.sizes.split(",") if s]:
-        rows.append(settling_bed(n, a.device, a.steps))
-        print(rows[-1], flush=True)
+        for pl in a.pair_lists.split(","):
+            rows.append(settling_bed(n, a.device, a.steps, a.warmup, pl))
+            print(rows[-1], flush=True)
     if a.screw_steps:
         rows.append(screw(a.device, a.screw_steps))
         print(rows[-1], flush=True)
@@ -160,6 +186,9 @@ def main() -> None:
     if a.bandwidth:
         rows.append(copy_bandwidth(a.device))
         print(rows[-1], flush=True)
+        for r in rows:
+            if "bytes_per_s" in r:
+                r["bandwidth_fraction"] = r["bytes_per_s"] / rows[-1]["bytes_per_s"]
     meta = {
         "machine": platform.node(),
         "device_name": str(wp.get_device(a.device).name),
@@ -168,13 +197,17 @@ def main() -> None:
     }
     with open(a.out, "w") as f:
         json.dump({"meta": meta, "rows": rows}, f, indent=2)
-    print(f"\n{'case':16s} {'N':>9s} {'steps':>6s} {'sphere-steps/s':>15s} {'s/sim-s':>9s}")
+    print(f"\n{'case':16s} {'N':>9s} {'steps':>6s} {'sphere-steps/s':>15s} {'s/sim-s':>9s} "
+          f"{'B/sphere-step':>13s} {'bw frac':>8s} {'mean z':>10s}")
     for r in rows:
         if "n" not in r:
             continue
         print(
             f"{r['case']:16s} {r['n']:9d} {r['steps']:6d} {r['sphere_steps_per_s']:15.3e} "
-            f"{r.get('wall_s_per_simulated_s', float('nan')):9.1f}"
+            f"{r.get('wall_s_per_simulated_s', float('nan')):9.1f} "
+            f"{r.get('bytes_per_sphere_step', float('nan')):13.0f} "
+            f"{r.get('bandwidth_fraction', float('nan')):8.3f} "
+            f"{r.get('mean_z', float('nan')):10.6f}"
         )
     print(meta)
 
