@@ -24,9 +24,12 @@ Conventions: arrays are flat over all fibres; the root node (k = 0) of a clamped
 kinematic and follows the carrier (rotation by angle phi about an axis through an origin).
 """
 
+from typing import Any
+
 import warp as wp
 from warpscrew.kernels.contact_law import hertz_mindlin
 from warpscrew.kernels.particle_contact import PairParams
+from warpscrew.kernels.precision import image_position, segment_offset, segment_parameter
 
 # no adjoints needed; also keeps Warp quiet about loop-carried variables in the per-fibre loops
 wp.set_module_options({"enable_backward": False})
@@ -1133,7 +1136,7 @@ def _make_static_kernel(with_wall: bool):
     return fibre_static
 
 
-@wp.kernel
+@wp.kernel(module="unique", enable_backward=False)
 def particle_contact_stiffness(
     particle_radius: wp.array(dtype=float),
     particle_material: wp.array(dtype=int),
@@ -1142,12 +1145,12 @@ def particle_contact_stiffness(
     segment_node_b: wp.array(dtype=int),
     fibre_material: int,
     pairs: PairParams,
-    particle_position: wp.array(dtype=wp.vec3),
+    particle_position: wp.array(dtype=Any),
     node_position: wp.array(dtype=wp.vec3),
     slot_segment: wp.array(dtype=int),
     capacity: int,
     images: int,
-    period: wp.vec3,
+    period: Any,
     node_stiffness: wp.array(dtype=wp.mat33),
 ):
     """Quasi-static fibres: stiffness of every particle-fibre contact lumped on the segment's
@@ -1157,7 +1160,11 @@ def particle_contact_stiffness(
     is the sticking stiffness (friction held as a dead load would push the massless fibre
     without resistance); row-sum lumping of the rank-one w w^T (w = (1 - t, t)) is never
     softer than the contact, so the implicit coupling stays stable. ``images`` = 1 checks the
-    periodic images -period, 0, +period (as the coupling kernel)."""
+    periodic images -period, 0, +period (as the coupling kernel). ``particle_position`` and
+    ``period`` are vec3 or, for ``settings.precision = "float64"``, vec3d (one overload each,
+    below; a vec3 period with vec3d positions is the non-periodic call): the offset of the
+    centre from the segment is then formed in float64 (kernels/precision.py); the fibre nodes
+    stay float32."""
     i = wp.tid()
     ri = particle_radius[i]
     p = particle_material[i] * pairs.material_count + fibre_material
@@ -1170,9 +1177,9 @@ def particle_contact_stiffness(
             ab = node_position[b] - xa
             rf = node_radius[a]
             for image in range(-images, images + 1):
-                xi = particle_position[i] - float(image) * period
-                t = wp.clamp(wp.dot(xi - xa, ab) / wp.max(wp.dot(ab, ab), 1.0e-30), 0.0, 1.0)
-                d = xi - (xa + t * ab)
+                xi = image_position(particle_position[i], image, period)
+                t = segment_parameter(xi, xa, ab)
+                d = segment_offset(xi, xa, ab, t)
                 dist = wp.length(d)
                 overlap = ri + rf - dist
                 if overlap > 0.0 and dist > 0.0:
@@ -1183,6 +1190,13 @@ def particle_contact_stiffness(
                     nn = wp.outer(n, n) * (k_n - k_t) + wp.identity(n=3, dtype=float) * k_t
                     wp.atomic_add(node_stiffness, a, (1.0 - t) * nn)
                     wp.atomic_add(node_stiffness, b, t * nn)
+
+
+for _position, _period in ((wp.vec3, wp.vec3), (wp.vec3d, wp.vec3d), (wp.vec3d, wp.vec3)):
+    wp.overload(
+        particle_contact_stiffness,
+        {"particle_position": wp.array(dtype=_position), "period": _period},
+    )
 
 
 @wp.kernel(module="unique", enable_backward=False)

@@ -10,15 +10,31 @@ carried from ``spring_in`` to ``spring_out``; a contact that opens loses its spr
 The reaction -F is split between the segment's nodes with weights (1 - t, t), and each node
 receives the moment of its share about itself, so force and moment are exactly conserved.
 Segment forces use atomics (non-deterministic order on the GPU, deterministic on the CPU).
+
+Fibres stay float32 (their nodes carry a Kahan residual, warpscrew/fibre.py). With float64
+particle positions (``precision = "float64"``, kernels/precision.py) the offset x - c of the
+centre from the closest point is formed as (x - x_a) - t ab with x - x_a in float64; the segment
+grid is float32, so the query point is the rounded centre (the grid only returns candidates).
 """
 
 import warp as wp
 from warpscrew.kernels.contact_law import hertz_coulomb, hertz_mindlin
 from warpscrew.kernels.neighbours import image_in_reach
 from warpscrew.kernels.particle_contact import PairParams
+from warpscrew.kernels.precision import (
+    as_vec3,
+    image_shift,
+    position_vector,
+    segment_offset,
+    segment_parameter,
+)
 
 
-def make_particle_fibre_kernel(tangential: str, rolling: bool, periodic: bool):
+def make_particle_fibre_kernel(tangential: str, rolling: bool, periodic: bool,
+                               precision: str = "float32"):
+    """The particle-fibre kernel for one variant: ``tangential`` ``"mindlin"`` or ``"coulomb"``,
+    ``rolling`` on/off, ``periodic`` images, ``precision`` of the particle positions."""
+    position_vec = position_vector(precision)
     pair_law = hertz_mindlin if tangential == "mindlin" else hertz_coulomb
 
     @wp.kernel(module="unique")
@@ -35,7 +51,7 @@ def make_particle_fibre_kernel(tangential: str, rolling: bool, periodic: bool):
         pairs: PairParams,
         # state in
         grid: wp.uint64,
-        particle_position: wp.array(dtype=wp.vec3),
+        particle_position: wp.array(dtype=position_vec),
         particle_velocity: wp.array(dtype=wp.vec3),
         particle_angular_velocity: wp.array(dtype=wp.vec3),
         node_position: wp.array(dtype=wp.vec3),
@@ -46,8 +62,8 @@ def make_particle_fibre_kernel(tangential: str, rolling: bool, periodic: bool):
         # parameters
         query_extra: float,
         capacity: int,
-        period: wp.vec3,
-        period_origin: wp.vec3,
+        period: position_vec,
+        period_origin: position_vec,
         image_reach: float,
         dt: float,
         # outputs
@@ -79,17 +95,17 @@ def make_particle_fibre_kernel(tangential: str, rolling: bool, periodic: bool):
                 # section in s, so only particles that close to a seam look across it
                 if not image_in_reach(xi0, period, period_origin, image_reach, image):
                     continue
-            xi = xi0 - float(image) * period
-            query = wp.hash_grid_query(grid, xi, ri + query_extra)
+            xi = xi0 - image_shift(image, period)
+            query = wp.hash_grid_query(grid, as_vec3(xi), ri + query_extra)
             s = int(0)
             while wp.hash_grid_query_next(query, s):
                 a = segment_node_a[s]
                 b = segment_node_b[s]
                 xa = node_position[a]
                 ab = node_position[b] - xa
-                t = wp.clamp(wp.dot(xi - xa, ab) / wp.max(wp.dot(ab, ab), 1.0e-30), 0.0, 1.0)
+                t = segment_parameter(xi, xa, ab)
                 c = xa + t * ab
-                d = xi - c
+                d = segment_offset(xi, xa, ab, t)  # xi - c
                 dist = wp.length(d)
                 rf = node_radius[a]
                 overlap = ri + rf - dist

@@ -32,6 +32,13 @@ points within a fraction of the pitch of the sheet (all contacts). Everything is
 local frame (e_r, e_t, a) at theta_x, so no large angle enters float32 arithmetic except the
 rotation phase b phi(t).
 
+Precision: the closest-point search works on the relative vector rel = x - o - k p a, the point
+minus the origin shifted by a whole number k of sheet periods p = P / starts (the sheets repeat
+along a with period p, so the shift changes no distance). :func:`helicoid_local` forms it: in
+float32 with k = 0 (rel = x - o, as always), for float64 positions in float64 with
+k = floor(((x - o) . a) / p), so rel stays within one period of the origin and the float32
+search sees no large axial coordinate however long the screw (kernels/precision.py).
+
 The screw turns by phi(t) about +a: phi = omega t^2 / (2 T) for t < T, omega (t - T/2) after
 (a linear ramp from rest over T = ``ramp_time``; phi = omega t without one), the same as
 ``ScrewGeometry.angle_at``; the flight's surface velocity is omega(t) a x (x - origin).
@@ -103,10 +110,26 @@ def helicoid_speed(h: Helicoid, time: float) -> float:
 
 
 @wp.func
-def helicoid_closest(h: Helicoid, x: wp.vec3, time: float) -> HelicoidPoint:
-    """Closest point on the mid-surface of the flight to ``x`` [m] at ``time`` [s] (see the
-    module docstring for the equations). The flight surface is at distance - half_thickness."""
-    rel = x - h.origin
+def helicoid_local(h: Helicoid, x: wp.vec3):
+    """(rel, shift): rel = x - origin [m], shift = 0 [m] (float32 positions)."""
+    return x - h.origin, float(0.0)
+
+
+@wp.func
+def helicoid_local(h: Helicoid, x: wp.vec3d):  # noqa: F811  (Warp overload by argument type)
+    """(rel, shift) for a float64 position: shift = k p [m], k = floor(((x - o) . a) / p), and
+    rel = x - o - shift a, formed in float64 and rounded to float32 once."""
+    rel = x - wp.vec3d(h.origin)
+    a = wp.vec3d(h.axis)
+    period = wp.float64(h.period)
+    shift = period * wp.floor(wp.dot(rel, a) / period)
+    return wp.vec3(rel - shift * a), float(shift)
+
+
+@wp.func
+def helicoid_closest_rel(h: Helicoid, rel: wp.vec3, shift: float, time: float) -> HelicoidPoint:
+    """:func:`helicoid_closest` of the point o + shift a + rel (``rel``, ``shift`` from
+    :func:`helicoid_local`); ``point`` is returned relative to o + shift a."""
     s = wp.dot(rel, h.axis)
     px = wp.dot(rel, h.e1)
     py = wp.dot(rel, h.e2)
@@ -130,7 +153,7 @@ def helicoid_closest(h: Helicoid, x: wp.vec3, time: float) -> HelicoidPoint:
     d = (rho - r * wp.cos(u)) * e_r - r * wp.sin(u) * e_t + (w0 - b * u) * h.axis
     dist = wp.length(d)
     out = HelicoidPoint()
-    out.point = x - d
+    out.point = rel - d
     out.distance = dist
     out.radius = r
     if dist > 1.0e-12:
@@ -145,20 +168,55 @@ def helicoid_closest(h: Helicoid, x: wp.vec3, time: float) -> HelicoidPoint:
         out.normal = n
     out.inside = 1
     if h.closed != 0:
-        z = s - (w0 - b * u)
+        z = s + shift - (w0 - b * u)
         if z < 0.0 or z > h.length:
             out.inside = 0
     return out
 
 
 @wp.func
+def helicoid_closest(h: Helicoid, x: wp.vec3, time: float) -> HelicoidPoint:
+    """Closest point on the mid-surface of the flight to ``x`` [m] at ``time`` [s] (see the
+    module docstring for the equations). The flight surface is at distance - half_thickness."""
+    out = helicoid_closest_rel(h, x - h.origin, 0.0, time)
+    out.point = out.point + h.origin
+    return out
+
+
+@wp.func
+def helicoid_lever(h: Helicoid, x: wp.vec3, rel: wp.vec3, offset: wp.vec3) -> wp.vec3:
+    """Lever p - o [m] of the contact point p = x - offset (float32: as computed always)."""
+    return (x - offset) - h.origin
+
+
+@wp.func
+def helicoid_lever(h: Helicoid, x: wp.vec3d, rel: wp.vec3, offset: wp.vec3) -> wp.vec3:  # noqa: F811
+    """Lever of p = x - offset relative to o + shift a (``rel`` of :func:`helicoid_local`):
+    the axial shift changes neither a x (p - o) nor the moment about a."""
+    return rel - offset
+
+
+@wp.func
+def helicoid_moment_rel(h: Helicoid, lever: wp.vec3, force: wp.vec3) -> float:
+    """Moment [N m] about the screw axis of the reaction -force [N] on the flight applied at
+    the point o + lever [m]: (lever x (-F)) . a (a component of the lever along a adds none)."""
+    return wp.dot(wp.cross(lever, -force), h.axis)
+
+
+@wp.func
 def helicoid_moment(h: Helicoid, contact_point: wp.vec3, force: wp.vec3) -> float:
     """Moment [N m] about the screw axis of the reaction -force [N] on the flight applied at
     ``contact_point`` [m]: ((p - o) x (-F)) . a."""
-    return wp.dot(wp.cross(contact_point - h.origin, -force), h.axis)
+    return helicoid_moment_rel(h, contact_point - h.origin, force)
+
+
+@wp.func
+def helicoid_velocity_rel(h: Helicoid, lever: wp.vec3, time: float) -> wp.vec3:
+    """Velocity [m/s] of the flight's material point at o + lever: omega(t) a x lever."""
+    return wp.cross(helicoid_speed(h, time) * h.axis, lever)
 
 
 @wp.func
 def helicoid_velocity(h: Helicoid, point: wp.vec3, time: float) -> wp.vec3:
     """Velocity [m/s] of the flight's material point at ``point``: omega(t) a x (p - o)."""
-    return wp.cross(helicoid_speed(h, time) * h.axis, point - h.origin)
+    return helicoid_velocity_rel(h, point - h.origin, time)

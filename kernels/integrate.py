@@ -7,8 +7,16 @@ Rolling resistance (EDEM type A, constant directional torque) of total magnitude
 M_r = sum mu_r F_n R_i opposes the particle's own spin; applied implicitly in each half kick
 as |omega| -> max(|omega| - (dt/2) M_r / I, 0), it can stop a spin but never reverse it, so a
 sphere held by rolling resistance stays put instead of chattering.
+
+Precision (``settings.precision``, kernels/precision.py): the float32 kernels below and their
+``_f64`` twins differ only in the position array, ``wp.vec3d`` in the twins, where the step
+dt v (float32: velocities are small numbers with a relative error of 6e-8) is added in float64,
+so a slow particle far from the origin still moves (float32 drops an increment below ulp(X)/2).
+:func:`kick_drift_kernel` and :func:`wrap_kernel` pick the variant; a float32 scene never
+compiles a twin (``module="unique"``).
 """
 
+import numpy as np
 import warp as wp
 
 GUARD_NONFINITE = wp.constant(1)
@@ -69,6 +77,52 @@ def particle_kick_drift(
             guard[1] = i
 
 
+@wp.kernel(module="unique")
+def particle_kick_drift_f64(
+    # model
+    particle_mass: wp.array(dtype=float),
+    particle_inertia: wp.array(dtype=float),
+    particle_radius: wp.array(dtype=float),
+    # state in
+    particle_force: wp.array(dtype=wp.vec3),
+    particle_torque: wp.array(dtype=wp.vec3),
+    particle_rolling: wp.array(dtype=float),
+    # parameters
+    gravity: wp.vec3,
+    dt: float,
+    max_step_fraction: float,
+    # outputs (updated in place)
+    particle_position: wp.array(dtype=wp.vec3d),
+    particle_velocity: wp.array(dtype=wp.vec3),
+    particle_angular_velocity: wp.array(dtype=wp.vec3),
+    guard: wp.array(dtype=int),
+):
+    """:func:`particle_kick_drift` with float64 positions: x += vec3d(dt v)."""
+    i = wp.tid()
+    half = 0.5 * dt
+    v = particle_velocity[i] + half * (particle_force[i] / particle_mass[i] + gravity)
+    particle_angular_velocity[i] = spin_half_kick(
+        particle_angular_velocity[i], particle_torque[i], particle_rolling[i],
+        particle_inertia[i], half,
+    )
+    step = v * dt
+    x = particle_position[i] + wp.vec3d(step)
+    particle_velocity[i] = v
+    particle_position[i] = x
+    if not (wp.isfinite(x) and wp.isfinite(v)):
+        guard[0] = GUARD_NONFINITE
+        guard[1] = i
+    elif wp.length(step) > max_step_fraction * particle_radius[i]:
+        if guard[0] == 0:
+            guard[0] = GUARD_FAST
+            guard[1] = i
+
+
+def kick_drift_kernel(precision: str):
+    """The first half kick and drift for ``precision`` (``"float32"`` or ``"float64"``)."""
+    return particle_kick_drift_f64 if precision == "float64" else particle_kick_drift
+
+
 @wp.kernel
 def particle_kick(
     # model
@@ -118,3 +172,43 @@ def wrap_periodic(
         particle_position[i] = x - length * axis
     elif s < 0.0:
         particle_position[i] = x + length * axis
+
+
+@wp.kernel(module="unique")
+def wrap_periodic_f64(
+    origin: wp.vec3d,
+    axis: wp.vec3d,
+    length: wp.float64,
+    period: wp.vec3d,
+    particle_position: wp.array(dtype=wp.vec3d),
+):
+    """:func:`wrap_periodic` in float64; the shift is ``period`` (= L a, the very vector the
+    pair and build kernels subtract for an image, so a wrap changes no pair distance)."""
+    i = wp.tid()
+    x = particle_position[i]
+    s = wp.dot(x - origin, axis)
+    if s >= length:
+        particle_position[i] = x - period
+    elif s < wp.float64(0.0):
+        particle_position[i] = x + period
+
+
+def wrap_kernel(precision: str):
+    """The periodic wrap for ``precision`` (its inputs: :func:`wrap_inputs`)."""
+    return wrap_periodic_f64 if precision == "float64" else wrap_periodic
+
+
+def wrap_inputs(precision: str, origin, axis, length: float, period) -> list:
+    """Inputs of :func:`wrap_kernel` for the section at ``origin`` [m] along the unit ``axis``
+    of ``length`` [m]; ``period`` is the float64 L a of :func:`period_vectors_f64`."""
+    if precision == "float64":
+        return [wp.vec3d(*np.asarray(origin, np.float64)), wp.vec3d(*np.asarray(axis, np.float64)),
+                wp.float64(length), period]
+    return [wp.vec3(*origin), wp.vec3(*axis), length]
+
+
+def period_vectors_f64(origin, axis, length: float) -> tuple:
+    """(L a, section origin) [m] as ``wp.vec3d`` for the float64 kernels: the one period vector
+    the wrap, the neighbour build and the pair kernels all use."""
+    a = np.asarray(axis, dtype=np.float64)
+    return wp.vec3d(*(a * float(length))), wp.vec3d(*np.asarray(origin, np.float64))

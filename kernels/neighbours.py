@@ -9,9 +9,14 @@ better layout for the single-threaded CPU backend, where the scatter is a plain 
 The tangential spring of the contact (i, k) is ``neighbour_spring[i * K + k]``.
 When a particle has more candidates than K, ``overflow[0]`` receives the largest count seen and
 the list is rebuilt with a larger K by the host -- contacts are never dropped silently.
+
+Precision (``settings.precision = "float64"``, kernels/precision.py): positions, the period and
+the hash grid are float64 (Warp's ``HashGrid(dtype=wp.float64)``), so the distance test of a
+candidate is a float64 difference; the grid still only returns candidates.
 """
 
 import warp as wp
+from warpscrew.kernels.precision import as_vec3, image_shift, position_vector
 
 
 @wp.func
@@ -27,14 +32,28 @@ def image_in_reach(x: wp.vec3, period: wp.vec3, period_origin: wp.vec3, reach: f
     return s < reach
 
 
-def make_neighbour_build_kernel(periodic: bool, half: bool = False):
+@wp.func
+def image_in_reach(x: wp.vec3d, period: wp.vec3d, period_origin: wp.vec3d,  # noqa: F811
+                   reach: float, image: int) -> bool:
+    """As above for float64 positions: the section coordinate s in float64."""
+    length = wp.length(period)
+    s = wp.dot(x - period_origin, period) / length
+    if image > 0:
+        return s > length - wp.float64(reach)
+    return s < wp.float64(reach)
+
+
+def make_neighbour_build_kernel(periodic: bool, half: bool = False, precision: str = "float32"):
     """Neighbour-list build; ``periodic`` also searches the images at +-``period`` (the screw
     section repeats along its axis) and encodes the image in the stored index as
     ``3 j + (image + 1)``, image in {-1, 0, 1}; an image is searched only by particles
     within reach of the seam it crosses (``period_origin``: the section's s = 0 point).
     ``half``: keep a pair only in the list of its
     lower index (j > i; a particle's own image only for image > 0), so each pair is stored
-    once; the mirror entry (j, i, -image) is the same pair."""
+    once; the mirror entry (j, i, -image) is the same pair. ``precision``: ``"float64"`` takes
+    vec3d positions, period and origin and a float64 grid (kernels/precision.py)."""
+    f64 = precision == "float64"
+    position_vec = position_vector(precision)
 
     @wp.kernel(module="unique")
     def neighbour_build(
@@ -42,13 +61,13 @@ def make_neighbour_build_kernel(periodic: bool, half: bool = False):
         particle_radius: wp.array(dtype=float),
         # state in
         grid: wp.uint64,
-        particle_position: wp.array(dtype=wp.vec3),
+        particle_position: wp.array(dtype=position_vec),
         # parameters
         search_radius_extra: float,
         skin: float,
         capacity: int,
-        period: wp.vec3,
-        period_origin: wp.vec3,
+        period: position_vec,
+        period_origin: position_vec,
         # outputs
         neighbour_index: wp.array(dtype=int),
         neighbour_count: wp.array(dtype=int),
@@ -67,17 +86,21 @@ def make_neighbour_build_kernel(periodic: bool, half: bool = False):
                 # (particles are wrapped into 0 <= s < L): skip the query otherwise
                 if not image_in_reach(xi, period, period_origin, reach, image):
                     continue
-            shift = float(image) * period
-            query = wp.hash_grid_query(grid, xi - shift, reach)
+            shift = image_shift(image, period)
+            if wp.static(f64):
+                query = wp.hash_grid_query(grid, xi - shift, wp.float64(reach))
+            else:
+                query = wp.hash_grid_query(grid, xi - shift, reach)
             j = int(0)
             while wp.hash_grid_query_next(query, j):
                 keep = j != i or image != 0
                 if wp.static(half):
                     keep = j > i or (j == i and image > 0)
                 if keep:
-                    reach = ri + particle_radius[j] + skin
-                    d = xi - shift - particle_position[j]
-                    if wp.dot(d, d) < reach * reach:
+                    # (its own name: ``reach`` is the query radius of the next image too)
+                    pair_reach = ri + particle_radius[j] + skin
+                    d = as_vec3(xi - shift - particle_position[j])
+                    if wp.dot(d, d) < pair_reach * pair_reach:
                         if count < capacity:
                             neighbour_index[i * capacity + count] = 3 * j + image + 1
                         count += 1
@@ -134,3 +157,22 @@ def displacement_since_build(
     d = particle_position[i] - particle_position_at_build[i]
     if wp.dot(d, d) > threshold * threshold:
         exceeded[0] = 1
+
+
+@wp.kernel(module="unique")
+def displacement_since_build_f64(
+    particle_position: wp.array(dtype=wp.vec3d),
+    particle_position_at_build: wp.array(dtype=wp.vec3d),
+    threshold: float,
+    exceeded: wp.array(dtype=int),
+):
+    """:func:`displacement_since_build` for float64 positions."""
+    i = wp.tid()
+    d = wp.vec3(particle_position[i] - particle_position_at_build[i])
+    if wp.dot(d, d) > threshold * threshold:
+        exceeded[0] = 1
+
+
+def displacement_kernel(precision: str):
+    """The rebuild test for ``precision`` (``"float32"`` or ``"float64"``)."""
+    return displacement_since_build_f64 if precision == "float64" else displacement_since_build

@@ -5,16 +5,26 @@ the tangential model, rolling friction and the wall types the scene has, so a sc
 for the physics it asks for (``wp.static`` removes the unused branches). It runs first in a
 force pass and assigns the per-particle sums; the sphere-sphere pairs are added by
 warpscrew/kernels/particle_pairs.py.
+
+``precision = "float64"`` (kernels/precision.py): the particle position is a vec3d and each wall's
+small geometric quantity -- the plane's overlap r - (x - p) . n, the radial offset from a tube
+or shaft axis and its overlap, the helicoid's local offset -- is formed in float64 and rounded
+once to float32; the wall data and the contact law stay float32. Lever arms about an axis drop
+their axial component there (it adds nothing to a x r or to a moment about a), so no large
+coordinate enters float32.
 """
 
 import warp as wp
 from warpscrew.kernels.contact_law import hertz_coulomb, hertz_mindlin
 from warpscrew.kernels.helicoid import (
     Helicoid,
-    helicoid_closest,
-    helicoid_moment,
-    helicoid_velocity,
+    helicoid_closest_rel,
+    helicoid_lever,
+    helicoid_local,
+    helicoid_moment_rel,
+    helicoid_velocity_rel,
 )
+from warpscrew.kernels.precision import position_vector
 
 
 @wp.struct
@@ -70,8 +80,85 @@ def shaft_speed(walls: Walls, s: int, time: float) -> float:
     return walls.shaft_omega[s] * scale
 
 
+@wp.func
+def plane_overlap(x: wp.vec3, point: wp.vec3, normal: wp.vec3, radius: float) -> float:
+    """Overlap r - (x - p) . n [m] of a sphere of centre x with a plane."""
+    gap = wp.dot(x - point, normal)
+    return radius - gap
+
+
+@wp.func
+def plane_overlap(x: wp.vec3d, point: wp.vec3, normal: wp.vec3,  # noqa: F811
+                  radius: float) -> float:
+    """As above in float64 (Warp overload by argument type), rounded once."""
+    gap = wp.dot(x - wp.vec3d(point), wp.vec3d(normal))
+    return float(wp.float64(radius) - gap)
+
+
+@wp.func
+def tube_geometry(x: wp.vec3, origin: wp.vec3, axis: wp.vec3, tube_radius: float,
+                  radius: float):
+    """(s, r, rho, overlap) of a sphere inside a tube: axial coordinate s = (x - o) . a [m],
+    radial offset r = (x - o) - s a [m], rho = |r|, overlap = radius - (R - rho) [m]."""
+    rel = x - origin
+    s = wp.dot(rel, axis)
+    radial = rel - s * axis
+    rho = wp.length(radial)
+    return s, radial, rho, radius - (tube_radius - rho)
+
+
+@wp.func
+def tube_geometry(x: wp.vec3d, origin: wp.vec3, axis: wp.vec3,  # noqa: F811
+                  tube_radius: float, radius: float):
+    """As above, everything in float64 and each result rounded once."""
+    rel = x - wp.vec3d(origin)
+    a = wp.vec3d(axis)
+    s = wp.dot(rel, a)
+    radial = rel - s * a
+    rho = wp.length(radial)
+    overlap = wp.float64(radius) - (wp.float64(tube_radius) - rho)
+    return float(s), wp.vec3(radial), float(rho), float(overlap)
+
+
+@wp.func
+def shaft_geometry(x: wp.vec3, origin: wp.vec3, axis: wp.vec3, shaft_radius: float,
+                   radius: float):
+    """(s, r, rho, overlap) of a sphere outside a shaft, overlap = radius - (rho - R) [m]."""
+    rel = x - origin
+    s = wp.dot(rel, axis)
+    radial = rel - s * axis
+    rho = wp.length(radial)
+    return s, radial, rho, radius - (rho - shaft_radius)
+
+
+@wp.func
+def shaft_geometry(x: wp.vec3d, origin: wp.vec3, axis: wp.vec3,  # noqa: F811
+                   shaft_radius: float, radius: float):
+    """As above, everything in float64 and each result rounded once."""
+    rel = x - wp.vec3d(origin)
+    a = wp.vec3d(axis)
+    s = wp.dot(rel, a)
+    radial = rel - s * a
+    rho = wp.length(radial)
+    overlap = wp.float64(radius) - (rho - wp.float64(shaft_radius))
+    return float(s), wp.vec3(radial), float(rho), float(overlap)
+
+
+@wp.func
+def axis_lever(x: wp.vec3, origin: wp.vec3, radial: wp.vec3, offset: wp.vec3) -> wp.vec3:
+    """Lever p - o [m] of the contact point p = x - offset about the axis through o."""
+    return (x - offset) - origin
+
+
+@wp.func
+def axis_lever(x: wp.vec3d, origin: wp.vec3, radial: wp.vec3,  # noqa: F811
+               offset: wp.vec3) -> wp.vec3:
+    """The lever without its axial part: r - offset (the same a x (p - o) and moment)."""
+    return radial - offset
+
+
 def make_particle_force_kernel(tangential: str, rolling: bool, planes: bool, tubes: bool,
-                               shafts: bool, helicoid: bool = False):
+                               shafts: bool, helicoid: bool = False, precision: str = "float32"):
     """Build the force kernel for one physics variant.
 
     tangential: ``"mindlin"`` (history) or ``"coulomb"`` (history-free); rolling: EDEM type-A
@@ -79,8 +166,10 @@ def make_particle_force_kernel(tangential: str, rolling: bool, planes: bool, tub
     helicoid: a rigid screw flight (its moment goes to the last shaft's torque, the screw's).
     Sphere-wall contact only: it *assigns* the per-particle force, torque, rolling budget and
     contact count; the sphere-sphere pairs are added afterwards by the kernel of
-    warpscrew/kernels/particle_pairs.py (full or half neighbour list).
+    warpscrew/kernels/particle_pairs.py (full or half neighbour list). ``precision``:
+    ``"float32"`` or ``"float64"`` particle positions (see the module docstring).
     """
+    position_vec = position_vector(precision)
     pair_law = hertz_mindlin if tangential == "mindlin" else hertz_coulomb
 
     @wp.kernel(module="unique")
@@ -92,7 +181,7 @@ def make_particle_force_kernel(tangential: str, rolling: bool, planes: bool, tub
         pairs: PairParams,
         walls: Walls,
         # state in
-        particle_position: wp.array(dtype=wp.vec3),
+        particle_position: wp.array(dtype=position_vec),
         particle_velocity: wp.array(dtype=wp.vec3),
         particle_angular_velocity: wp.array(dtype=wp.vec3),
         time: wp.array(dtype=float),
@@ -125,8 +214,7 @@ def make_particle_force_kernel(tangential: str, rolling: bool, planes: bool, tub
             for w in range(walls.plane_count):
                 slot = i * walls.slot_count + w
                 n = walls.plane_normal[w]
-                gap = wp.dot(xi - walls.plane_point[w], n)
-                overlap = ri - gap
+                overlap = plane_overlap(xi, walls.plane_point[w], n, ri)
                 if overlap > 0.0:
                     arm = ri - overlap
                     v_rel = vi + wp.cross(wi, -arm * n)
@@ -146,12 +234,8 @@ def make_particle_force_kernel(tangential: str, rolling: bool, planes: bool, tub
         if wp.static(tubes):
             for w in range(walls.tube_count):
                 slot = i * walls.slot_count + walls.plane_count + w
-                a = walls.tube_axis[w]
-                rel = xi - walls.tube_origin[w]
-                s = wp.dot(rel, a)
-                radial = rel - s * a
-                rho = wp.length(radial)
-                overlap = ri - (walls.tube_radius[w] - rho)
+                s, radial, rho, overlap = tube_geometry(
+                    xi, walls.tube_origin[w], walls.tube_axis[w], walls.tube_radius[w], ri)
                 inside = rho < walls.tube_radius[w]  # a centre beyond the wall has escaped
                 within = s >= 0.0 and s <= walls.tube_length[w]
                 if overlap > 0.0 and inside and within and rho > 0.0:
@@ -180,17 +264,13 @@ def make_particle_force_kernel(tangential: str, rolling: bool, planes: bool, tub
                 slot = i * walls.slot_count + walls.plane_count + walls.tube_count + w
                 a = walls.shaft_axis[w]
                 origin = walls.shaft_origin[w]
-                rel = xi - origin
-                s = wp.dot(rel, a)
-                radial = rel - s * a
-                rho = wp.length(radial)
-                overlap = ri - (rho - walls.shaft_radius[w])
+                s, radial, rho, overlap = shaft_geometry(xi, origin, a, walls.shaft_radius[w], ri)
                 if overlap > 0.0 and s >= 0.0 and s <= walls.shaft_length[w] and rho > 0.0:
                     n = radial / rho  # from the shaft surface outwards
                     arm = ri - overlap
-                    contact_point = xi - arm * n
+                    lever = axis_lever(xi, origin, radial, arm * n)  # contact point - o
                     omega = shaft_speed(walls, w, t)
-                    v_wall = wp.cross(omega * a, contact_point - origin)
+                    v_wall = wp.cross(omega * a, lever)
                     v_rel = vi + wp.cross(wi, -arm * n) - v_wall
                     p = mat_i * pairs.material_count + walls.shaft_material[w]
                     cf = pair_law(overlap, n, v_rel, wall_spring[slot], ri, mi,
@@ -204,7 +284,7 @@ def make_particle_force_kernel(tangential: str, rolling: bool, planes: bool, tub
                     contacts += 1
                     # moment about the shaft axis of the reaction -F at the contact point;
                     # accumulated per particle in float64 and summed in a fixed order later
-                    moment = wp.dot(wp.cross(contact_point - origin, -cf.force), a)
+                    moment = wp.dot(wp.cross(lever, -cf.force), a)
                     shaft_torque[i * walls.shaft_count + w] += wp.float64(moment)
                 else:
                     wall_spring[slot] = wp.vec3(0.0)
@@ -212,13 +292,14 @@ def make_particle_force_kernel(tangential: str, rolling: bool, planes: bool, tub
         if wp.static(helicoid):
             hel = walls.helicoid
             slot = i * walls.slot_count + walls.plane_count + walls.tube_count + walls.shaft_count
-            hp = helicoid_closest(hel, xi, t)
+            rel, shift = helicoid_local(hel, xi)  # xi - origin (- whole periods, float64)
+            hp = helicoid_closest_rel(hel, rel, shift, t)
             overlap = ri + hel.half_thickness - hp.distance
             if overlap > 0.0 and hp.inside != 0:
                 n = hp.normal  # from the flight towards the centre
                 arm = ri - overlap
-                contact_point = xi - arm * n
-                v_rel = vi + wp.cross(wi, -arm * n) - helicoid_velocity(hel, contact_point, t)
+                lever = helicoid_lever(hel, xi, rel, arm * n)  # contact point - origin
+                v_rel = vi + wp.cross(wi, -arm * n) - helicoid_velocity_rel(hel, lever, t)
                 p = mat_i * pairs.material_count + hel.material
                 cf = pair_law(overlap, n, v_rel, wall_spring[slot], ri, mi, pairs.youngs[p],
                               pairs.shear[p], pairs.damping[p], pairs.friction[p], dt)
@@ -228,7 +309,7 @@ def make_particle_force_kernel(tangential: str, rolling: bool, planes: bool, tub
                 if wp.static(rolling):
                     rolling_budget += pairs.rolling[p] * cf.normal_force * arm
                 contacts += 1
-                moment = helicoid_moment(hel, contact_point, cf.force)
+                moment = helicoid_moment_rel(hel, lever, cf.force)
                 shaft_torque[i * walls.shaft_count + walls.shaft_count - 1] += wp.float64(moment)
             else:
                 wall_spring[slot] = wp.vec3(0.0)

@@ -12,19 +12,25 @@ index: warpscrew/kernels/neighbours.py, ``half=True``) it also scatters the reac
 The half list is half the pair work of the full list, at the price of scattered adds to j; on
 the CPU backend (one thread, sequential) the adds are plain and the result is deterministic; on
 the GPU they are atomics (order-dependent float sums), so the GPU keeps the full list by
-default. Runs after the wall kernel (warpscrew/kernels/particle_contact.py), which *assigns*
-the force arrays; this one adds to them.
+default. ``precision = "float64"``: positions and period are vec3d and the separation x_i - x_j
+- image L a and the overlap r_i + r_j - |d| are formed in float64, then rounded to float32 for
+the (float32) pair law (kernels/precision.py). Runs after the wall kernel
+(warpscrew/kernels/particle_contact.py), which *assigns* the force arrays; this one adds to
+them.
 """
 
 import warp as wp
 from warpscrew.kernels.contact_law import hertz_coulomb, hertz_mindlin
 from warpscrew.kernels.particle_contact import PairParams
+from warpscrew.kernels.precision import image_shift, position_vector, separation
 
 
-def make_pair_kernel(tangential: str, rolling: bool, half: bool):
+def make_pair_kernel(tangential: str, rolling: bool, half: bool, precision: str = "float32"):
     """The pair kernel for one physics variant (``tangential``: ``"mindlin"`` with history or
     ``"coulomb"``; ``rolling``: EDEM type-A rolling budget on/off; ``half``: the list stores each
-    pair once and the reaction is scattered to j)."""
+    pair once and the reaction is scattered to j; ``precision``: ``"float32"`` or ``"float64"``
+    particle positions)."""
+    position_vec = position_vector(precision)
     pair_law = hertz_mindlin if tangential == "mindlin" else hertz_coulomb
 
     @wp.kernel(module="unique")
@@ -35,14 +41,14 @@ def make_pair_kernel(tangential: str, rolling: bool, half: bool):
         particle_material: wp.array(dtype=int),
         pairs: PairParams,
         # state in
-        particle_position: wp.array(dtype=wp.vec3),
+        particle_position: wp.array(dtype=position_vec),
         particle_velocity: wp.array(dtype=wp.vec3),
         particle_angular_velocity: wp.array(dtype=wp.vec3),
         neighbour_index: wp.array(dtype=int),
         neighbour_count: wp.array(dtype=int),
         # parameters
         capacity: int,
-        period: wp.vec3,
+        period: position_vec,
         dt: float,
         # outputs (springs updated in place; forces added to)
         neighbour_spring: wp.array(dtype=wp.vec3),
@@ -66,10 +72,9 @@ def make_pair_kernel(tangential: str, rolling: bool, half: bool):
             slot = i * capacity + k
             code = neighbour_index[slot]
             j = code // 3
-            d = xi - particle_position[j] - float(code - 3 * j - 1) * period
             rj = particle_radius[j]
-            dist = wp.length(d)
-            overlap = ri + rj - dist
+            overlap, dist, d = separation(
+                xi - particle_position[j] - image_shift(code - 3 * j - 1, period), ri + rj)
             if overlap > 0.0 and dist > 0.0:
                 n = d / dist
                 arm_i = ri - 0.5 * overlap

@@ -162,7 +162,7 @@ class FibreCoupling:
         if n:
             self._kernel = make_particle_fibre_kernel(
                 s.tangential_model, s.rolling_model != "none",
-                sim.screw is not None and sim.screw.periodic)
+                sim.screw is not None and sim.screw.periodic, precision=s.precision)
 
     # ------------------------------------------------------------------------------------
     def couple(self, sim: Simulation, history_dt: float | None = None) -> None:

@@ -461,7 +461,7 @@ class OpenFeed:
 
             s = sim.scene.settings
             cp._kernel = make_particle_fibre_kernel(
-                s.tangential_model, s.rolling_model != "none", False
+                s.tangential_model, s.rolling_model != "none", False, precision=s.precision
             )
 
     # ------------------------------------------------------------------------------------
@@ -662,8 +662,8 @@ class OpenFeed:
             return (0.4 * new_m * new_r**2).astype(np.float32).reshape(k, 1)
         if name == "model/particle_material":
             return np.full((k, 1), self.spec.material_index, dtype=dtype)
-        if name in ("particle_position", "position_at_build"):
-            return new_x.astype(np.float32).reshape(k, 1, 3)
+        if name in ("particle_position", "position_at_build"):  # float32 or float64 (precision)
+            return new_x.astype(dtype).reshape(k, 1, 3)
         if name.startswith("coupling/slot_segment"):
             return np.full((k, stride) + shape, -1, dtype=dtype)
         return np.zeros((k, stride) + shape, dtype=dtype)

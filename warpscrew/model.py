@@ -83,6 +83,9 @@ class Model:
         particle_radius: (N,) float32 [m]; particle_mass: (N,) [kg];
         particle_inertia: (N,) [kg m^2] = 2/5 m r^2; particle_material: (N,) int32.
         pair_table: host :class:`PairTable`; pairs: device ``PairParams``; walls: device ``Walls``.
+        precision: ``settings.precision``; position_vec: the Warp type of particle positions
+        (``wp.vec3``, or ``wp.vec3d`` for float64), position_dtype: its numpy scalar type
+        (kernels/precision.py says why only positions follow it).
     """
 
     def __init__(self, scene: Scene, device: str, *, screw_geometry=None) -> None:
@@ -92,6 +95,11 @@ class Model:
         self.device = device
         self.screw_geometry = screw_geometry
         self.init = expand_particles(scene, screw_geometry)
+        from .kernels.precision import position_numpy, position_vector
+
+        self.precision = scene.settings.precision
+        self.position_vec = position_vector(self.precision)
+        self.position_dtype = position_numpy(self.precision)
         n = len(self.init.radius)
         self.particle_count = n
         names = [m.name for m in scene.materials]

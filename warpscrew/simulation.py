@@ -146,12 +146,19 @@ class Simulation:
         self.periodic = self.screw is not None and self.screw.periodic
         cuda = wp.get_device(self.device).is_cuda
         self.half_list = s.pair_list == "half" or (s.pair_list == "auto" and not cuda)
-        self._k_build = make_neighbour_build_kernel(self.periodic, half=self.half_list)
+        self._k_build = make_neighbour_build_kernel(self.periodic, half=self.half_list,
+                                                    precision=s.precision)
         self._k_force = make_particle_force_kernel(
             s.tangential_model, s.rolling_model != "none", bool(ws.planes), bool(ws.tubes),
-            bool(ws.shafts), helicoid=ws.helicoid is not None)
+            bool(ws.shafts), helicoid=ws.helicoid is not None, precision=s.precision)
         self._k_pairs = make_pair_kernel(s.tangential_model, s.rolling_model != "none",
-                                         self.half_list)
+                                         self.half_list, precision=s.precision)
+        from .kernels.integrate import kick_drift_kernel, period_vectors_f64
+        from .kernels.neighbours import displacement_kernel
+
+        # settings.precision: float64 positions (kernels/precision.py)
+        self._k_kick_drift = kick_drift_kernel(s.precision)
+        self._k_displacement = displacement_kernel(s.precision)
         if self.periodic:
             a = np.asarray(self.screw.axis, dtype=np.float32)
             self.period = wp.vec3(*(a * self.screw.length))
@@ -167,6 +174,10 @@ class Simulation:
         else:
             self.period = wp.vec3(0.0, 0.0, 0.0)
             self.period_origin = wp.vec3(0.0, 0.0, 0.0)
+        if s.precision == "float64":  # the one float64 L a of the wrap, build and pair kernels
+            self.period, self.period_origin = (
+                period_vectors_f64(self.screw.origin, self.screw.axis, self.screw.length)
+                if self.periodic else (wp.vec3d(0.0, 0.0, 0.0), wp.vec3d(0.0, 0.0, 0.0)))
         rmax = self.model.particle_radius_max
         self.skin = s.neighbour_skin * rmax
         # hash-grid cell = GRID_CELL_FACTOR x the largest query radius: on the CPU a query
@@ -182,17 +193,21 @@ class Simulation:
         n = md.particle_count
         if self._grid is None:
             dims = 128 if wp.get_device(self.device).is_cuda else 64
-            self._grid = wp.HashGrid(dims, dims, dims, device=self.device)
+            from .kernels.precision import position_scalar
+
+            self._grid = wp.HashGrid(dims, dims, dims, device=self.device,
+                                     dtype=position_scalar(self.scene.settings.precision))
         if self.periodic:
             # periodic images are applied only here, as LAMMPS does on reneighbouring steps:
             # between builds a particle may stray up to half the skin past a seam (the tube
             # and shaft walls extend beyond the section), and the stored image codes stay
             # valid; wrapping every step would force a rebuild at every seam crossing
-            from .kernels.integrate import wrap_periodic
+            from .kernels.integrate import wrap_inputs, wrap_kernel
 
-            wp.launch(wrap_periodic, n,
-                      inputs=[wp.vec3(*self.screw.origin), wp.vec3(*self.screw.axis),
-                              self.screw.length],
+            prec = self.scene.settings.precision
+            wp.launch(wrap_kernel(prec), n,
+                      inputs=wrap_inputs(prec, self.screw.origin, self.screw.axis,
+                                         self.screw.length, self.period),
                       outputs=[st.particle_position], device=self.device)
         self._grid.build(st.particle_position, self._cell)
         old_index, old_count, old_spring, old_cap = (
@@ -260,21 +275,20 @@ class Simulation:
             self.fibres.couple(self, history_dt=dt)
 
     def _step_once(self) -> None:
-        from .kernels.integrate import advance_time, particle_kick, particle_kick_drift
-        from .kernels.neighbours import displacement_since_build
+        from .kernels.integrate import advance_time, particle_kick
 
         st, md = self.state, self.model
         n = md.particle_count
         g = wp.vec3(*self.scene.gravity)
         if n:
-            wp.launch(particle_kick_drift, n,
+            wp.launch(self._k_kick_drift, n,
                       inputs=[md.particle_mass, md.particle_inertia, md.particle_radius,
                               st.particle_force, st.particle_torque, st.particle_rolling, g,
                               self.dt, MAX_STEP_FRACTION],
                       outputs=[st.particle_position, st.particle_velocity,
                                st.particle_angular_velocity, st.guard], device=self.device)
             st.rebuild_flag.zero_()
-            wp.launch(displacement_since_build, n,
+            wp.launch(self._k_displacement, n,
                       inputs=[st.particle_position, st.position_at_build, 0.5 * self.skin],
                       outputs=[st.rebuild_flag], device=self.device)
             flags = np.concatenate([st.rebuild_flag.numpy(), st.guard.numpy()])

@@ -1,7 +1,10 @@
 """State: everything that changes during a run, as device arrays.
 
 Shapes: N particles, K contact capacity per particle, W wall history slots, S shafts.
-particle_position/velocity/angular_velocity (N,) vec3 [m, m/s, rad/s];
+particle_position (N,) vec3, or vec3d with ``settings.precision = "float64"`` [m], and
+position_at_build (N,) of the same type (the positions at the last neighbour build);
+particle_velocity/angular_velocity (N,) vec3 [m/s, rad/s] (float32 in both precisions:
+kernels/precision.py);
 neighbour_index (N*K,) int (3 j + image + 1), neighbour_count (N,),
 neighbour_spring (N*K,) vec3 [m];
 wall_spring (N*W,) vec3 [m]; shaft_torque (N*S,) float64 [N m s / dt] accumulated per step;
@@ -21,7 +24,8 @@ class State:
         n = model.particle_count
         init = model.init
         with wp.ScopedDevice(model.device):
-            self.particle_position = wp.array(init.position.astype(np.float32), dtype=wp.vec3)
+            self.particle_position = wp.array(init.position.astype(model.position_dtype),
+                                              dtype=model.position_vec)
             self.particle_velocity = wp.array(init.velocity.astype(np.float32), dtype=wp.vec3)
             self.particle_angular_velocity = wp.array(
                 init.angular_velocity.astype(np.float32), dtype=wp.vec3)
@@ -29,7 +33,7 @@ class State:
             self.particle_torque = wp.zeros(n, dtype=wp.vec3)
             self.particle_rolling = wp.zeros(n, dtype=float)
             self.particle_contacts = wp.zeros(n, dtype=int)
-            self.position_at_build = wp.zeros(n, dtype=wp.vec3)
+            self.position_at_build = wp.zeros(n, dtype=model.position_vec)
             self.capacity = capacity
             self.neighbour_index = wp.zeros(max(n * capacity, 1), dtype=int)
             self.neighbour_count = wp.zeros(max(n, 1), dtype=int)
