@@ -9,7 +9,9 @@ carried from ``spring_in`` to ``spring_out``; a contact that opens loses its spr
 
 The reaction -F is split between the segment's nodes with weights (1 - t, t), and each node
 receives the moment of its share about itself, so force and moment are exactly conserved.
-Segment forces use atomics (non-deterministic order on the GPU, deterministic on the CPU).
+Segment forces use atomics (non-deterministic order on the GPU, deterministic on the CPU);
+with several CPU threads each particle range scatters into its own node load arrays, added in
+range order after (:func:`add_node_loads`).
 
 Fibres stay float32 (their nodes carry a Kahan residual, warpscrew/fibre.py). With float64
 particle positions (``precision = "float64"``, kernels/precision.py) the offset x - c of the
@@ -76,8 +78,9 @@ def make_particle_fibre_kernel(tangential: str, rolling: bool, periodic: bool,
         node_external_force: wp.array(dtype=wp.vec3),
         node_external_torque: wp.array(dtype=wp.vec3),
         overflow: wp.array(dtype=int),
+        first: int,  # the first particle of this launch (CPU threads: warpscrew/parallel.py)
     ):
-        i = wp.tid()
+        i = wp.tid() + first
         xi0 = particle_position[i]
         vi = particle_velocity[i]
         wi = particle_angular_velocity[i]
@@ -167,3 +170,16 @@ def segment_midpoints(
 ):
     s = wp.tid()
     midpoint[s] = 0.5 * (node_position[segment_node_a[s]] + node_position[segment_node_b[s]])
+
+
+@wp.kernel
+def add_node_loads(
+    extra_force: wp.array(dtype=wp.vec3),
+    extra_torque: wp.array(dtype=wp.vec3),
+    node_force: wp.array(dtype=wp.vec3),
+    node_torque: wp.array(dtype=wp.vec3),
+):
+    """node_* += extra_* [N, N m]: the fibre node loads one CPU thread's particles scattered."""
+    k = wp.tid()
+    node_force[k] = node_force[k] + extra_force[k]
+    node_torque[k] = node_torque[k] + extra_torque[k]

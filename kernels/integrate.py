@@ -53,11 +53,14 @@ def particle_kick_drift(
     particle_velocity: wp.array(dtype=wp.vec3),
     particle_angular_velocity: wp.array(dtype=wp.vec3),
     guard: wp.array(dtype=int),
+    first: int,
 ):
     """First half kick and drift. Guard: a non-finite state or a particle moving more than
     ``max_step_fraction`` of its radius in one step (tunnelling risk) sets ``guard`` =
-    (code, particle)."""
-    i = wp.tid()
+    (code, particle); two CPU threads tripping at once may pair one's code with the other's
+    particle, both of them failing. ``first``: the first particle of this launch
+    (warpscrew/parallel.py)."""
+    i = wp.tid() + first
     half = 0.5 * dt
     v = particle_velocity[i] + half * (particle_force[i] / particle_mass[i] + gravity)
     particle_angular_velocity[i] = spin_half_kick(
@@ -96,9 +99,10 @@ def particle_kick_drift_f64(
     particle_velocity: wp.array(dtype=wp.vec3),
     particle_angular_velocity: wp.array(dtype=wp.vec3),
     guard: wp.array(dtype=int),
+    first: int,
 ):
     """:func:`particle_kick_drift` with float64 positions: x += vec3d(dt v)."""
-    i = wp.tid()
+    i = wp.tid() + first
     half = 0.5 * dt
     v = particle_velocity[i] + half * (particle_force[i] / particle_mass[i] + gravity)
     particle_angular_velocity[i] = spin_half_kick(
@@ -138,9 +142,11 @@ def particle_kick(
     # outputs (updated in place)
     particle_velocity: wp.array(dtype=wp.vec3),
     particle_angular_velocity: wp.array(dtype=wp.vec3),
+    first: int,
 ):
-    """Second half kick with the forces at the new positions."""
-    i = wp.tid()
+    """Second half kick with the forces at the new positions (``first``: the first particle
+    of this launch, warpscrew/parallel.py)."""
+    i = wp.tid() + first
     half = 0.5 * dt
     particle_velocity[i] = particle_velocity[i] + half * (
         particle_force[i] / particle_mass[i] + gravity

@@ -72,10 +72,11 @@ def make_neighbour_build_kernel(periodic: bool, half: bool = False, precision: s
         neighbour_index: wp.array(dtype=int),
         neighbour_count: wp.array(dtype=int),
         overflow: wp.array(dtype=int),
+        first: int,  # the first particle of this launch (CPU threads: warpscrew/parallel.py)
     ):
         """Candidates j != i with |x_i - x_j - image * period| < r_i + r_j + skin;
         ``search_radius_extra`` is r_max + skin (query radius r_i + r_max + skin)."""
-        i = wp.tid()
+        i = wp.tid() + first
         xi = particle_position[i]
         ri = particle_radius[i]
         count = int(0)

@@ -195,8 +195,9 @@ def make_particle_force_kernel(tangential: str, rolling: bool, planes: bool, tub
         particle_contacts: wp.array(dtype=int),
         shaft_torque: wp.array(dtype=wp.float64),
         guard: wp.array(dtype=int),
+        first: int,  # the first particle of this launch (CPU threads: warpscrew/parallel.py)
     ):
-        i = wp.tid()
+        i = wp.tid() + first
         xi = particle_position[i]
         vi = particle_velocity[i]
         wi = particle_angular_velocity[i]

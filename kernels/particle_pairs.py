@@ -56,8 +56,9 @@ def make_pair_kernel(tangential: str, rolling: bool, half: bool, precision: str 
         particle_torque: wp.array(dtype=wp.vec3),
         particle_rolling: wp.array(dtype=float),
         particle_contacts: wp.array(dtype=int),
+        first: int,  # the first particle of this launch (CPU threads: warpscrew/parallel.py)
     ):
-        i = wp.tid()
+        i = wp.tid() + first
         xi = particle_position[i]
         vi = particle_velocity[i]
         wi = particle_angular_velocity[i]
@@ -118,3 +119,26 @@ def make_pair_kernel(tangential: str, rolling: bool, half: bool, precision: str 
             particle_contacts[i] = particle_contacts[i] + contacts
 
     return particle_pairs
+
+
+@wp.kernel
+def add_particle_loads(
+    # state in: one range's scattered loads
+    extra_force: wp.array(dtype=wp.vec3),
+    extra_torque: wp.array(dtype=wp.vec3),
+    extra_rolling: wp.array(dtype=float),
+    extra_contacts: wp.array(dtype=int),
+    # outputs (added to)
+    particle_force: wp.array(dtype=wp.vec3),
+    particle_torque: wp.array(dtype=wp.vec3),
+    particle_rolling: wp.array(dtype=float),
+    particle_contacts: wp.array(dtype=int),
+    first: int,
+):
+    """particle_* += extra_* for every particle (the loads one CPU thread scattered on a half
+    list, warpscrew/parallel.py) [N, N m, N m, count]."""
+    i = wp.tid() + first
+    particle_force[i] = particle_force[i] + extra_force[i]
+    particle_torque[i] = particle_torque[i] + extra_torque[i]
+    particle_rolling[i] = particle_rolling[i] + extra_rolling[i]
+    particle_contacts[i] = particle_contacts[i] + extra_contacts[i]

@@ -90,6 +90,7 @@ class FibreCoupling:
         self.sim = sim
         # the drive torque of the fibres is summed on the device, read at probe cadence
         self._torque_device = wp.zeros(1, dtype=wp.float64, device=sim.device)
+        self._node_scatter: list[list[wp.array]] = []  # per-thread node loads (couple)
         self._torque_sum = 0.0
         self._torque_steps = 0
         self._build(sim)
@@ -169,7 +170,7 @@ class FibreCoupling:
         """Particle-fibre contact at the current positions: adds to the particle forces and
         sets the fibres' external node loads for the next fibre advance. ``history_dt`` [s]:
         how far the tangential springs advance (default sim.dt; 0 at set-up)."""
-        from .kernels.fibre_coupling import segment_midpoints
+        from .kernels.fibre_coupling import add_node_loads, segment_midpoints
 
         fs = self.system
         fs.node_external_force.zero_()
@@ -184,19 +185,30 @@ class FibreCoupling:
         st, md = sim.state, sim.model
         src, dst = self.current, 1 - self.current
         self.overflow.zero_()
-        wp.launch(self._kernel, n,
-                  inputs=[md.particle_radius, md.particle_mass, md.particle_material,
-                          fs.node_mass, fs.node_radius, fs.segment_node_a, fs.segment_node_b,
-                          self.fibre_material_index, md.pairs, self.grid.id,
-                          st.particle_position, st.particle_velocity,
-                          st.particle_angular_velocity, fs.node_position, fs.node_velocity,
-                          fs.node_angular_velocity, self.slot_segment[src], self.spring[src],
-                          self.query_extra, self.capacity, sim.period, sim.period_origin,
-                          self.image_reach, sim.dt if history_dt is None else history_dt],
-                  outputs=[self.slot_segment[dst], self.spring[dst], st.particle_force,
-                           st.particle_torque, st.particle_rolling, st.particle_contacts,
-                           fs.node_external_force, fs.node_external_torque, self.overflow],
-                  device=sim.device)
+        common = [md.particle_radius, md.particle_mass, md.particle_material,
+                  fs.node_mass, fs.node_radius, fs.segment_node_a, fs.segment_node_b,
+                  self.fibre_material_index, md.pairs, self.grid.id,
+                  st.particle_position, st.particle_velocity,
+                  st.particle_angular_velocity, fs.node_position, fs.node_velocity,
+                  fs.node_angular_velocity, self.slot_segment[src], self.spring[src],
+                  self.query_extra, self.capacity, sim.period, sim.period_origin,
+                  self.image_reach, sim.dt if history_dt is None else history_dt,
+                  self.slot_segment[dst], self.spring[dst], st.particle_force,
+                  st.particle_torque, st.particle_rolling, st.particle_contacts]
+        main = [fs.node_external_force, fs.node_external_torque]
+        ranges = sim.launcher.ranges(n)
+        # with several CPU threads, range k > 0 scatters its node loads into its own arrays
+        while len(self._node_scatter) < ranges - 1:
+            self._node_scatter.append([wp.zeros_like(a) for a in main])
+        for buffers in self._node_scatter[: ranges - 1]:
+            for a in buffers:
+                a.zero_()
+        sim.launcher.launch_each(
+            self._kernel, n,
+            lambda k: common + (main if k == 0 else self._node_scatter[k - 1]) + [self.overflow])
+        for buffers in self._node_scatter[: ranges - 1]:  # in range order: deterministic
+            wp.launch(add_node_loads, fs.node_external_force.shape[0], inputs=buffers,
+                      outputs=main, device=sim.device)
         over, who = (int(v) for v in self.overflow.numpy())
         if over:
             x = st.particle_position.numpy()[who]

@@ -18,6 +18,7 @@ by (dim, threads), so a run is bitwise repeatable for a given thread count.
 from __future__ import annotations
 
 import os
+from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor
 from typing import Any
 
@@ -68,11 +69,14 @@ class Launcher:
         self.threads = int(threads)
         self._pool = ThreadPoolExecutor(self.threads - 1) if self.threads > 1 else None
         self._loaded: set[int] = set()
+        # a floor on every range's size; tests lower it to force splits on small scenes
+        self.min_chunk = MIN_CHUNK
 
     def chunks(self, dim: int, min_chunk: int = MIN_CHUNK) -> list[tuple[int, int]]:
         """The (first, count) ranges a launch of ``dim`` indices is split into (at least
         ``min_chunk`` indices per range)."""
-        parts = min(self.threads, max(1, dim // max(1, min_chunk)))
+        size = max(1, min(min_chunk, self.min_chunk))
+        parts = min(self.threads, max(1, dim // size))
         bounds = [dim * k // parts for k in range(parts + 1)]
         return [(bounds[k], bounds[k + 1] - bounds[k]) for k in range(parts)]
 
@@ -84,31 +88,40 @@ class Launcher:
         outputs: list | None = None,
         min_chunk: int = MIN_CHUNK,
     ) -> None:
-        """``kernel`` over indices 0..dim-1 (its last input, ``first``, is appended); ranges
-        of at least ``min_chunk`` indices (lower it for kernels with much work per index)."""
-        outputs = outputs or []
+        """``kernel`` over indices 0..dim-1; ``first`` is appended as its last argument, after
+        ``outputs``. Ranges of at least ``min_chunk`` indices (lower it for kernels with much
+        work per index)."""
+        args = [*inputs, *(outputs or [])]
+        self.launch_each(kernel, dim, lambda _chunk: args, min_chunk)
+
+    def launch_each(
+        self, kernel: Any, dim: int, args: Callable[[int], list], min_chunk: int = MIN_CHUNK
+    ) -> int:
+        """Like :meth:`launch`, with the arguments of range k given by ``args(k)`` (kernels that
+        scatter write into per-range buffers); returns the number of ranges used."""
         parts = self.chunks(dim, min_chunk) if self._pool is not None else [(0, dim)]
         if len(parts) == 1:
-            wp.launch(kernel, dim, inputs=[*inputs, 0], outputs=outputs, device=self.device)
-            return
+            wp.launch(kernel, dim, inputs=[*args(0), 0], device=self.device)
+            return 1
         if id(kernel) not in self._loaded:  # compile once, before threads race to do it
             wp.load_module(kernel.module, device=self.device)
             self._loaded.add(id(kernel))
         futures = [
             self._pool.submit(
-                wp.launch,
-                kernel,
-                count,
-                inputs=[*inputs, first],
-                outputs=outputs,
-                device=self.device,
+                wp.launch, kernel, count, inputs=[*args(k), first], device=self.device
             )
-            for first, count in parts[1:]
+            for k, (first, count) in enumerate(parts)
+            if k > 0
         ]
         first, count = parts[0]
-        wp.launch(kernel, count, inputs=[*inputs, first], outputs=outputs, device=self.device)
+        wp.launch(kernel, count, inputs=[*args(0), first], device=self.device)
         for f in futures:
             f.result()  # re-raises a launch error from a worker
+        return len(parts)
+
+    def ranges(self, dim: int, min_chunk: int = MIN_CHUNK) -> int:
+        """How many ranges a launch of ``dim`` indices uses."""
+        return len(self.chunks(dim, min_chunk)) if self._pool is not None else 1
 
     def close(self) -> None:
         if self._pool is not None:

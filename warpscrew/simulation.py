@@ -97,6 +97,7 @@ class Simulation:
         self.time = 0.0
         self.step_count = 0
         self._build_kernels()
+        self._scatter: list[list[wp.array]] = []  # per-thread pair loads (_launch_pairs)
         self._grid = None
         self.rebuild_count = 0
         self.probes = Probes(self)
@@ -217,11 +218,12 @@ class Simulation:
             new_index = wp.zeros(n * cap, dtype=int, device=self.device)
             new_count = wp.zeros(n, dtype=int, device=self.device)
             st.overflow.zero_()
-            wp.launch(self._k_build, n,
-                      inputs=[md.particle_radius, self._grid.id, st.particle_position,
-                              self.model.particle_radius_max + self.skin, self.skin, cap,
-                              self.period, self.period_origin],
-                      outputs=[new_index, new_count, st.overflow], device=self.device)
+            self.launcher.launch(
+                self._k_build, n,
+                inputs=[md.particle_radius, self._grid.id, st.particle_position,
+                        self.model.particle_radius_max + self.skin, self.skin, cap,
+                        self.period, self.period_origin],
+                outputs=[new_index, new_count, st.overflow])
             need, who = (int(v) for v in st.overflow.numpy())
             if need == 0:
                 break
@@ -254,25 +256,49 @@ class Simulation:
         dt = self.dt if history_dt is None else history_dt
         st, md = self.state, self.model
         n = md.particle_count
-        wp.launch(self._k_force, n,
-                  inputs=[md.particle_radius, md.particle_mass, md.particle_material, md.pairs,
-                          md.walls, st.particle_position, st.particle_velocity,
-                          st.particle_angular_velocity, st.time, dt],
-                  outputs=[st.wall_spring, st.particle_force, st.particle_torque,
-                           st.particle_rolling, st.particle_contacts, st.shaft_torque,
-                           st.guard],
-                  device=self.device)
+        self.launcher.launch(
+            self._k_force, n,
+            inputs=[md.particle_radius, md.particle_mass, md.particle_material, md.pairs,
+                    md.walls, st.particle_position, st.particle_velocity,
+                    st.particle_angular_velocity, st.time, dt],
+            outputs=[st.wall_spring, st.particle_force, st.particle_torque,
+                     st.particle_rolling, st.particle_contacts, st.shaft_torque, st.guard])
         if n:  # the sphere pairs, added to the walls' sums
-            wp.launch(self._k_pairs, n,
-                      inputs=[md.particle_radius, md.particle_mass, md.particle_material,
-                              md.pairs, st.particle_position, st.particle_velocity,
-                              st.particle_angular_velocity, st.neighbour_index,
-                              st.neighbour_count, st.capacity, self.period, dt],
-                      outputs=[st.neighbour_spring, st.particle_force, st.particle_torque,
-                               st.particle_rolling, st.particle_contacts],
-                      device=self.device)
+            self._launch_pairs(dt)
         if self.fibres is not None:
             self.fibres.couple(self, history_dt=dt)
+
+    def _launch_pairs(self, dt: float) -> None:
+        """The pair kernel over the neighbour list. On a half list with several CPU threads,
+        range k > 0 scatters into its own zeroed load arrays, added to the main ones after
+        (kernels/particle_pairs.py: the CPU backend's atomics are not atomic across threads)."""
+        from .kernels.particle_pairs import add_particle_loads
+
+        st, md = self.state, self.model
+        n = md.particle_count
+        common = [md.particle_radius, md.particle_mass, md.particle_material, md.pairs,
+                  st.particle_position, st.particle_velocity, st.particle_angular_velocity,
+                  st.neighbour_index, st.neighbour_count, st.capacity, self.period, dt,
+                  st.neighbour_spring]
+        main = [st.particle_force, st.particle_torque, st.particle_rolling,
+                st.particle_contacts]
+        ranges = self.launcher.ranges(n)
+        if not self.half_list or ranges == 1:
+            self.launcher.launch(self._k_pairs, n, inputs=common, outputs=main)
+            return
+        if len(self._scatter) != ranges - 1 or self._scatter[0][0].shape[0] != n:
+            self._scatter = [
+                [wp.zeros(n, dtype=wp.vec3, device=self.device),
+                 wp.zeros(n, dtype=wp.vec3, device=self.device),
+                 wp.zeros(n, dtype=float, device=self.device),
+                 wp.zeros(n, dtype=int, device=self.device)] for _ in range(ranges - 1)]
+        for buffers in self._scatter:
+            for a in buffers:
+                a.zero_()
+        self.launcher.launch_each(
+            self._k_pairs, n, lambda k: common + (main if k == 0 else self._scatter[k - 1]))
+        for buffers in self._scatter:  # in range order: deterministic for a thread count
+            self.launcher.launch(add_particle_loads, n, inputs=buffers, outputs=main)
 
     def _step_once(self) -> None:
         from .kernels.integrate import advance_time, particle_kick
@@ -281,12 +307,13 @@ class Simulation:
         n = md.particle_count
         g = wp.vec3(*self.scene.gravity)
         if n:
-            wp.launch(self._k_kick_drift, n,
-                      inputs=[md.particle_mass, md.particle_inertia, md.particle_radius,
-                              st.particle_force, st.particle_torque, st.particle_rolling, g,
-                              self.dt, MAX_STEP_FRACTION],
-                      outputs=[st.particle_position, st.particle_velocity,
-                               st.particle_angular_velocity, st.guard], device=self.device)
+            self.launcher.launch(
+                self._k_kick_drift, n,
+                inputs=[md.particle_mass, md.particle_inertia, md.particle_radius,
+                        st.particle_force, st.particle_torque, st.particle_rolling, g,
+                        self.dt, MAX_STEP_FRACTION],
+                outputs=[st.particle_position, st.particle_velocity,
+                         st.particle_angular_velocity, st.guard])
             st.rebuild_flag.zero_()
             wp.launch(self._k_displacement, n,
                       inputs=[st.particle_position, st.position_at_build, 0.5 * self.skin],
@@ -302,11 +329,11 @@ class Simulation:
             self.fibres.advance(self)
         if n:
             self._compute_forces()
-            wp.launch(particle_kick, n,
-                      inputs=[md.particle_mass, md.particle_inertia, st.particle_force,
-                              st.particle_torque, st.particle_rolling, g, self.dt],
-                      outputs=[st.particle_velocity, st.particle_angular_velocity],
-                      device=self.device)
+            self.launcher.launch(
+                particle_kick, n,
+                inputs=[md.particle_mass, md.particle_inertia, st.particle_force,
+                        st.particle_torque, st.particle_rolling, g, self.dt],
+                outputs=[st.particle_velocity, st.particle_angular_velocity])
         self.step_count += 1
         self.time = self.step_count * self.dt
 

@@ -1,0 +1,93 @@
+"""Several CPU threads (warpscrew/parallel.py) compute the same physics as one.
+
+Each thread takes a contiguous range of particles (or fibres); kernels that scatter (the half
+neighbour list, particle-fibre reactions on fibre nodes) write into per-range arrays summed
+after, so only the order of float32 sums differs from one thread. The tests force splits on
+small scenes by lowering the launcher's range floor (``launcher.min_chunk``).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from test_pair_list import packed_box
+
+import warpscrew as ws
+from warpscrew.parallel import Launcher, resolve_threads
+
+
+def split(sim: ws.Simulation, threads: int) -> ws.Simulation:
+    """Give ``sim`` a launcher of ``threads`` threads that splits every launch."""
+    sim.launcher = Launcher(sim.device, threads)
+    sim.launcher.min_chunk = 1
+    if sim.fibres is not None:
+        sim.fibres.system.launcher = sim.launcher
+    return sim
+
+
+def test_chunks_cover_every_index_once() -> None:
+    launcher = Launcher("cpu", 3)
+    launcher.min_chunk = 1
+    for dim in (1, 2, 3, 10, 1001):
+        parts = launcher.chunks(dim)
+        covered = [i for first, count in parts for i in range(first, first + count)]
+        assert covered == list(range(dim))  # contiguous, disjoint, complete
+        assert len(parts) == min(3, dim)
+
+
+@pytest.mark.parametrize("pair_list", ["half", "full"])
+def test_two_threads_match_one_on_a_dense_packing(pair_list: str) -> None:
+    one = ws.Simulation(packed_box(pair_list), threads=1)
+    two = split(ws.Simulation(packed_box(pair_list)), 2)
+    assert two.launcher.ranges(one.model.particle_count) == 2
+    for _ in range(4):
+        one.step(100)
+        two.step(100)
+        assert one.contact_count() == two.contact_count() > 0
+    # only the order of the float32 force sums differs (the half list's second range adds its
+    # scattered loads after the first's): as for half vs full lists, 400 steps of dense
+    # collisions stay within 1e-6 of a radius
+    assert np.abs(one.positions() - two.positions()).max() < 1e-9  # [m]
+    dv = np.abs(one.velocities() - two.velocities()).max()
+    assert dv < 1e-4 * np.abs(one.velocities()).max()
+
+
+def test_two_thread_runs_are_bitwise_repeatable() -> None:
+    a = split(ws.Simulation(packed_box("half")), 2)
+    b = split(ws.Simulation(packed_box("half")), 2)
+    a.step(200)
+    b.step(200)
+    assert np.array_equal(a.positions(), b.positions())
+
+
+def test_screw_with_fibres_on_two_threads() -> None:
+    """Particle-fibre contact scatters reactions onto fibre nodes: per-range node arrays.
+    Over 250 steps of a screw section filling with 1000 particles (fibre contacts from step
+    ~100 on) the drive torque and the fibre nodes agree with one thread up to float32 sum
+    order."""
+    scene = ws.load_scene("flexible_screw").with_overrides(
+        {"fills.0.count": 1000, "output.every_steps": 10}
+    )
+    one = ws.Simulation(scene, threads=1)
+    two = split(ws.Simulation(scene), 2)
+    one.step(250)
+    two.step(250)
+    assert one.contact_count() == two.contact_count() > 0
+    loads = [np.abs(s.fibres.system.node_external_force.numpy()).sum() for s in (one, two)]
+    assert loads[0] > 0.0  # particles press on fibres: the scattered path is exercised
+    assert loads[1] == pytest.approx(loads[0], rel=1e-5)
+    t1 = np.asarray(one.results["drive_torque"])
+    t2 = np.asarray(two.results["drive_torque"])
+    assert np.abs(t1 - t2).max() < 1e-5 * np.abs(t1).max()
+    assert np.abs(one.fibre_nodes() - two.fibre_nodes()).max() < 1e-9  # [m]
+    assert np.abs(one.positions() - two.positions()).max() < 1e-9  # [m]
+
+
+def test_thread_count_errors(monkeypatch: pytest.MonkeyPatch) -> None:
+    with pytest.raises(ws.SceneError, match="threads"):
+        resolve_threads("cpu", 0)
+    monkeypatch.setenv("WARPSCREW_THREADS", "two")
+    with pytest.raises(ws.SceneError, match="WARPSCREW_THREADS"):
+        resolve_threads("cpu", None)
+    monkeypatch.setenv("WARPSCREW_THREADS", "3")
+    assert resolve_threads("cpu", None) == 3
