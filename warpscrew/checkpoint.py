@@ -11,7 +11,9 @@ A checkpoint is a numpy ``.npz`` archive (no pickles: ``np.load(allow_pickle=Fal
   float64);
 * ``state/<name>``: every array of ``sim.state.arrays()`` (positions, velocities, spins,
   forces, the neighbour list with its tangential springs, wall springs, shaft torque sums, the
-  device time, guards);
+  device time, guards), each in its own dtype: with ``settings.precision = "float64"`` the
+  positions and the positions at the last build are (N, 3) float64, the rest float32 as
+  always (a restored array must have the dtype the rebuilt state has, else CheckpointError);
 * ``fibre/<name>``: every Warp array of the :class:`~warpscrew.fibre.FibreSystem` (a superset of
   its ``state_arrays()``: the external loads held over the substeps are state too);
 * ``coupling/<name>``: the particle-fibre slot and spring double buffers and the coupling's other
@@ -334,7 +336,12 @@ def load(path: str | os.PathLike[str], device: str | None = None,
         old = current.get(name)
         if old is None:
             raise CheckpointError(f"checkpoint {p}: unknown state array {name!r}")
-        if tuple(old.shape) == tuple(data.shape[:1]) and old.numpy().shape == data.shape:
+        host = old.numpy()
+        if data.dtype != host.dtype:  # assign() would convert silently (float64 <-> float32)
+            raise CheckpointError(f"checkpoint {p}: state/{name} is {data.dtype}; the scene's "
+                                  f"state holds {host.dtype} (settings.precision = "
+                                  f"{sim.scene.settings.precision!r}; corrupt file?)")
+        if tuple(old.shape) == tuple(data.shape[:1]) and host.shape == data.shape:
             old.assign(np.ascontiguousarray(data))
         else:  # capacity-dependent arrays (the neighbour list) may have grown
             setattr(st, name, wp.array(np.ascontiguousarray(data), dtype=old.dtype,

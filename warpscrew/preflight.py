@@ -22,6 +22,12 @@ instead of after (or during) a long allocation:
   - a fibre shorter than the clearance never touches the wall: legal (the no-load test case),
     logged as a warning.
 
+* precision (:func:`check_precision`, after the Model): with float32 positions, a particle whose
+  Hertz static overlap under its own weight, delta = (3 m g / (4 E* sqrt(r)))^(2/3), is below
+  the float32 spacing ulp(X) of its largest coordinate X rests on quantisation noise of order
+  m g (docs/tradeoff.md, "Precision"; tests/stability/test_far_from_origin.py): a logged
+  warning that names ``settings.precision = "float64"``, never an error.
+
 ``[sigma]`` is ``ALLOWABLE_STRESS`` = 12 MPa, the paper's value for nylon 66, for every fibre
 material (a Material has no strength field yet).
 """
@@ -72,6 +78,42 @@ def check_model(sim: Simulation) -> None:
     if period is not None:
         check_overlaps(scene.spheres.position, scene.spheres.radius, period=period)
     check_wall_overlaps(sim, scene.spheres.position, scene.spheres.radius)
+    check_precision(sim)
+
+
+def static_overlap_to_ulp(sim: Simulation) -> tuple[float, int] | None:
+    """(min over particles of delta / ulp(X), the particle) for float32 positions, delta the
+    Hertz static overlap of the particle on its own material under its weight, X its largest
+    absolute coordinate; None without gravity or particles."""
+    md = sim.model
+    g = float(np.linalg.norm(sim.scene.gravity))
+    if md.particle_count == 0 or g == 0.0:
+        return None
+    mat = md.init.material
+    e_star = md.pair_table.youngs[mat, mat]
+    r = md.init.radius
+    delta = (3.0 * md.particle_mass_host * g / (4.0 * e_star * np.sqrt(r))) ** (2.0 / 3.0)
+    ulp = np.spacing(np.abs(md.init.position).max(axis=1).astype(np.float32)).astype(float)
+    ratio = delta / ulp
+    k = int(np.argmin(ratio))
+    return float(ratio[k]), k
+
+
+def check_precision(sim: Simulation) -> None:
+    """Warn when float32 positions cannot hold a resting contact (see module docstring)."""
+    if sim.scene.settings.precision != "float32":
+        return
+    found = static_overlap_to_ulp(sim)
+    if found is None or found[0] >= 1.0:
+        return
+    ratio, k = found
+    x = sim.model.init.position[k]
+    log.warning(
+        "settings: precision = 'float32'; particle %d at %s m has a static overlap %.3g times "
+        "the float32 spacing of its coordinates (%.3g m): its resting contact force will be "
+        "quantisation noise of order m g (docs/tradeoff.md, Precision); use "
+        "settings.precision = 'float64' or put the scene's origin near the particles",
+        k, np.round(x, 4).tolist(), ratio, float(np.spacing(np.float32(np.abs(x).max()))))
 
 
 def _period_of(sim: Simulation) -> tuple[np.ndarray, np.ndarray, float] | None:

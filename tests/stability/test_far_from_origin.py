@@ -12,6 +12,10 @@ things happen (ulp = 2^-22 m at 2 m, 2^-24 m at 0.5 m):
 Measured numbers (docs/tradeoff.md): starch (E = 20 MPa, delta = 0.52 um) keeps its resting
 force to 1e-6 m g up to 2 m; a nylon-stiff particle (E = 3.2 GPa, delta = 18 nm) has
 fluctuations of ~6 m g (peaks 50 m g) at 0.5 m from the origin, where delta / ulp = 0.3.
+
+``settings.precision = "float64"`` (float64 positions, the differences taken in float64:
+kernels/precision.py) removes both: the last two tests; tests/stability/test_float64.py has
+the rest of the float64 checks.
 """
 
 from __future__ import annotations
@@ -25,13 +29,13 @@ import warpscrew as ws
 G = 9.81
 
 
-def free_fall(z0: float, steps: int, dt: float = 1e-5) -> float:
+def free_fall(z0: float, steps: int, dt: float = 1e-5, overrides: dict | None = None) -> float:
     b = ws.SceneBuilder(gravity=(0, 0, -G))
     b.add_material("m", youngs_modulus=2e7, poisson_ratio=0.25, density=1500.0)
     b.set_interaction("m", "m", restitution=0.5, friction=0.5)
     b.add_sphere(position=(0.0, 0.0, z0), radius=RADIUS, material="m")
     b.set_time_step(dt=dt)
-    sim = ws.Simulation(b.build())
+    sim = ws.Simulation(b.build().with_overrides(overrides or {}))
     sim.step(steps)
     return z0 - float(sim.positions()[0, 2])
 
@@ -81,8 +85,42 @@ def test_stiff_particle_resting_force_is_noise_at_half_a_metre() -> None:
     assert np.isfinite(f).all()
 
 
-@pytest.mark.xfail(strict=True, reason="engine: settings.precision = 'float64' is not "
-                   "implemented (the state stays float32)")
 def test_float64_fixes_the_stiff_particle_at_half_a_metre() -> None:
+    """The resting force is the weight, F = m g, to the bounds of the float32 run at the origin
+    (measured in float64 at 0.5 m: mean error 1e-7, std 1e-7 m g; float32 there: std 5.9 m g)."""
     f = resting_force(3.2e9, 0.5, {"settings.precision": "float64"})
     assert np.std(f) < 1e-5 and abs(np.mean(f) - 1.0) < 1e-5
+
+
+def test_float64_slow_particle_falls_far_from_origin() -> None:
+    """Velocity Verlet is exact for a constant force: from rest, z0 - z = g t^2 / 2 = 4.905 um
+    after t = 100 dt = 1 ms, at z = 2.5 m as at 1 mm (float32 at 2.5 m: 0, the first test).
+    What is left is float32 rounding of the velocity and of g (measured 5.4e-7 relative)."""
+    steps, dt = 100, 1e-5
+    fall = free_fall(2.5, steps, dt, {"settings.precision": "float64"})
+    assert fall == pytest.approx(0.5 * G * (steps * dt) ** 2, rel=1e-5)
+
+
+def test_preflight_warns_when_float32_cannot_hold_the_resting_contact(caplog) -> None:
+    """The preflight's advisory: delta / ulp(X) < 1 in float32 (the stiff sphere at 0.5 m:
+    18 nm / 60 nm = 0.3) logs a warning naming settings.precision; float64, or the soft sphere
+    at 2 m (delta / ulp = 2.2), does not."""
+    import logging
+
+    from warpscrew.preflight import static_overlap_to_ulp
+
+    def warned(youngs: float, z: float, overrides: dict) -> bool:
+        caplog.clear()
+        with caplog.at_level(logging.WARNING, logger="warpscrew.preflight"):
+            sim = ws.Simulation(sphere_on_plane(youngs=youngs, offset=(0.0, 0.0, z))
+                                .with_overrides(overrides))
+        if overrides == {}:
+            ratio, _ = static_overlap_to_ulp(sim)
+            x = float(sim.positions()[0, 2])
+            expected = static_overlap(youngs, MASS * G) / float(np.spacing(np.float32(x)))
+            assert ratio == pytest.approx(expected, rel=1e-6)
+        return "settings.precision = 'float64'" in caplog.text
+
+    assert warned(3.2e9, 0.5, {})
+    assert not warned(3.2e9, 0.5, {"settings.precision": "float64"})
+    assert not warned(2e7, 2.0, {})
