@@ -137,8 +137,9 @@ def box_scene() -> ws.Scene:
     g = np.arange(3) * 2.04 * r + 1.02 * r
     pos = lo + np.stack(np.meshgrid(g, g, g, indexing="ij"), axis=-1).reshape(-1, 3)
     rng = np.random.default_rng(7)
-    b.add_spheres(positions=pos, radii=r, material="m",
-                  velocities=rng.normal(0.0, 0.3, size=pos.shape))
+    b.add_spheres(
+        positions=pos, radii=r, material="m", velocities=rng.normal(0.0, 0.3, size=pos.shape)
+    )
     b.set_output(every_steps=7)
     return b.build().with_overrides(F64)
 
@@ -183,9 +184,13 @@ def _state(sim) -> dict[str, np.ndarray]:
 
 @pytest.mark.parametrize(
     "make, n, m",
-    [(box_scene, 150, 160), (lambda: screw_scene("substep", "periodic"), 7, 8),
-     (lambda: screw_scene("quasi_static", "closed"), 1, 5)],
-    ids=["box_2m", "periodic_screw", "closed_screw_quasi_static"])
+    [
+        (box_scene, 150, 160),
+        (lambda: screw_scene("substep", "periodic"), 7, 8),
+        (lambda: screw_scene("quasi_static", "closed"), 1, 5),
+    ],
+    ids=["box_2m", "periodic_screw", "closed_screw_quasi_static"],
+)
 def test_float64_resume_is_bitwise(tmp_path, make, n, m) -> None:
     """F^(n+m)(x0) == F^m(restore(save(F^n(x0)))) bit for bit (CPU: a deterministic map)."""
     scene = make()
