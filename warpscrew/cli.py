@@ -74,7 +74,8 @@ def cmd_run(args: argparse.Namespace) -> int:
             given = ws.load_scene(args.scene)
             if overrides:
                 given = given.with_overrides(overrides)
-        sim = ws.Simulation.resume(args.resume, device=args.device, scene=given)
+        sim = ws.Simulation.resume(args.resume, device=args.device, scene=given,
+                                   threads=args.threads)
         scene = sim.scene
         duration = args.duration
         if duration is None:  # the rest of the scene's duration
@@ -83,7 +84,7 @@ def cmd_run(args: argparse.Namespace) -> int:
         scene = ws.load_scene(args.scene or DEFAULT_SCENE)
         if overrides:
             scene = scene.with_overrides(overrides)
-        sim = ws.Simulation(scene, device=args.device)
+        sim = ws.Simulation(scene, device=args.device, threads=args.threads)
         duration = args.duration
     checkpoint = args.checkpoint or args.resume or f"{scene.name}.ckpt"
     try:
@@ -125,6 +126,8 @@ def build_parser() -> argparse.ArgumentParser:
                      f"(default: {DEFAULT_SCENE})")
     run.add_argument("--device", default="cpu", help="cpu | cuda | cuda:N (default cpu)")
     run.add_argument("--duration", type=float, default=None, help="simulated seconds")
+    run.add_argument("--threads", type=int, default=None, metavar="N",
+                     help="CPU threads (default: WARPSCREW_THREADS or every core)")
     run.add_argument("--record", default=None, help="stream a Rerun recording to this .rrd")
     run.add_argument("--usd", default=None, help="also export trajectories to this .usdc")
     run.add_argument("--set", action="append", metavar="KEY=VALUE",

@@ -62,10 +62,7 @@ class Simulation:
         except Exception:  # noqa: BLE001  (Warp raises several types for an unknown device)
             raise SceneError("Simulation", "device", device,
                              "'cpu' or an available CUDA device ('cuda:0')") from None
-        from .parallel import Launcher, resolve_threads
-
-        self.threads = resolve_threads(self.device, threads)
-        self.launcher = Launcher(self.device, self.threads)
+        self.set_threads(threads)
         self.scene = scene
         self._preflight()  # before any allocation: memory, initial overlaps, fibre design
         screw_geometry = None
@@ -90,8 +87,7 @@ class Simulation:
             from .coupling import build_fibres
 
             self.fibres = build_fibres(self)
-            if self.fibres is not None:
-                self.fibres.system.launcher = self.launcher
+            self.set_threads(self.threads)
         self.dt = self._combined_dt()
         self.state = State(self.model, scene.settings.contacts_per_particle)
         self.time = 0.0
@@ -453,6 +449,21 @@ class Simulation:
             raise RunInterrupted(caught[0], checkpoint, self.time, self.step_count)
         return self.results
 
+    def set_threads(self, threads: int | None) -> None:
+        """Use ``threads`` CPU threads from now on (None: ``WARPSCREW_THREADS`` or every
+        available core; CUDA: always 1). Results are bitwise repeatable for a given count;
+        another count changes the order of some float32 sums (warpscrew/parallel.py)."""
+        from .parallel import Launcher, resolve_threads
+
+        old = getattr(self, "launcher", None)
+        self.threads = resolve_threads(self.device, threads)
+        if old is None or old.threads != self.threads:
+            if old is not None:
+                old.close()
+            self.launcher = Launcher(self.device, self.threads)
+        if getattr(self, "fibres", None) is not None:
+            self.fibres.system.launcher = self.launcher
+
     def synchronize(self) -> None:
         wp.synchronize_device(self.device)
 
@@ -536,7 +547,7 @@ class Simulation:
 
     @classmethod
     def resume(cls, path: str, device: str | None = None, *,
-               scene: Scene | None = None) -> Simulation:
+               scene: Scene | None = None, threads: int | None = None) -> Simulation:
         """The simulation a checkpoint was written from, ready to continue (bitwise on CPU).
 
         ``device`` defaults to the one it was written on. With ``scene``, a checkpoint of
@@ -544,7 +555,10 @@ class Simulation:
         warpscrew version, another scene or a corrupt file."""
         from .checkpoint import load
 
-        return load(path, device=device, scene=scene)
+        sim = load(path, device=device, scene=scene)
+        if threads is not None:
+            sim.set_threads(threads)
+        return sim
 
     def _preflight(self) -> None:
         """Scene checks that need the device but no allocation (warpscrew/preflight.py)."""
