@@ -177,3 +177,47 @@ def displacement_since_build_f64(
 def displacement_kernel(precision: str):
     """The rebuild test for ``precision`` (``"float32"`` or ``"float64"``)."""
     return displacement_since_build_f64 if precision == "float64" else displacement_since_build
+
+
+_DISPLACEMENT_STATS_KERNELS = {}
+
+
+def displacement_stats_kernel(precision: str):
+    """The rebuild test with statistics, for host checks every K > 1 steps (one variant per
+    precision, cached). See :func:`_make_displacement_stats`."""
+    if precision not in _DISPLACEMENT_STATS_KERNELS:
+        _DISPLACEMENT_STATS_KERNELS[precision] = _make_displacement_stats(precision)
+    return _DISPLACEMENT_STATS_KERNELS[precision]
+
+
+def _make_displacement_stats(precision: str):
+    position_vec = wp.vec3d if precision == "float64" else wp.vec3
+
+    @wp.kernel(module="unique", enable_backward=False)
+    def displacement_stats(
+        # state in
+        particle_position: wp.array(dtype=position_vec),
+        particle_position_at_build: wp.array(dtype=position_vec),
+        particle_velocity: wp.array(dtype=wp.vec3),
+        # parameters
+        threshold: float,
+        dt: float,
+        # outputs (sticky until the host reads and clears them)
+        exceeded: wp.array(dtype=int),
+        stats: wp.array(dtype=float),
+    ):
+        """As :func:`displacement_since_build`, plus stats[0] = max |x - x_build|^2 [m^2] and
+        stats[1] = max |v dt|^2 [m^2] over the particles and the steps since the host last
+        cleared them: the host, reading only every K steps, rebuilds ahead when
+        sqrt(stats[0]) + 2 K sqrt(stats[1]) could pass the threshold before its next look;
+        ``exceeded`` then means a step ran on a list that may have missed a pair."""
+        i = wp.tid()
+        d = wp.vec3(particle_position[i] - particle_position_at_build[i])
+        dd = wp.dot(d, d)
+        if dd > threshold * threshold:
+            exceeded[0] = 1
+        wp.atomic_max(stats, 0, dd)
+        s = particle_velocity[i] * dt
+        wp.atomic_max(stats, 1, wp.dot(s, s))
+
+    return displacement_stats

@@ -184,7 +184,6 @@ class FibreCoupling:
         self.grid.build(self.midpoint, self.cell)
         st, md = sim.state, sim.model
         src, dst = self.current, 1 - self.current
-        self.overflow.zero_()
         common = [md.particle_radius, md.particle_mass, md.particle_material,
                   fs.node_mass, fs.node_radius, fs.segment_node_a, fs.segment_node_b,
                   self.fibre_material_index, md.pairs, self.grid.id,
@@ -209,7 +208,12 @@ class FibreCoupling:
         for buffers in self._node_scatter[: ranges - 1]:  # in range order: deterministic
             wp.launch(add_node_loads, fs.node_external_force.shape[0], inputs=buffers,
                       outputs=main, device=sim.device)
-        over, who = (int(v) for v in self.overflow.numpy())
+        # the overflow flag is sticky: read (and cleared) when the simulation reads its other
+        # flags, every step on the CPU, every check_interval steps on the GPU
+        over, who = 0, 0
+        if sim._host_check_due:
+            over, who = (int(v) for v in self.overflow.numpy())
+            self.overflow.zero_()
         if over:
             x = st.particle_position.numpy()[who]
             raise CapacityError(

@@ -19,6 +19,8 @@ from .timestep import TimeStepReport, choose_time_step
 MAX_CAPACITY = 256
 # a particle may move at most this fraction of its radius in one step (tunnelling guard)
 MAX_STEP_FRACTION = 0.25
+# host checks (guards, rebuild, overflow) every K steps on CUDA: each read is a device sync
+DEFAULT_GPU_CHECK_INTERVAL = 16
 
 
 def grid_cell_factor(device: str) -> float:
@@ -42,6 +44,12 @@ class Simulation:
         device: ``"cpu"`` or ``"cuda"`` / ``"cuda:N"``. The same kernels run on both; CPU runs are
             bitwise repeatable, and so are GPU runs of particles without fibres (the force loop
             gathers, no atomics).
+        check_interval: steps between host reads of the device flags (guards, neighbour
+            rebuild, contact overflow); default 1 on the CPU (reads are free) and
+            ``DEFAULT_GPU_CHECK_INTERVAL`` on CUDA, where each read synchronises. With K > 1 the
+            list is rebuilt ahead of need (see ``_deferred_check``), a guard or overflow is
+            reported at the first check after it tripped (the message says so), and a list
+            outrun between checks is counted in ``stale_list_steps`` and halves K.
         threads: CPU threads for the kernels that are split over index ranges
             (warpscrew/parallel.py); default ``WARPSCREW_THREADS`` or every available core.
             CPU runs are bitwise repeatable for a given thread count. Ignored on CUDA.
@@ -50,7 +58,8 @@ class Simulation:
     (:class:`~warpscrew.probes.Results`), ``time_step_report``.
     """
 
-    def __init__(self, scene: Scene, device: str = "cpu", threads: int | None = None) -> None:
+    def __init__(self, scene: Scene, device: str = "cpu", threads: int | None = None,
+                 check_interval: int | None = None) -> None:
         _init_warp()
         if not isinstance(scene, Scene):
             raise SceneError("Simulation", "scene", type(scene).__name__, "a warpscrew.Scene")
@@ -63,6 +72,11 @@ class Simulation:
             raise SceneError("Simulation", "device", device,
                              "'cpu' or an available CUDA device ('cuda:0')") from None
         self.set_threads(threads)
+        self.check_interval = self._resolve_check_interval(check_interval)
+        self.stale_list_steps = 0
+        self._steps_to_check = 1  # the first look at the device flags: after the first step
+        self._last_check_step = 0
+        self._host_check_due = True  # read device flags this step (always when K = 1)
         self.scene = scene
         self._preflight()  # before any allocation: memory, initial overlaps, fibre design
         screw_geometry = None
@@ -106,6 +120,13 @@ class Simulation:
             self._compute_forces(history_dt=0.0)
 
     # ------------------------------------------------------------------------------------
+    def _resolve_check_interval(self, value: int | None) -> int:
+        if value is None:  # host reads are free on the CPU, a synchronisation on the GPU
+            return DEFAULT_GPU_CHECK_INTERVAL if wp.get_device(self.device).is_cuda else 1
+        if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+            raise SceneError("Simulation", "check_interval", value, "a whole number >= 1")
+        return value
+
     def _check_memory(self, n: int) -> None:
         k = self.scene.settings.contacts_per_particle
         slots = max(len(self.scene.planes) + len(self.scene.tubes) + len(self.scene.shafts)
@@ -156,6 +177,10 @@ class Simulation:
         # settings.precision: float64 positions (kernels/precision.py)
         self._k_kick_drift = kick_drift_kernel(s.precision)
         self._k_displacement = displacement_kernel(s.precision)
+        from .kernels.neighbours import displacement_stats_kernel
+
+        self._k_displacement_stats = displacement_stats_kernel(s.precision)
+        self._neighbour_stats = wp.zeros(2, dtype=float, device=self.device)
         if self.periodic:
             a = np.asarray(self.screw.axis, dtype=np.float32)
             self.period = wp.vec3(*(a * self.screw.length))
@@ -310,15 +335,19 @@ class Simulation:
                         self.dt, MAX_STEP_FRACTION],
                 outputs=[st.particle_position, st.particle_velocity,
                          st.particle_angular_velocity, st.guard])
-            st.rebuild_flag.zero_()
-            wp.launch(self._k_displacement, n,
-                      inputs=[st.particle_position, st.position_at_build, 0.5 * self.skin],
-                      outputs=[st.rebuild_flag], device=self.device)
-            flags = np.concatenate([st.rebuild_flag.numpy(), st.guard.numpy()])
-            if flags[1]:
-                self._raise_guard(int(flags[1]), int(flags[2]))
-            if flags[0] or (self.scene.settings.rebuild_interval
-                            and self.step_count % self.scene.settings.rebuild_interval == 0):
+            if self.check_interval == 1:
+                st.rebuild_flag.zero_()
+                wp.launch(self._k_displacement, n,
+                          inputs=[st.particle_position, st.position_at_build, 0.5 * self.skin],
+                          outputs=[st.rebuild_flag], device=self.device)
+                flags = np.concatenate([st.rebuild_flag.numpy(), st.guard.numpy()])
+                if flags[1]:
+                    self._raise_guard(int(flags[1]), int(flags[2]))
+                rebuild = bool(flags[0])
+            else:
+                rebuild = self._deferred_check()
+            if rebuild or (self.scene.settings.rebuild_interval
+                           and self.step_count % self.scene.settings.rebuild_interval == 0):
                 self._rebuild_neighbours()
         wp.launch(advance_time, 1, inputs=[st.time, self.dt], device=self.device)
         if self.fibres is not None:
@@ -333,13 +362,65 @@ class Simulation:
         self.step_count += 1
         self.time = self.step_count * self.dt
 
+    def _deferred_check(self) -> bool:
+        """Host checks at most every ``check_interval`` = K > 1 steps (the GPU's default): the
+        displacement kernel keeps sticky statistics, read in one copy at a check, so the steps
+        between need no device-to-host synchronisation. At a check, with d_max the largest
+        displacement since the build and s_max the largest distance a particle moved in one
+        step since the last check, the list stays valid for m = floor((skin/2 - d_max) /
+        (2 s_max)) more steps (a factor 2 on the speed for the accelerations to come): rebuild
+        now when m < 1, else look again after min(K, m) steps (the first look after a
+        rebuild outside a check is the next step). A step that ran on a list a particle had
+        already outrun (the sticky ``exceeded``) is counted in ``stale_list_steps``, warned
+        about, and halves K. Returns whether to rebuild now."""
+        st = self.state
+        wp.launch(self._k_displacement_stats, self.model.particle_count,
+                  inputs=[st.particle_position, st.position_at_build, st.particle_velocity,
+                          0.5 * self.skin, self.dt],
+                  outputs=[st.rebuild_flag, self._neighbour_stats], device=self.device)
+        self._steps_to_check -= 1
+        self._host_check_due = self._steps_to_check <= 0
+        if not self._host_check_due:
+            return False
+        guard = st.guard.numpy()
+        if guard[0]:
+            self._raise_guard(int(guard[0]), int(guard[1]))
+        self._last_check_step = self.step_count + 1
+        exceeded = bool(st.rebuild_flag.numpy()[0])
+        d2, s2 = (float(v) for v in self._neighbour_stats.numpy())
+        st.rebuild_flag.zero_()
+        self._neighbour_stats.zero_()
+        if exceeded:
+            self.stale_list_steps += 1
+            import warnings
+
+            warnings.warn(
+                f"a particle moved more than half the neighbour skin between two host checks "
+                f"(t = {self.time:.6g} s, step {self.step_count}, check_interval "
+                f"{self.check_interval}): a pair may have been missed for up to "
+                f"{self.check_interval} steps; halving check_interval", stacklevel=3)
+            self.check_interval = max(1, self.check_interval // 2)
+        step = math.sqrt(s2)
+        margin = 0.5 * self.skin - (0.0 if exceeded else math.sqrt(d2))
+        rebuild = exceeded or margin <= 2.0 * step
+        if rebuild:
+            margin = 0.5 * self.skin  # a fresh list: d_max = 0
+        steps = int(margin / (2.0 * step)) if step > 0.0 else self.check_interval
+        self._steps_to_check = max(1, min(self.check_interval, steps))
+        return rebuild
+
     def _raise_guard(self, code: int, particle: int) -> None:
         x = self.state.particle_position.numpy()[particle]
         v = self.state.particle_velocity.numpy()[particle]
         self.probes.flush()
+        when = f"t = {self.time:.6g} s (step {self.step_count})"
+        if self.check_interval > 1:  # the flag is sticky: it tripped since the last check
+            since = self.step_count + 1 - self._last_check_step
+            when = (f"t = {self.time:.6g} s (found at the host check of step "
+                    f"{self.step_count}; it tripped within the last {since} steps)")
         if code == 1:
             raise StabilityError(
-                f"non-finite state at t = {self.time:.6g} s (step {self.step_count}): particle "
+                f"non-finite state at {when}: particle "
                 f"{particle} at {x.tolist()} with velocity {v.tolist()}; the time step "
                 f"({self.dt:.3e} s) is probably above the stable bound "
                 f"({self.time_step_report.stable_bound:.3e} s): lower time_step.dt or "
@@ -347,14 +428,14 @@ class Simulation:
         r = float(self.model.init.radius[particle])
         if code == 3:
             raise StabilityError(
-                f"particle {particle} escaped the tube at t = {self.time:.6g} s (step "
-                f"{self.step_count}): it is at {x.tolist()}, wholly outside the tube wall, "
+                f"particle {particle} escaped the tube at {when}: it is at {x.tolist()}, "
+                f"wholly outside the tube wall, "
                 f"moving at {np.linalg.norm(v):.3g} m/s; it tunnelled through the wall or "
                 f"started outside: lower time_step.rayleigh_fraction, raise the wall's "
                 f"stiffness, or move the particle inside")
         raise StabilityError(
             f"particle {particle} moved {np.linalg.norm(v) * self.dt:.3g} m in one step "
-            f"(> {MAX_STEP_FRACTION} of its radius {r:.3g} m) at t = {self.time:.6g} s, at "
+            f"(> {MAX_STEP_FRACTION} of its radius {r:.3g} m) at {when}, at "
             f"{x.tolist()} with speed {np.linalg.norm(v):.3g} m/s: risk of tunnelling through "
             f"walls or fibres; lower time_step.rayleigh_fraction or time_step.dt")
 

@@ -1,0 +1,86 @@
+"""Host checks every K steps (``Simulation(check_interval=K)``, the GPU's default K = 16): the
+device flags are read in one copy every K steps instead of every step. The neighbour list is
+rebuilt ahead of need, guards and overflows still stop the run, and a list that a particle
+outran between checks is reported, never silently used."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from test_pair_list import packed_box
+
+import warpscrew as ws
+
+
+def test_deferred_checks_keep_the_physics_of_every_step_checks() -> None:
+    every = ws.Simulation(packed_box("half"), threads=1)
+    deferred = ws.Simulation(packed_box("half"), threads=1, check_interval=16)
+    assert every.check_interval == 1 and deferred.check_interval == 16
+    for _ in range(4):
+        every.step(100)
+        deferred.step(100)
+        assert every.contact_count() == deferred.contact_count() > 0
+    # no step ran on a list a particle had outrun, and the rebuilds came earlier, not later
+    assert deferred.stale_list_steps == 0
+    assert deferred.rebuild_count >= every.rebuild_count
+    # a rebuild at another step only reorders the float32 force sums (as half vs full lists):
+    # 400 steps of dense collisions stay within 1e-6 of the 1 mm radius
+    assert np.abs(every.positions() - deferred.positions()).max() < 1e-9  # [m]
+
+
+def test_a_list_outrun_between_checks_is_reported_and_the_interval_halved() -> None:
+    """A sphere falls from rest at g = 1000 m/s^2 with dt = 1e-5 s and K = 1000. The first
+    check, after step 1, sees a step of v dt = (g dt / 2) dt = 5e-8 m and predicts the list
+    good for (skin/2) / (2 x 5e-8 m) = 1500 steps, capped at K: the next check comes at step
+    1001, after a fall of g t^2 / 2 = 0.05 m (t = 1001 dt), far more than half the skin
+    (0.3 x 1 mm / 2): constant speed was the wrong guess, and the check says so."""
+    b = ws.SceneBuilder(gravity=(0.0, 0.0, -1000.0))
+    b.add_material("m", youngs_modulus=5e6, poisson_ratio=0.3, density=2500.0)
+    b.set_interaction("m", "m", restitution=0.5, friction=0.5)
+    b.add_sphere(position=(0.0, 0.0, 1.0), radius=1e-3, material="m")
+    b.set_time_step(dt=1e-5)
+    sim = ws.Simulation(b.build(), check_interval=1000)
+    sim.step(1000)
+    assert sim.stale_list_steps == 0  # no check between steps 1 and 1001
+    with pytest.warns(UserWarning, match="half the neighbour skin"):
+        sim.step(1)
+    assert sim.stale_list_steps == 1
+    assert sim.check_interval == 500
+    fall = 1.0 - float(sim.positions()[0, 2])
+    assert fall == pytest.approx(0.5 * 1000.0 * (1001 * 1e-5) ** 2, rel=1e-3)
+
+
+def test_a_guard_trips_at_the_next_check_and_says_so() -> None:
+    """A sphere at rest under g = 2e6 m/s^2 with dt = 1e-5 s: its step v dt passes a quarter
+    of its 1 mm radius once v > 25 m/s, i.e. in step 2 (v = g dt (n - 1/2) = 30 m/s). The
+    checks come after steps 1 and then as the schedule allows; the guard is found at a check
+    and the message says within how many steps it tripped."""
+    b = ws.SceneBuilder(gravity=(0.0, 0.0, -2.0e6))
+    b.add_material("m", youngs_modulus=5e6, poisson_ratio=0.3, density=2500.0)
+    b.set_interaction("m", "m", restitution=0.5, friction=0.5)
+    b.add_sphere(position=(0.0, 0.0, 0.0), radius=1e-3, material="m")
+    b.set_time_step(dt=1e-5, force=True)
+    sim = ws.Simulation(b.build(), check_interval=8)
+    with pytest.raises(ws.StabilityError, match=r"host check of step \d+; it tripped within"):
+        sim.step(20)
+    assert 1 <= sim.step_count <= 8  # found at a check no later than K steps after it tripped
+
+
+def test_screw_with_deferred_checks() -> None:
+    scene = ws.load_scene("flexible_screw").with_overrides(
+        {"fills.0.count": 1000, "output.every_steps": 10}
+    )
+    every = ws.Simulation(scene, threads=1)
+    deferred = ws.Simulation(scene, threads=1, check_interval=16)
+    every.step(250)
+    deferred.step(250)
+    assert deferred.stale_list_steps == 0
+    assert every.contact_count() == deferred.contact_count() > 0
+    t1 = np.asarray(every.results["drive_torque"])
+    t2 = np.asarray(deferred.results["drive_torque"])
+    assert np.abs(t1 - t2).max() < 1e-5 * np.abs(t1).max()
+
+
+def test_check_interval_must_be_a_positive_whole_number() -> None:
+    with pytest.raises(ws.SceneError, match="check_interval"):
+        ws.Simulation(packed_box("half", n=8), check_interval=0)
