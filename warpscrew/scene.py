@@ -436,7 +436,11 @@ class Settings:
 
     ``tangential_model``: ``"mindlin"`` (spring with per-contact history) or ``"coulomb"``
     (history-free regularised Coulomb, cheaper). ``rolling_model``: ``"constant"`` (EDEM type A)
-    or ``"none"``. ``precision``: ``"float32"`` state (float64 reductions) or ``"float64"``.
+    or ``"none"``. ``precision``: ``"float32"`` state (float64 reductions) or ``"float64"``
+    particle positions, whose differences (pair separations, wall gaps, overlaps) the kernels
+    take in float64 before the float32 contact law (kernels/precision.py; for stiff particles
+    far from the origin, docs/tradeoff.md "Precision"); velocities, forces and springs stay
+    float32, and fibres stay float32 in both (their nodes carry a Kahan residual).
     ``neighbour_skin`` [fraction of the largest radius] and ``rebuild_interval`` (0: rebuild when
     any particle moved half the skin). ``contacts_per_particle``: capacity of the contact list
     (overflow stops the run). ``pair_list``: ``"full"`` (each pair in both particles' lists,
