@@ -134,7 +134,7 @@ def _probe_scene(overrides: dict[str, Any]) -> Scene:
 def engine_honours(key: str, value: Any) -> bool | None:
     """Whether the engine acts on ``key = value`` (True/False), or None when no probe exists.
 
-    * ``settings.precision = float64``: the particle state arrays are float64.
+    * ``settings.precision = float64``: the particle positions are float64 (kernels/precision.py).
     * ``settings.coarse_graining > 1``: the built model has fewer or larger particles than the
       8 of the probe's fill.
     """
