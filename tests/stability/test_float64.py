@@ -219,6 +219,64 @@ def test_float64_resume_is_bitwise(tmp_path, make, n, m) -> None:
         assert np.array_equal(ref.results[k], back.results[k], equal_nan=True), k
 
 
+def feed_scene() -> ws.Scene:
+    """The open-feed screw of tests/unit/test_feed.py (D = 30 mm, rigid flight, 600 rpm, 30
+    glass beads of r = 1.5 mm, 0.02 kg/s fed in events every 2 ms), float64 positions."""
+    b = ws.SceneBuilder(gravity=(0.0, 0.0, -G), name="f64_feed")
+    b.add_material("glass", youngs_modulus=1e7, poisson_ratio=0.3, density=2500.0)
+    b.add_material("steel", youngs_modulus=2e8, poisson_ratio=0.3, density=7800.0)
+    b.add_material("pvc", youngs_modulus=3e6, poisson_ratio=0.35, density=1400.0)
+    for m in ("glass", "steel", "pvc"):
+        b.set_interaction("glass", m, restitution=0.5, friction=0.3, rolling_friction=0.01)
+    b.add_screw(
+        tube_diameter=0.03,
+        shaft_diameter=0.01,
+        length=0.04,
+        pitch=0.03,
+        blade="rigid",
+        shaft_material="steel",
+        fibre_material="steel",
+        inclination_deg=0.0,
+        rpm=600.0,
+        feed="open",
+        feed_rate=0.02,
+        feed_material="glass",
+        feed_radius=0.0015,
+        feed_interval=0.002,
+        feed_seed=5,
+    )
+    b.add_fill(count=30, radius=0.0015, material="glass", region="screw", seed=2)
+    b.set_output(every_time=0.002)
+    return b.build().with_overrides(F64)
+
+
+def test_open_feed_inserts_float64_centres_and_resumes_bitwise(tmp_path) -> None:
+    """An insertion event appends the inlet's float64 centres unrounded (float32 would round
+    them to 1e-10 m); a run through two events resumes bit for bit from a checkpoint."""
+    sim = ws.Simulation(feed_scene())
+    inserted = []
+    insert = sim.feed._insert
+    sim.feed._insert = lambda *a: inserted.append(insert(*a)) or inserted[-1]
+    steps = sim.feed.event_steps
+    sim.step(steps)  # the first event
+    new_x = inserted[-1][0]
+    assert len(new_x) > 0
+    assert np.array_equal(sim.positions()[-len(new_x) :], new_x)
+    ref = ws.Simulation(feed_scene())
+    ref.step(2 * steps + 6)
+    part = ws.Simulation(feed_scene())
+    part.step(steps + 3)
+    path = tmp_path / "feed.ckpt"
+    part.save_checkpoint(str(path))
+    back = ws.Simulation.resume(str(path))
+    back.step(steps + 3)
+    assert back.feed.events == ref.feed.events == 2
+    a, b = _state(ref), _state(back)
+    assert a.keys() == b.keys()
+    for k in a:
+        assert a[k].dtype == b[k].dtype and np.array_equal(a[k], b[k], equal_nan=True), k
+
+
 def test_checkpoint_of_the_other_precision_is_refused(tmp_path) -> None:
     sim = ws.Simulation(box_scene())
     sim.step(3)
