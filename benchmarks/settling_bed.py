@@ -61,7 +61,12 @@ def build_scene(bed: bedmod.Bed):
 
 
 def run_warpscrew(
-    n: int, warmup: int, steps: int, device: str, jitter: float = bedmod.JITTER
+    n: int,
+    warmup: int,
+    steps: int,
+    device: str,
+    jitter: float = bedmod.JITTER,
+    threads: int = 1,
 ) -> dict:
     """Warm up, time ``steps`` steps; the bed state after each phase goes into the record."""
     import warpscrew as ws
@@ -76,7 +81,7 @@ def run_warpscrew(
         ) from None
     bed = bedmod.make_bed(n, jitter=jitter)
     t_build = time.perf_counter()
-    sim = simulation_cls(build_scene(bed), device=device)
+    sim = simulation_cls(build_scene(bed), device=device, threads=threads)
     t_init = time.perf_counter() - t_build
     t0 = time.perf_counter()
     sim.step(warmup)
@@ -100,6 +105,7 @@ def run_warpscrew(
         "code_version": ws.__version__,
         "device": device,
         "processes": 1,
+        "threads": int(sim.threads),
         "n_spheres": bed.n,
         "lattice": list(bed.dims),
         "box_m": list(bed.box_hi),
@@ -180,6 +186,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--warmup", type=int, default=4000)
     ap.add_argument("--steps", type=int, default=6000)
     ap.add_argument("--device", default="cpu")
+    ap.add_argument("--threads", type=int, default=1, help="warpscrew CPU threads (default 1)")
     ap.add_argument("--jitter", type=float, default=bedmod.JITTER)
     ap.add_argument("--tolerance", type=float, default=DEFAULT_TOLERANCE)
     ap.add_argument(
@@ -195,7 +202,7 @@ def main(argv: list[str] | None = None) -> int:
         help="where the LIGGGHTS records are (copy them along to a GPU machine)",
     )
     args = ap.parse_args(argv)
-    rec = run_warpscrew(args.n, args.warmup, args.steps, args.device, args.jitter)
+    rec = run_warpscrew(args.n, args.warmup, args.steps, args.device, args.jitter, args.threads)
     if not args.no_check:
         refs = liggghts_references(
             rec["n_spheres"], args.warmup, args.steps, args.jitter, args.reference_dir

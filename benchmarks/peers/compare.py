@@ -30,6 +30,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--rounds", type=int, default=3)
     ap.add_argument("--device", default="cpu", help="warpscrew device (cpu, cuda:0)")
     ap.add_argument("--procs", type=int, default=1, help="LIGGGHTS MPI processes")
+    ap.add_argument("--threads", type=int, default=1, help="warpscrew CPU threads")
     ap.add_argument("--tolerance", type=float, default=DEFAULT_TOLERANCE)
     ap.add_argument("--no-write", action="store_true")
     args = ap.parse_args(argv)
@@ -41,7 +42,7 @@ def main(argv: list[str] | None = None) -> int:
     )
     for k in range(args.rounds):
         lig = run_one(args.n, args.procs, args.warmup, args.steps, jitter, RESULTS_DIR / "work")
-        wsr = run_warpscrew(args.n, args.warmup, args.steps, args.device, jitter)
+        wsr = run_warpscrew(args.n, args.warmup, args.steps, args.device, jitter, args.threads)
         ok, lines = check_physics(wsr, [lig], args.tolerance)
         wsr["physics_check"] = "pass" if ok else "fail"
         wsr["physics_tolerance"] = args.tolerance
@@ -63,7 +64,8 @@ def main(argv: list[str] | None = None) -> int:
         )
     if ratios:
         print(
-            f"median ratio warpscrew({args.device}) / LIGGGHTS({args.procs} proc) over "
+            f"median ratio warpscrew({args.device}, {args.threads} thread(s)) / "
+            f"LIGGGHTS({args.procs} proc) over "
             f"{len(ratios)} passing rounds: {statistics.median(ratios):.3f}"
         )
     else:
