@@ -6,7 +6,8 @@ What float64 must give (kernels/precision.py):
   closed-form delta_max = (15 m* v^2 / (16 E* sqrt(R*)))^(2/5) (Johnson 1985, 11.2) in both,
   and the two maxima agree to 1e-4;
 * far from the origin the same answers as near it, where float32 cannot: a stiff impact at
-  z = 2 m has delta_max = 4.6 um against ulp(2 m) = 2.4e-7 m (float32 quantises it by 5 %);
+  z = 2 m has delta_max = 5.7 um against ulp(2 m) = 2.4e-7 m (in float32 the spheres do not
+  even move there: a step v dt = 2e-8 m is below ulp / 2);
   resting contacts on a tube and a shaft far along their axis carry m g exactly (the float32
   resting and free-fall cases are in test_far_from_origin.py);
 * a checkpoint and resume that continues bit for bit, with the positions stored as float64;
@@ -64,14 +65,15 @@ def pair_impact(precision: str, z0: float, youngs: float = 3.2e9, speed: float =
 def test_hertz_impact_agrees_in_both_precisions_near_the_origin() -> None:
     o32, v32, delta_max = pair_impact("float32", 0.0)
     o64, v64, _ = pair_impact("float64", 0.0)
-    # closed form (module docstring): delta_max = 4.6 um; e = 1 returns the impact speed
+    # closed form (module docstring): delta_max = 5.7 um (measured: -8e-5 float32, -3e-6
+    # float64, relative)
     assert o32 == pytest.approx(delta_max, rel=0.01)
     assert o64 == pytest.approx(delta_max, rel=0.01)
     # same law, same steps: only the rounding of the centres differs (float32 rounding of
     # z ~ 1.5 mm is 1e-10 m = 2e-5 delta_max)
     assert o64 == pytest.approx(o32, rel=1e-4)
     # e = 1 returns the impact speed. float32 takes the overlap 2 R - |d| as a difference of
-    # two 3 mm numbers, quantised by ulp(3 mm) = 2.3e-10 m = 5e-5 delta_max (measured exit
+    # two 3 mm numbers, quantised by ulp(3 mm) = 2.3e-10 m = 4e-5 delta_max (measured exit
     # speed 0.29996 m/s); float64 forms it before rounding (measured 0.2999999 m/s)
     assert v32 == pytest.approx(0.3, rel=1e-3)
     assert v64 == pytest.approx(0.3, rel=1e-5)
@@ -80,7 +82,8 @@ def test_hertz_impact_agrees_in_both_precisions_near_the_origin() -> None:
 def test_hertz_impact_far_from_the_origin_is_the_origin_one_in_float64() -> None:
     near, v_near, delta_max = pair_impact("float64", 0.0)
     far, v_far, _ = pair_impact("float64", 2.0)
-    # at z = 2 m float32 positions are quantised by ulp(2) = 2.4e-7 m = 5 % of delta_max;
+    # at z = 2 m float32 positions are quantised by ulp(2) = 2.4e-7 m = 4 % of delta_max
+    # (and there the approach step v dt = 2e-8 m rounds away: float32 spheres never meet);
     # float64 differences keep the origin answer to float32 rounding of the overlap
     assert far == pytest.approx(delta_max, rel=0.01)
     assert far == pytest.approx(near, rel=1e-4)
