@@ -34,97 +34,78 @@ def spin_half_kick(omega: wp.vec3, torque: wp.vec3, rolling: float, inertia: flo
     return wp.vec3(0.0)
 
 
-@wp.kernel
-def particle_kick_drift(
-    # model
-    particle_mass: wp.array(dtype=float),
-    particle_inertia: wp.array(dtype=float),
-    particle_radius: wp.array(dtype=float),
-    # state in
-    particle_force: wp.array(dtype=wp.vec3),
-    particle_torque: wp.array(dtype=wp.vec3),
-    particle_rolling: wp.array(dtype=float),
-    # parameters
-    gravity: wp.vec3,
-    dt: float,
-    max_step_fraction: float,
-    # outputs (updated in place)
-    particle_position: wp.array(dtype=wp.vec3),
-    particle_velocity: wp.array(dtype=wp.vec3),
-    particle_angular_velocity: wp.array(dtype=wp.vec3),
-    guard: wp.array(dtype=int),
-    first: int,
-):
-    """First half kick and drift. Guard: a non-finite state or a particle moving more than
-    ``max_step_fraction`` of its radius in one step (tunnelling risk) sets ``guard`` =
-    (code, particle); two CPU threads tripping at once may pair one's code with the other's
-    particle, both of them failing. ``first``: the first particle of this launch
-    (warpscrew/parallel.py)."""
-    i = wp.tid() + first
-    half = 0.5 * dt
-    v = particle_velocity[i] + half * (particle_force[i] / particle_mass[i] + gravity)
-    particle_angular_velocity[i] = spin_half_kick(
-        particle_angular_velocity[i], particle_torque[i], particle_rolling[i],
-        particle_inertia[i], half,
-    )
-    step = v * dt
-    x = particle_position[i] + step
-    particle_velocity[i] = v
-    particle_position[i] = x
-    if not (wp.isfinite(x) and wp.isfinite(v)):
-        guard[0] = GUARD_NONFINITE
-        guard[1] = i
-    elif wp.length(step) > max_step_fraction * particle_radius[i]:
-        if guard[0] == 0:
-            guard[0] = GUARD_FAST
-            guard[1] = i
+@wp.func
+def drift(x: wp.vec3, step: wp.vec3) -> wp.vec3:
+    """x + dt v for a float32 position [m]."""
+    return x + step
 
 
-@wp.kernel(module="unique")
-def particle_kick_drift_f64(
-    # model
-    particle_mass: wp.array(dtype=float),
-    particle_inertia: wp.array(dtype=float),
-    particle_radius: wp.array(dtype=float),
-    # state in
-    particle_force: wp.array(dtype=wp.vec3),
-    particle_torque: wp.array(dtype=wp.vec3),
-    particle_rolling: wp.array(dtype=float),
-    # parameters
-    gravity: wp.vec3,
-    dt: float,
-    max_step_fraction: float,
-    # outputs (updated in place)
-    particle_position: wp.array(dtype=wp.vec3d),
-    particle_velocity: wp.array(dtype=wp.vec3),
-    particle_angular_velocity: wp.array(dtype=wp.vec3),
-    guard: wp.array(dtype=int),
-    first: int,
-):
-    """:func:`particle_kick_drift` with float64 positions: x += vec3d(dt v)."""
-    i = wp.tid() + first
-    half = 0.5 * dt
-    v = particle_velocity[i] + half * (particle_force[i] / particle_mass[i] + gravity)
-    particle_angular_velocity[i] = spin_half_kick(
-        particle_angular_velocity[i], particle_torque[i], particle_rolling[i],
-        particle_inertia[i], half,
-    )
-    step = v * dt
-    x = particle_position[i] + wp.vec3d(step)
-    particle_velocity[i] = v
-    particle_position[i] = x
-    if not (wp.isfinite(x) and wp.isfinite(v)):
-        guard[0] = GUARD_NONFINITE
-        guard[1] = i
-    elif wp.length(step) > max_step_fraction * particle_radius[i]:
-        if guard[0] == 0:
-            guard[0] = GUARD_FAST
-            guard[1] = i
+@wp.func
+def drift(x: wp.vec3d, step: wp.vec3) -> wp.vec3d:  # noqa: F811
+    """x + dt v for a float64 position: the float32 step is added in float64 [m]."""
+    return x + wp.vec3d(step)
+
+
+_KICK_DRIFT_KERNELS = {}
 
 
 def kick_drift_kernel(precision: str):
-    """The first half kick and drift for ``precision`` (``"float32"`` or ``"float64"``)."""
-    return particle_kick_drift_f64 if precision == "float64" else particle_kick_drift
+    """The first half kick and drift for ``precision`` (``"float32"`` or ``"float64"``),
+    cached; a float32 scene never compiles the float64 variant (``module="unique"``)."""
+    if precision not in _KICK_DRIFT_KERNELS:
+        _KICK_DRIFT_KERNELS[precision] = _make_kick_drift(
+            wp.vec3d if precision == "float64" else wp.vec3
+        )
+    return _KICK_DRIFT_KERNELS[precision]
+
+
+def _make_kick_drift(position_vec):
+    @wp.kernel(module="unique")
+    def particle_kick_drift(
+        # model
+        particle_mass: wp.array(dtype=float),
+        particle_inertia: wp.array(dtype=float),
+        particle_radius: wp.array(dtype=float),
+        # state in
+        particle_force: wp.array(dtype=wp.vec3),
+        particle_torque: wp.array(dtype=wp.vec3),
+        particle_rolling: wp.array(dtype=float),
+        # parameters
+        gravity: wp.vec3,
+        dt: float,
+        max_step_fraction: float,
+        # outputs (updated in place)
+        particle_position: wp.array(dtype=position_vec),
+        particle_velocity: wp.array(dtype=wp.vec3),
+        particle_angular_velocity: wp.array(dtype=wp.vec3),
+        guard: wp.array(dtype=int),
+        first: int,
+    ):
+        """First half kick and drift. Guard: a non-finite state or a particle moving more
+        than ``max_step_fraction`` of its radius in one step (tunnelling risk) sets ``guard``
+        = (code, particle); two CPU threads tripping at once may pair one's code with the
+        other's particle, both of them failing. ``first``: the first particle of this launch
+        (warpscrew/parallel.py)."""
+        i = wp.tid() + first
+        half = 0.5 * dt
+        v = particle_velocity[i] + half * (particle_force[i] / particle_mass[i] + gravity)
+        particle_angular_velocity[i] = spin_half_kick(
+            particle_angular_velocity[i], particle_torque[i], particle_rolling[i],
+            particle_inertia[i], half,
+        )
+        step = v * dt
+        x = drift(particle_position[i], step)
+        particle_velocity[i] = v
+        particle_position[i] = x
+        if not (wp.isfinite(x) and wp.isfinite(v)):
+            guard[0] = GUARD_NONFINITE
+            guard[1] = i
+        elif wp.length(step) > max_step_fraction * particle_radius[i]:
+            if guard[0] == 0:
+                guard[0] = GUARD_FAST
+                guard[1] = i
+
+    return particle_kick_drift
 
 
 @wp.kernel
