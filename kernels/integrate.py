@@ -8,12 +8,13 @@ M_r = sum mu_r F_n R_i opposes the particle's own spin; applied implicitly in ea
 as |omega| -> max(|omega| - (dt/2) M_r / I, 0), it can stop a spin but never reverse it, so a
 sphere held by rolling resistance stays put instead of chattering.
 
-Precision (``settings.precision``, kernels/precision.py): the float32 kernels below and their
-``_f64`` twins differ only in the position array, ``wp.vec3d`` in the twins, where the step
-dt v (float32: velocities are small numbers with a relative error of 6e-8) is added in float64,
-so a slow particle far from the origin still moves (float32 drops an increment below ulp(X)/2).
-:func:`kick_drift_kernel` and :func:`wrap_kernel` pick the variant; a float32 scene never
-compiles a twin (``module="unique"``).
+Precision (``settings.precision``, kernels/precision.py): the kick-drift kernel is built per
+precision (:func:`kick_drift_kernel`); with ``wp.vec3d`` positions the overloaded
+:func:`drift` adds the step dt v (float32: velocities are small numbers with a relative error
+of 6e-8) in float64, so a slow particle far from the origin still moves (float32 drops an
+increment below ulp(X)/2). The periodic wrap has a float64 twin (:func:`wrap_kernel`). A
+float32 scene never compiles a float64 variant (``module="unique"``). The second half kick
+reads no position and serves both.
 """
 
 import numpy as np
