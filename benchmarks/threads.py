@@ -94,8 +94,11 @@ def main(argv: list[str] | None = None) -> int:
             write_result(
                 BENCH,
                 {
+                    "code": "warpscrew",
+                    "device": "cpu",
                     "scene": a.scene,
-                    "n": sims[t].model.particle_count,
+                    "n_spheres": sims[t].model.particle_count,
+                    "steps": a.block * a.rounds,
                     "threads": t,
                     "dt_s": sims[t].dt,
                     "warmup_steps": a.warmup,

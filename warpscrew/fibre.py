@@ -761,7 +761,7 @@ class FibreSystem:
         self.launcher.launch(
             self._kernel,
             self.fibre_count,
-            min_chunk=16,
+            min_chunk=512,
             inputs=[
                 self._model,
                 self._state,

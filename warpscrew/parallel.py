@@ -2,8 +2,9 @@
 
 Warp's CPU backend runs a launch on one thread, but the native call releases the GIL (ctypes),
 so launches of disjoint index ranges from several Python threads run on several cores at once
-(measured: two launches of a compute-bound kernel, 0.91 s sequential, 0.48 s on two threads, 2
-cores; outputs bitwise equal to one launch over the whole range).
+(measured: two launches of a compute-bound kernel, 0.89 s sequential, 0.50 s on two threads, 2
+cores; outputs bitwise equal to one launch over the whole range). Handing a launch to another
+thread costs about a millisecond on the 2-core VM, so only long launches gain (MIN_CHUNK).
 
 A kernel that takes part declares its first index as its *last input* ``first: int`` and reads
 ``i = wp.tid() + first``; :meth:`Launcher.launch` appends it. Only kernels whose threads write
@@ -26,9 +27,13 @@ import warp as wp
 
 from .errors import SceneError
 
-# below this many indices per thread a split costs more than it saves (a pool hand-off is
-# ~20-50 us; a kernel over 2048 particles takes ~50-200 us on one core)
-MIN_CHUNK = 2048
+# below this many indices per thread a split costs more than it saves. Measured on the 2-core
+# VM (benchmarks/threads.py, 2026-12-14, nothing else running): a launch handed to a second
+# thread costs ~1 ms here, so 2 threads ran the 10k settling bed at 0.74x and the 5k bed at
+# 0.39x of one thread, the default screw (100 fibres, 10k particles) at 1.02x, but the 100k bed
+# at 1.31x (loose) and 1.57x (settled, benchmarks/peers/compare.py): split only ranges of
+# >= 32768 particles (fibres: >= 512)
+MIN_CHUNK = 32768
 
 
 def available_cores() -> int:
