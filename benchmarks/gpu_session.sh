@@ -11,7 +11,10 @@ mkdir -p "$OUT"
 if [ ! -d /tmp/proj/warpscrew ]; then
   python3 -m pip install -q --no-deps --no-build-isolation --target /tmp/proj . || exit 3
 fi
-export PYTHONPATH=/tmp/proj:/tmp/site:$PWD
+# run from a copy: with the checkout as the working folder, its warpscrew/ (no kernels/ inside)
+# would shadow the installed package
+rm -rf /tmp/run && mkdir -p /tmp/run && cp -r benchmarks notebooks /tmp/run/ && cd /tmp/run
+export PYTHONPATH=/tmp/proj:/tmp/site:/tmp/run
 nvidia-smi --query-gpu=name,memory.total,clocks.max.sm --format=csv,noheader | tee "$OUT/gpu.txt"
 for stage in "$@"; do
   echo "=== $stage $(date -u +%H:%M:%S)"
