@@ -1,7 +1,10 @@
 """Particle-fibre contact: spheres against the capsule segments of the fibres.
 
-Each particle searches a hash grid of segment midpoints (query radius r_p + L_seg/2 + r_f +
-skin), finds the closest point c = x_a + t (x_b - x_a) of each candidate segment, and applies
+Each particle walks its Verlet list of fibre segments (built from a hash grid of segment
+midpoints with query radius r_p + L_seg/2 + r_f + skin, rebuilt only when a particle or a node
+moved half the skin: :func:`fibre_candidate_kernels`; it replaced a grid query per particle and
+step, default screw 6.72 -> 6.06 ms/step on the CPU), finds the closest point
+c = x_a + t (x_b - x_a) of each candidate segment, and applies
 Hertz-Mindlin with per-contact history against a capsule of the fibre's true radius r_f, so the
 fibre surface is continuous (no gaps between nodes). Contact history lives in K_f slots per
 particle keyed by the segment id, double-buffered: the springs of contacts that persist are
@@ -52,7 +55,9 @@ def make_particle_fibre_kernel(tangential: str, rolling: bool, periodic: bool,
         fibre_material: int,
         pairs: PairParams,
         # state in
-        grid: wp.uint64,
+        candidate: wp.array(dtype=int),
+        candidate_count: wp.array(dtype=int),
+        candidate_capacity: int,
         particle_position: wp.array(dtype=position_vec),
         particle_velocity: wp.array(dtype=wp.vec3),
         particle_angular_velocity: wp.array(dtype=wp.vec3),
@@ -62,11 +67,8 @@ def make_particle_fibre_kernel(tangential: str, rolling: bool, periodic: bool,
         slot_segment_in: wp.array(dtype=int),
         spring_in: wp.array(dtype=wp.vec3),
         # parameters
-        query_extra: float,
         capacity: int,
         period: position_vec,
-        period_origin: position_vec,
-        image_reach: float,
         dt: float,
         # outputs
         slot_segment_out: wp.array(dtype=int),
@@ -92,65 +94,62 @@ def make_particle_fibre_kernel(tangential: str, rolling: bool, periodic: bool,
         rolling_budget = float(0.0)
         count = int(0)
         contacts = int(0)
-        for image in range(wp.static(-1 if periodic else 0), wp.static(2 if periodic else 1)):
-            if wp.static(periodic) and image != 0:
-                # fibres are not wrapped: their nodes stay within ``image_reach`` of the
-                # section in s, so only particles that close to a seam look across it
-                if not image_in_reach(xi0, period, period_origin, image_reach, image):
-                    continue
-            xi = xi0 - image_shift(image, period)
-            query = wp.hash_grid_query(grid, as_vec3(xi), ri + query_extra)
-            s = int(0)
-            while wp.hash_grid_query_next(query, s):
-                a = segment_node_a[s]
-                b = segment_node_b[s]
-                xa = node_position[a]
-                ab = node_position[b] - xa
-                t = segment_parameter(xi, xa, ab)
-                c = xa + t * ab
-                d = segment_offset(xi, xa, ab, t)  # xi - c
-                dist = wp.length(d)
-                rf = node_radius[a]
-                overlap = ri + rf - dist
-                if overlap > 0.0 and dist > 0.0:
-                    if count >= capacity:
-                        # overflow[1]: a particle that overflows (the one that raised the
-                        # maximum, up to the order of racing writes), for the error message
-                        if wp.atomic_max(overflow, 0, count + 1) < count + 1:
-                            overflow[1] = i
-                    else:
-                        n = d / dist
-                        # carry the spring of this segment from the previous step, if any
-                        spring = wp.vec3(0.0)
-                        for k in range(capacity):
-                            if slot_segment_in[i * capacity + k] == s:
-                                spring = spring_in[i * capacity + k]
-                        arm = ri - 0.5 * overlap
-                        wf = (1.0 - t) * node_angular_velocity[a] + t * node_angular_velocity[b]
-                        vf = (1.0 - t) * node_velocity[a] + t * node_velocity[b] + wp.cross(
-                            wf, (rf - 0.5 * overlap) * n)
-                        v_rel = vi + wp.cross(wi, -arm * n) - vf
-                        mf = (1.0 - t) * node_mass[a] + t * node_mass[b]
-                        cf = pair_law(overlap, n, v_rel, spring, ri * rf / (ri + rf),
-                                      mi * mf / (mi + mf), pairs.youngs[p], pairs.shear[p],
-                                      pairs.damping[p], pairs.friction[p], dt)
-                        slot_segment_out[i * capacity + count] = s
-                        spring_out[i * capacity + count] = cf.spring
-                        count += 1
-                        contacts += 1
-                        force += cf.force
-                        torque += wp.cross(-arm * n, cf.force)
-                        if wp.static(rolling):
-                            rolling_budget += pairs.rolling[p] * cf.normal_force * arm
-                        surface = c + (rf - 0.5 * overlap) * n
-                        fa = -(1.0 - t) * cf.force
-                        fb = -t * cf.force
-                        wp.atomic_add(node_external_force, a, fa)
-                        wp.atomic_add(node_external_force, b, fb)
-                        wp.atomic_add(node_external_torque, a,
-                                      wp.cross(surface - node_position[a], fa))
-                        wp.atomic_add(node_external_torque, b,
-                                      wp.cross(surface - node_position[b], fb))
+        for slot in range(candidate_count[i]):
+            code = candidate[i * candidate_capacity + slot]
+            s = code // 3
+            image = code - 3 * s - 1
+            xi = xi0
+            if wp.static(periodic):
+                xi = xi0 - image_shift(image, period)
+            a = segment_node_a[s]
+            b = segment_node_b[s]
+            xa = node_position[a]
+            ab = node_position[b] - xa
+            t = segment_parameter(xi, xa, ab)
+            c = xa + t * ab
+            d = segment_offset(xi, xa, ab, t)  # xi - c
+            dist = wp.length(d)
+            rf = node_radius[a]
+            overlap = ri + rf - dist
+            if overlap > 0.0 and dist > 0.0:
+                if count >= capacity:
+                    # overflow[1]: a particle that overflows (the one that raised the
+                    # maximum, up to the order of racing writes), for the error message
+                    if wp.atomic_max(overflow, 0, count + 1) < count + 1:
+                        overflow[1] = i
+                else:
+                    n = d / dist
+                    # carry the spring of this segment from the previous step, if any
+                    spring = wp.vec3(0.0)
+                    for k in range(capacity):
+                        if slot_segment_in[i * capacity + k] == s:
+                            spring = spring_in[i * capacity + k]
+                    arm = ri - 0.5 * overlap
+                    wf = (1.0 - t) * node_angular_velocity[a] + t * node_angular_velocity[b]
+                    vf = (1.0 - t) * node_velocity[a] + t * node_velocity[b] + wp.cross(
+                        wf, (rf - 0.5 * overlap) * n)
+                    v_rel = vi + wp.cross(wi, -arm * n) - vf
+                    mf = (1.0 - t) * node_mass[a] + t * node_mass[b]
+                    cf = pair_law(overlap, n, v_rel, spring, ri * rf / (ri + rf),
+                                  mi * mf / (mi + mf), pairs.youngs[p], pairs.shear[p],
+                                  pairs.damping[p], pairs.friction[p], dt)
+                    slot_segment_out[i * capacity + count] = s
+                    spring_out[i * capacity + count] = cf.spring
+                    count += 1
+                    contacts += 1
+                    force += cf.force
+                    torque += wp.cross(-arm * n, cf.force)
+                    if wp.static(rolling):
+                        rolling_budget += pairs.rolling[p] * cf.normal_force * arm
+                    surface = c + (rf - 0.5 * overlap) * n
+                    fa = -(1.0 - t) * cf.force
+                    fb = -t * cf.force
+                    wp.atomic_add(node_external_force, a, fa)
+                    wp.atomic_add(node_external_force, b, fb)
+                    wp.atomic_add(node_external_torque, a,
+                                  wp.cross(surface - node_position[a], fa))
+                    wp.atomic_add(node_external_torque, b,
+                                  wp.cross(surface - node_position[b], fb))
         for k in range(count, capacity):
             slot_segment_out[i * capacity + k] = -1
         particle_force[i] = particle_force[i] + force
@@ -183,3 +182,121 @@ def add_node_loads(
     k = wp.tid()
     node_force[k] = node_force[k] + extra_force[k]
     node_torque[k] = node_torque[k] + extra_torque[k]
+
+
+_CANDIDATE_KERNELS = {}
+
+
+def fibre_candidate_kernels(periodic: bool, precision: str = "float32"):
+    """(candidate build, particle displacement test) for one variant, cached; see
+    :func:`_make_candidate_kernels`."""
+    key = (bool(periodic), precision)
+    if key not in _CANDIDATE_KERNELS:
+        _CANDIDATE_KERNELS[key] = _make_candidate_kernels(*key)
+    return _CANDIDATE_KERNELS[key]
+
+
+def _make_candidate_kernels(periodic: bool, precision: str):
+    """A Verlet list of fibre segments per particle.
+
+    Built from the hash grid of segment midpoints m_s: segment s (periodic image k) is a
+    candidate of particle i when |x_i - k L a - m_s| <= r_i + L_seg/2 + r_f + skin. A contact
+    needs |x_i - c| < r_i + r_f with c on the segment, |c - m_s| <= L_seg/2, so the list stays
+    complete while every particle and every fibre node has moved less than skin/2 since the
+    build (then x_i - m_s changed by less than the skin). The build is *conditional on a device
+    flag* set by the displacement tests, so no host decision (and no GPU synchronisation) is
+    needed per step; an unflagged launch returns at once. A periodic wrap moves a particle by
+    L a, far more than skin/2, and so triggers a rebuild by itself.
+    """
+    position_vec = position_vector(precision)
+
+    @wp.kernel(module="unique", enable_backward=False)
+    def fibre_candidates(
+        # state in
+        rebuild: wp.array(dtype=int),
+        grid: wp.uint64,
+        midpoint: wp.array(dtype=wp.vec3),
+        particle_radius: wp.array(dtype=float),
+        particle_position: wp.array(dtype=position_vec),
+        # parameters
+        reach_extra: float,
+        period: position_vec,
+        period_origin: position_vec,
+        image_reach: float,
+        capacity: int,
+        # outputs
+        candidate: wp.array(dtype=int),
+        candidate_count: wp.array(dtype=int),
+        position_at_build: wp.array(dtype=position_vec),
+        overflow: wp.array(dtype=int),
+        first: int,  # the first particle of this launch (CPU threads: warpscrew/parallel.py)
+    ):
+        i = wp.tid() + first
+        if rebuild[0] == 0:
+            return
+        xi0 = particle_position[i]
+        position_at_build[i] = xi0
+        reach = particle_radius[i] + reach_extra
+        count = int(0)
+        for image in range(wp.static(-1 if periodic else 0), wp.static(2 if periodic else 1)):
+            if wp.static(periodic) and image != 0:
+                # fibres are not wrapped: their nodes stay within ``image_reach`` of the
+                # section in s, so only particles that close to a seam look across it
+                if not image_in_reach(xi0, period, period_origin, image_reach, image):
+                    continue
+            xi = as_vec3(xi0 - image_shift(image, period))
+            query = wp.hash_grid_query(grid, xi, reach)
+            s = int(0)
+            while wp.hash_grid_query_next(query, s):
+                d = xi - midpoint[s]
+                if wp.dot(d, d) <= reach * reach:
+                    if count < capacity:
+                        candidate[i * capacity + count] = 3 * s + image + 1
+                    count += 1
+        candidate_count[i] = wp.min(count, capacity)
+        if count > capacity:
+            wp.atomic_max(overflow, 0, count)
+
+    @wp.kernel(module="unique", enable_backward=False)
+    def particle_moved(
+        particle_position: wp.array(dtype=position_vec),
+        position_at_build: wp.array(dtype=position_vec),
+        threshold: float,
+        rebuild: wp.array(dtype=int),
+        first: int,
+    ):
+        """rebuild[0] = 1 when particle i moved more than ``threshold`` (skin/2) since the
+        fibre candidate build (a plain store of 1: races are harmless)."""
+        i = wp.tid() + first
+        d = as_vec3(particle_position[i] - position_at_build[i])
+        if wp.dot(d, d) > threshold * threshold:
+            rebuild[0] = 1
+
+    return fibre_candidates, particle_moved
+
+
+@wp.kernel(enable_backward=False)
+def fibre_node_moved(
+    node_position: wp.array(dtype=wp.vec3),
+    node_at_build: wp.array(dtype=wp.vec3),
+    threshold: float,
+    rebuild: wp.array(dtype=int),
+):
+    """rebuild[0] = 1 when fibre node k moved more than ``threshold`` (skin/2) since the fibre
+    candidate build."""
+    k = wp.tid()
+    d = node_position[k] - node_at_build[k]
+    if wp.dot(d, d) > threshold * threshold:
+        rebuild[0] = 1
+
+
+@wp.kernel(enable_backward=False)
+def fibre_node_snapshot(
+    rebuild: wp.array(dtype=int),
+    node_position: wp.array(dtype=wp.vec3),
+    node_at_build: wp.array(dtype=wp.vec3),
+):
+    """node_at_build <- node_position when the candidate list was just rebuilt."""
+    k = wp.tid()
+    if rebuild[0] != 0:
+        node_at_build[k] = node_position[k]

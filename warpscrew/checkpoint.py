@@ -219,8 +219,11 @@ def save(sim: Simulation, path: str | os.PathLike[str]) -> None:
         for k in range(2):
             arrays[f"coupling/slot_segment_{k}"] = cp.slot_segment[k].numpy()
             arrays[f"coupling/spring_{k}"] = cp.spring[k].numpy()
+        for name, a in _arrays(cp.candidates).items():  # the particle-fibre Verlet list
+            arrays[f"fibre_list/{name}"] = a.numpy()
         header["fibres"] = {
             "current": int(cp.current), "capacity": int(cp.capacity),
+            "candidate_capacity": int(cp.candidates.capacity),
             "torque_sum": float(cp._torque_sum), "torque_steps": int(cp._torque_steps),
             "substeps_done": int(fs._substeps_done), "wall_radius": float(fs.wall_radius),
         }
@@ -291,6 +294,15 @@ def read(path: str | os.PathLike[str]) -> tuple[dict[str, Any], dict[str, np.nda
     return header, arrays
 
 
+def _entry(arrays: Any, key: str, p: str) -> np.ndarray:
+    """arrays[key], or a CheckpointError naming the file and the missing array."""
+    try:
+        return arrays[key]
+    except KeyError:
+        raise CheckpointError(f"checkpoint {p}: no array {key!r} (written by another build of "
+                              f"warpscrew {_version()}, or corrupt)") from None
+
+
 def _restore_array(target: Any, data: np.ndarray, where: str, p: str) -> None:
     if tuple(target.numpy().shape) != tuple(data.shape):
         raise CheckpointError(f"checkpoint {p}: {where} has shape {data.shape}; expected "
@@ -355,9 +367,16 @@ def load(path: str | os.PathLike[str], device: str | None = None,
         if meta is None:
             raise CheckpointError(f"checkpoint {p}: no fibre state for a scene with fibres")
         for name, a in _arrays(fs).items():
-            _restore_array(a, arrays[f"fibre/{name}"], f"fibre/{name}", p)
+            _restore_array(a, _entry(arrays, f"fibre/{name}", p), f"fibre/{name}", p)
         for name, a in _arrays(cp).items():
-            _restore_array(a, arrays[f"coupling/{name}"], f"coupling/{name}", p)
+            _restore_array(a, _entry(arrays, f"coupling/{name}", p), f"coupling/{name}", p)
+        if "candidate_capacity" not in meta:
+            raise CheckpointError(f"checkpoint {p}: no particle-fibre candidate list (written "
+                                  f"by an older build of warpscrew {_version()}; resume it "
+                                  f"with that build)")
+        cp.candidates.resize(int(meta["candidate_capacity"]))
+        for name, a in _arrays(cp.candidates).items():
+            _restore_array(a, _entry(arrays, f"fibre_list/{name}", p), f"fibre_list/{name}", p)
         cp.capacity = int(meta["capacity"])
         for k in range(2):
             cp.slot_segment[k] = wp.array(arrays[f"coupling/slot_segment_{k}"], dtype=int,

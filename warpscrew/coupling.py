@@ -23,6 +23,42 @@ if TYPE_CHECKING:
 
 FIBRE_SLOTS = 8
 MAX_FIBRE_SLOTS = 64
+# fibre segments listed per particle (Verlet list); grows on overflow up to the maximum
+FIBRE_CANDIDATES = 32
+MAX_FIBRE_CANDIDATES = 512
+
+
+class FibreCandidates:
+    """The particle-fibre Verlet list (kernels/fibre_coupling.py ``fibre_candidates``): per
+    particle the segments (with periodic image) within r_i + L_seg/2 + r_f + skin of it at the
+    last build, the positions at that build, and the device flag that triggers the next.
+    Checkpoints save and restore it (warpscrew/checkpoint.py), so a resumed run continues
+    bitwise."""
+
+    def __init__(self, n: int, nodes: int, position_dtype, device: str,
+                 capacity: int = FIBRE_CANDIDATES) -> None:
+        self.n, self.nodes, self.position_dtype, self.device = n, nodes, position_dtype, device
+        self.rebuild = wp.ones(1, dtype=int, device=device)  # build at the first coupling
+        self.overflow = wp.zeros(1, dtype=int, device=device)
+        self.position_at_build = wp.zeros(max(n, 1), dtype=position_dtype, device=device)
+        self.node_at_build = wp.zeros(max(nodes, 1), dtype=wp.vec3, device=device)
+        self.resize(capacity)
+
+    def ensure(self, n: int) -> None:
+        """Follow the particle count (an open feed's events change it): fresh arrays for
+        ``n`` particles, rebuilt at the next coupling."""
+        if n != self.n:
+            self.n = n
+            self.position_at_build = wp.zeros(max(n, 1), dtype=self.position_dtype,
+                                              device=self.device)
+            self.resize(self.capacity)
+
+    def resize(self, capacity: int) -> None:
+        """Fresh lists of ``capacity`` entries per particle (the next coupling rebuilds)."""
+        self.capacity = int(capacity)
+        self.candidate = wp.zeros(max(self.n * self.capacity, 1), dtype=int, device=self.device)
+        self.candidate_count = wp.zeros(max(self.n, 1), dtype=int, device=self.device)
+        self.rebuild.fill_(1)
 
 
 def _quat_axis_angle(axis: np.ndarray, angle: float) -> np.ndarray:
@@ -159,11 +195,20 @@ class FibreCoupling:
         self.grid = wp.HashGrid(32, 32, 32, device=dev)
         self.overflow = wp.zeros(2, dtype=int, device=dev)  # (largest count, a particle)
         s = sim.scene.settings
+        # the Verlet list of fibre segments: the same skin as the sphere neighbour list
+        self.skin = s.neighbour_skin * rmax
+        self.candidates = FibreCandidates(
+            n, fs.fibre_count * fs.nodes_per_fibre,
+            wp.vec3d if s.precision == "float64" else wp.vec3, dev)
         self._kernel = None
+        from .kernels.fibre_coupling import fibre_candidate_kernels
+
+        periodic = sim.screw is not None and sim.screw.periodic
+        self._k_candidates, self._k_particle_moved = fibre_candidate_kernels(
+            periodic, s.precision)
         if n:
             self._kernel = make_particle_fibre_kernel(
-                s.tangential_model, s.rolling_model != "none",
-                sim.screw is not None and sim.screw.periodic, precision=s.precision)
+                s.tangential_model, s.rolling_model != "none", periodic, precision=s.precision)
 
     # ------------------------------------------------------------------------------------
     def couple(self, sim: Simulation, history_dt: float | None = None) -> None:
@@ -181,17 +226,16 @@ class FibreCoupling:
         wp.launch(segment_midpoints, self.segment_count,
                   inputs=[fs.node_position, fs.segment_node_a, fs.segment_node_b],
                   outputs=[self.midpoint], device=sim.device)
-        self.grid.build(self.midpoint, self.cell)
         st, md = sim.state, sim.model
+        cl = self._update_candidates(sim)
         src, dst = self.current, 1 - self.current
         common = [md.particle_radius, md.particle_mass, md.particle_material,
                   fs.node_mass, fs.node_radius, fs.segment_node_a, fs.segment_node_b,
-                  self.fibre_material_index, md.pairs, self.grid.id,
-                  st.particle_position, st.particle_velocity,
+                  self.fibre_material_index, md.pairs, cl.candidate, cl.candidate_count,
+                  cl.capacity, st.particle_position, st.particle_velocity,
                   st.particle_angular_velocity, fs.node_position, fs.node_velocity,
                   fs.node_angular_velocity, self.slot_segment[src], self.spring[src],
-                  self.query_extra, self.capacity, sim.period, sim.period_origin,
-                  self.image_reach, sim.dt if history_dt is None else history_dt,
+                  self.capacity, sim.period, sim.dt if history_dt is None else history_dt,
                   self.slot_segment[dst], self.spring[dst], st.particle_force,
                   st.particle_torque, st.particle_rolling, st.particle_contacts]
         main = [fs.node_external_force, fs.node_external_torque]
@@ -229,6 +273,55 @@ class FibreCoupling:
                 self.fibre_material_index, md.pairs, self.slot_segment[dst], self.capacity,
                 sim.period if periodic else None)
         self.current = dst
+
+    def _update_candidates(self, sim: Simulation) -> FibreCandidates:
+        """Rebuild the Verlet list of fibre segments where the device says so: the flag is set
+        when a particle or a fibre node moved more than skin/2 since the last build (or at
+        the first coupling, or after a resize), and the build kernel returns at once when it
+        is not, so no host decision is needed per step. The hash grid of segment midpoints is
+        rebuilt every step (cheap: 800 points on the default screw). A list overflow grows the
+        capacity and rebuilds: read at once where host reads are free (check_interval 1,
+        the CPU), else at the next host check."""
+        from .kernels.fibre_coupling import fibre_node_moved, fibre_node_snapshot
+
+        fs, cl = self.system, self.candidates
+        st, md = sim.state, sim.model
+        n = md.particle_count
+        cl.ensure(n)
+        self.grid.build(self.midpoint, self.cell)
+        nodes = fs.node_position.shape[0]
+        half_skin = 0.5 * self.skin
+        sim.launcher.launch(self._k_particle_moved, n,
+                            inputs=[st.particle_position, cl.position_at_build, half_skin],
+                            outputs=[cl.rebuild])
+        wp.launch(fibre_node_moved, nodes, inputs=[fs.node_position, cl.node_at_build, half_skin],
+                  outputs=[cl.rebuild], device=sim.device)
+        while True:
+            sim.launcher.launch(
+                self._k_candidates, n,
+                inputs=[cl.rebuild, self.grid.id, self.midpoint, md.particle_radius,
+                        st.particle_position, self.query_extra + self.skin, sim.period,
+                        sim.period_origin, self.image_reach + self.skin, cl.capacity],
+                outputs=[cl.candidate, cl.candidate_count, cl.position_at_build, cl.overflow])
+            if not (sim.check_interval == 1 or sim._host_check_due):
+                break
+            need = int(cl.overflow.numpy()[0])
+            if need == 0:
+                break
+            if need > MAX_FIBRE_CANDIDATES:
+                raise CapacityError(
+                    f"particle-fibre candidate list overflow at t = {sim.time:.6g} s (step "
+                    f"{sim.step_count}): a particle has {need} fibre segments within "
+                    f"{self.query_extra + self.skin:.3g} m of its surface, above "
+                    f"{MAX_FIBRE_CANDIDATES}; the fibres are packed far tighter than a "
+                    f"particle diameter -- coarsen screw.fibre_segments or lower "
+                    f"settings.neighbour_skin")
+            cl.overflow.zero_()
+            cl.resize(min(MAX_FIBRE_CANDIDATES, max(need, 2 * cl.capacity)))
+        wp.launch(fibre_node_snapshot, nodes, inputs=[cl.rebuild, fs.node_position],
+                  outputs=[cl.node_at_build], device=sim.device)
+        cl.rebuild.zero_()
+        return cl
 
     def advance(self, sim: Simulation) -> None:
         """Advance the fibres over the particle step that just started at sim.time."""
