@@ -1,0 +1,50 @@
+"""The particle-fibre Verlet list misses no contact: after many steps of a filling screw (the
+list rebuilt only when a particle or a fibre node moved half the skin), the contacts the kernel
+found equal a brute-force count over every particle, segment and periodic image."""
+
+from __future__ import annotations
+
+import numpy as np
+
+import warpscrew as ws
+
+
+def brute_force_contacts(sim: ws.Simulation) -> int:
+    """Particle-capsule overlaps |x_i - k L a - c| < r_i + r_f, c the closest point of the
+    segment, k in {-1, 0, 1} (periodic section) [count]."""
+    cp = sim.fibres
+    fs = cp.system
+    x = sim.positions()
+    r = sim.radii()
+    nodes = fs.node_position.numpy().astype(np.float64)
+    a_idx = fs.segment_node_a.numpy()
+    b_idx = fs.segment_node_b.numpy()
+    rf = fs.node_radius.numpy().astype(np.float64)[a_idx]
+    xa, xb = nodes[a_idx], nodes[b_idx]
+    ab = xb - xa
+    period = np.asarray(sim.screw.axis) * sim.screw.length
+    count = 0
+    for k in (-1, 0, 1):
+        xi = x - k * period  # (N, 3)
+        rel = xi[:, None, :] - xa[None, :, :]  # (N, S, 3)
+        t = np.clip((rel * ab[None]).sum(-1) / (ab * ab).sum(-1)[None], 0.0, 1.0)
+        d = rel - t[..., None] * ab[None]
+        dist = np.linalg.norm(d, axis=-1)
+        count += int(((r[:, None] + rf[None, :] - dist) > 0.0).sum())
+    return count
+
+
+def test_verlet_list_finds_every_particle_fibre_contact() -> None:
+    scene = ws.load_scene("flexible_screw").with_overrides({"fills.0.count": 1000})
+    sim = ws.Simulation(scene, threads=1)
+    found = []
+    for _ in range(6):
+        sim.step(60)
+        cp = sim.fibres
+        # the slots written by the last coupling hold one entry per touching segment
+        slots = cp.slot_segment[cp.current].numpy()
+        found.append((int((slots >= 0).sum()), brute_force_contacts(sim)))
+    assert found[-1][0] > 0  # particles press on the fibres by now
+    # the positions the contacts were found at are those of the last force pass (the end of
+    # the step), the same ones the brute force reads: the counts agree exactly
+    assert all(kernel == brute for kernel, brute in found), found
