@@ -69,13 +69,17 @@ def main() -> None:
     wall = time.perf_counter() - t0
     wp.launch = launch
     wp.HashGrid.build = build
-    kernels = {k: {"ms_per_step": 1e3 * v / a.steps, "launches_per_step": cnt[k] / a.steps}
-               for k, v in sorted(acc.items(), key=lambda kv: -kv[1])}
+    kernels = {
+        k: {"ms_per_step": 1e3 * v / a.steps, "launches_per_step": cnt[k] / a.steps}
+        for k, v in sorted(acc.items(), key=lambda kv: -kv[1])
+    }
     rows["synchronised_step_ms"] = 1e3 * wall / a.steps
     rows["kernels"] = kernels
     rows["launches_per_step"] = sum(cnt.values()) / a.steps
-    print(f"synchronised step {rows['synchronised_step_ms']:.3f} ms, "
-          f"{rows['launches_per_step']:.1f} launches per step")
+    print(
+        f"synchronised step {rows['synchronised_step_ms']:.3f} ms, "
+        f"{rows['launches_per_step']:.1f} launches per step"
+    )
     for k, v in kernels.items():
         print(f"{v['ms_per_step']:8.3f} ms/step {v['launches_per_step']:6.2f}/step {k}")
     rows["device_name"] = str(wp.get_device(a.device).name)

@@ -129,7 +129,8 @@ def screw_stability(device: str, fraction: float, duration: float) -> dict:
         "steps": sim.step_count,
         "dt": sim.dt,
         "wall_s": time.perf_counter() - t0,
-        "sphere_steps_per_s": sim.model.particle_count * sim.step_count
+        "sphere_steps_per_s": sim.model.particle_count
+        * sim.step_count
         / (time.perf_counter() - t0),
         "stopped_at_s": stopped,
         "message": message,
@@ -197,8 +198,10 @@ def main() -> None:
     }
     with open(a.out, "w") as f:
         json.dump({"meta": meta, "rows": rows}, f, indent=2)
-    print(f"\n{'case':16s} {'N':>9s} {'steps':>6s} {'sphere-steps/s':>15s} {'s/sim-s':>9s} "
-          f"{'B/sphere-step':>13s} {'bw frac':>8s} {'mean z':>10s}")
+    print(
+        f"\n{'case':16s} {'N':>9s} {'steps':>6s} {'sphere-steps/s':>15s} {'s/sim-s':>9s} "
+        f"{'B/sphere-step':>13s} {'bw frac':>8s} {'mean z':>10s}"
+    )
     for r in rows:
         if "n" not in r:
             continue

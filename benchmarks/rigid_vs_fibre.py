@@ -59,16 +59,28 @@ def main() -> None:
     a = p.parse_args()
     base = ws.load_scene(a.scene)
     overrides = parse_overrides(a.set)
-    keys = ["blade", "particles", "fibres", "dt", "steps", "ms_per_step", "torque_Nm", "power_W",
-            "mass_flow_kg_s", "axial_speed_m_s"]
+    keys = [
+        "blade",
+        "particles",
+        "fibres",
+        "dt",
+        "steps",
+        "ms_per_step",
+        "torque_Nm",
+        "power_W",
+        "mass_flow_kg_s",
+        "axial_speed_m_s",
+    ]
     print(" | ".join(keys), flush=True)
     rows = []
     for blade in ("rigid", "fibre"):
         scene = base.with_overrides({**overrides, "screw.blade": blade})
         r = run_one(scene, a.device, a.duration)
         rows.append(r)
-        print(" | ".join(f"{r[k]:.4g}" if isinstance(r[k], float) else str(r[k]) for k in keys),
-              flush=True)
+        print(
+            " | ".join(f"{r[k]:.4g}" if isinstance(r[k], float) else str(r[k]) for k in keys),
+            flush=True,
+        )
         if a.json:
             with open(a.json, "w") as f:
                 json.dump(rows, f, indent=2)

@@ -56,11 +56,21 @@ def bed_run(n: int, pair_list: str, device: str, warmup: int, steps: int) -> dic
     sim.synchronize()
     loop = time.perf_counter() - t0
     stats = bedmod.bed_stats(np.asarray(sim.positions()))
-    return {"code": "warpscrew", "code_version": ws.__version__, "device": device,
-            "processes": 1, "variant": pair_list, "n_spheres": bed.n, "dt_s": float(sim.dt),
-            "warmup_steps": warmup, "steps": steps, "loop_time_s": loop,
-            "sphere_steps_per_s": bed.n * steps / loop, "mean_z_warmup_end_m": z_warm,
-            "mean_z_m": stats["mean_z_m"]}
+    return {
+        "code": "warpscrew",
+        "code_version": ws.__version__,
+        "device": device,
+        "processes": 1,
+        "variant": pair_list,
+        "n_spheres": bed.n,
+        "dt_s": float(sim.dt),
+        "warmup_steps": warmup,
+        "steps": steps,
+        "loop_time_s": loop,
+        "sphere_steps_per_s": bed.n * steps / loop,
+        "mean_z_warmup_end_m": z_warm,
+        "mean_z_m": stats["mean_z_m"],
+    }
 
 
 def screw_run(pair_list: str, device: str, warmup: int, steps: int) -> dict:
@@ -69,7 +79,8 @@ def screw_run(pair_list: str, device: str, warmup: int, steps: int) -> dict:
 
     # probe frames every 10 steps so a short timed block has a torque series
     scene = ws.load_scene("flexible_screw").with_overrides(
-        {"settings.pair_list": pair_list, "output.every_steps": 10})
+        {"settings.pair_list": pair_list, "output.every_steps": 10}
+    )
     sim = ws.Simulation(scene, device=device)
     sim.step(warmup)
     sim.synchronize()
@@ -80,13 +91,22 @@ def screw_run(pair_list: str, device: str, warmup: int, steps: int) -> dict:
     loop = time.perf_counter() - t0
     torque = np.asarray(sim.results["drive_torque"], dtype=np.float64)[frames:]
     n = sim.model.particle_count
-    return {"code": "warpscrew", "code_version": ws.__version__, "device": device,
-            "processes": 1, "variant": pair_list, "n_spheres": n, "dt_s": float(sim.dt),
-            "warmup_steps": warmup, "steps": steps, "loop_time_s": loop,
-            "sphere_steps_per_s": n * steps / loop,
-            "wall_s_per_simulated_s": loop / (steps * sim.dt),
-            "mean_torque_Nm": float(torque.mean()) if len(torque) else float("nan"),
-            "torque_frames": int(len(torque))}
+    return {
+        "code": "warpscrew",
+        "code_version": ws.__version__,
+        "device": device,
+        "processes": 1,
+        "variant": pair_list,
+        "n_spheres": n,
+        "dt_s": float(sim.dt),
+        "warmup_steps": warmup,
+        "steps": steps,
+        "loop_time_s": loop,
+        "sphere_steps_per_s": n * steps / loop,
+        "wall_s_per_simulated_s": loop / (steps * sim.dt),
+        "mean_torque_Nm": float(torque.mean()) if len(torque) else float("nan"),
+        "torque_frames": int(len(torque)),
+    }
 
 
 def agree(values: list[float], tolerance: float) -> tuple[bool, float]:
@@ -124,8 +144,15 @@ def main(argv: list[str] | None = None) -> int:
             if not a.no_write:
                 write_result("run_bed", r)
             speed = f"{r['sphere_steps_per_s']:.3e}" if ok else "FAILED"
-            table.append(("settling_bed", r["n_spheres"], r["variant"], speed,
-                          f"mean z {r['mean_z_m'] * 1e3:.4f} mm (dev {max(dev_w, dev_e):.1e})"))
+            table.append(
+                (
+                    "settling_bed",
+                    r["n_spheres"],
+                    r["variant"],
+                    speed,
+                    f"mean z {r['mean_z_m'] * 1e3:.4f} mm (dev {max(dev_w, dev_e):.1e})",
+                )
+            )
     if a.screw_steps:
         recs = [screw_run(v, a.device, a.screw_warmup, a.screw_steps) for v in variants]
         ok, dev = agree([r["mean_torque_Nm"] for r in recs], a.torque_tolerance)
@@ -136,9 +163,16 @@ def main(argv: list[str] | None = None) -> int:
             if not a.no_write:
                 write_result("run_screw", r)
             speed = f"{r['sphere_steps_per_s']:.3e}" if ok else "FAILED"
-            table.append(("flexible_screw", r["n_spheres"], r["variant"], speed,
-                          f"torque {r['mean_torque_Nm']:.4f} N m (dev {dev:.1e}), "
-                          f"{r['wall_s_per_simulated_s']:.0f} s per simulated s"))
+            table.append(
+                (
+                    "flexible_screw",
+                    r["n_spheres"],
+                    r["variant"],
+                    speed,
+                    f"torque {r['mean_torque_Nm']:.4f} N m (dev {dev:.1e}), "
+                    f"{r['wall_s_per_simulated_s']:.0f} s per simulated s",
+                )
+            )
     print(f"\n{'scene':15s} {'N':>8s} {'list':>5s} {'sphere-steps/s':>15s}  physics")
     for scene, n, v, speed, note in table:
         print(f"{scene:15s} {n:8d} {v:>5s} {speed:>15s}  {note}")

@@ -165,8 +165,17 @@ def hertz_mindlin(
     fn = wp.max(fn, 0.0)
     tangential_velocity = relative_velocity + normal_speed * normal
     tangential = mindlin_tangential(
-        spring, normal, tangential_velocity, overlap, fn, effective_radius, effective_mass,
-        effective_shear, damping_ratio, friction, dt,
+        spring,
+        normal,
+        tangential_velocity,
+        overlap,
+        fn,
+        effective_radius,
+        effective_mass,
+        effective_shear,
+        damping_ratio,
+        friction,
+        dt,
     )
     tangential.force = tangential.force + fn * normal
     return tangential
@@ -194,8 +203,6 @@ def hertz_coulomb(
     )
     fn = wp.max(fn, 0.0)
     tangential_velocity = relative_velocity + normal_speed * normal
-    tangential = coulomb_tangential(
-        normal, tangential_velocity, fn, effective_mass, friction, dt
-    )
+    tangential = coulomb_tangential(normal, tangential_velocity, fn, effective_mass, friction, dt)
     tangential.force = tangential.force + fn * normal
     return tangential

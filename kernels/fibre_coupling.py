@@ -35,8 +35,9 @@ from warpscrew.kernels.precision import (
 )
 
 
-def make_particle_fibre_kernel(tangential: str, rolling: bool, periodic: bool,
-                               precision: str = "float32"):
+def make_particle_fibre_kernel(
+    tangential: str, rolling: bool, periodic: bool, precision: str = "float32"
+):
     """The particle-fibre kernel for one variant: ``tangential`` ``"mindlin"`` or ``"coulomb"``,
     ``rolling`` on/off, ``periodic`` images, ``precision`` of the particle positions."""
     position_vec = position_vector(precision)
@@ -126,13 +127,26 @@ def make_particle_fibre_kernel(tangential: str, rolling: bool, periodic: bool,
                             spring = spring_in[i * capacity + k]
                     arm = ri - 0.5 * overlap
                     wf = (1.0 - t) * node_angular_velocity[a] + t * node_angular_velocity[b]
-                    vf = (1.0 - t) * node_velocity[a] + t * node_velocity[b] + wp.cross(
-                        wf, (rf - 0.5 * overlap) * n)
+                    vf = (
+                        (1.0 - t) * node_velocity[a]
+                        + t * node_velocity[b]
+                        + wp.cross(wf, (rf - 0.5 * overlap) * n)
+                    )
                     v_rel = vi + wp.cross(wi, -arm * n) - vf
                     mf = (1.0 - t) * node_mass[a] + t * node_mass[b]
-                    cf = pair_law(overlap, n, v_rel, spring, ri * rf / (ri + rf),
-                                  mi * mf / (mi + mf), pairs.youngs[p], pairs.shear[p],
-                                  pairs.damping[p], pairs.friction[p], dt)
+                    cf = pair_law(
+                        overlap,
+                        n,
+                        v_rel,
+                        spring,
+                        ri * rf / (ri + rf),
+                        mi * mf / (mi + mf),
+                        pairs.youngs[p],
+                        pairs.shear[p],
+                        pairs.damping[p],
+                        pairs.friction[p],
+                        dt,
+                    )
                     slot_segment_out[i * capacity + count] = s
                     spring_out[i * capacity + count] = cf.spring
                     count += 1
@@ -146,10 +160,8 @@ def make_particle_fibre_kernel(tangential: str, rolling: bool, periodic: bool,
                     fb = -t * cf.force
                     wp.atomic_add(node_external_force, a, fa)
                     wp.atomic_add(node_external_force, b, fb)
-                    wp.atomic_add(node_external_torque, a,
-                                  wp.cross(surface - node_position[a], fa))
-                    wp.atomic_add(node_external_torque, b,
-                                  wp.cross(surface - node_position[b], fb))
+                    wp.atomic_add(node_external_torque, a, wp.cross(surface - node_position[a], fa))
+                    wp.atomic_add(node_external_torque, b, wp.cross(surface - node_position[b], fb))
         for k in range(count, capacity):
             slot_segment_out[i * capacity + k] = -1
         particle_force[i] = particle_force[i] + force

@@ -25,8 +25,9 @@ GUARD_FAST = wp.constant(2)
 
 
 @wp.func
-def spin_half_kick(omega: wp.vec3, torque: wp.vec3, rolling: float, inertia: float,
-                   half_dt: float) -> wp.vec3:
+def spin_half_kick(
+    omega: wp.vec3, torque: wp.vec3, rolling: float, inertia: float, half_dt: float
+) -> wp.vec3:
     w = omega + torque * (half_dt / inertia)
     magnitude = wp.length(w)
     loss = rolling * half_dt / inertia
@@ -91,8 +92,11 @@ def _make_kick_drift(position_vec):
         half = 0.5 * dt
         v = particle_velocity[i] + half * (particle_force[i] / particle_mass[i] + gravity)
         particle_angular_velocity[i] = spin_half_kick(
-            particle_angular_velocity[i], particle_torque[i], particle_rolling[i],
-            particle_inertia[i], half,
+            particle_angular_velocity[i],
+            particle_torque[i],
+            particle_rolling[i],
+            particle_inertia[i],
+            half,
         )
         step = v * dt
         x = drift(particle_position[i], step)
@@ -134,8 +138,11 @@ def particle_kick(
         particle_force[i] / particle_mass[i] + gravity
     )
     particle_angular_velocity[i] = spin_half_kick(
-        particle_angular_velocity[i], particle_torque[i], particle_rolling[i],
-        particle_inertia[i], half,
+        particle_angular_velocity[i],
+        particle_torque[i],
+        particle_rolling[i],
+        particle_inertia[i],
+        half,
     )
 
 
@@ -190,8 +197,12 @@ def wrap_inputs(precision: str, origin, axis, length: float, period) -> list:
     """Inputs of :func:`wrap_kernel` for the section at ``origin`` [m] along the unit ``axis``
     of ``length`` [m]; ``period`` is the float64 L a of :func:`period_vectors_f64`."""
     if precision == "float64":
-        return [wp.vec3d(*np.asarray(origin, np.float64)), wp.vec3d(*np.asarray(axis, np.float64)),
-                wp.float64(length), period]
+        return [
+            wp.vec3d(*np.asarray(origin, np.float64)),
+            wp.vec3d(*np.asarray(axis, np.float64)),
+            wp.float64(length),
+            period,
+        ]
     return [wp.vec3(*origin), wp.vec3(*axis), length]
 
 

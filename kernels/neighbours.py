@@ -20,8 +20,9 @@ from warpscrew.kernels.precision import as_vec3, image_shift, position_vector
 
 
 @wp.func
-def image_in_reach(x: wp.vec3, period: wp.vec3, period_origin: wp.vec3, reach: float,
-                   image: int) -> bool:
+def image_in_reach(
+    x: wp.vec3, period: wp.vec3, period_origin: wp.vec3, reach: float, image: int
+) -> bool:
     """Whether a point x of a periodic section (axial coordinate s = (x - o).a in [0, L),
     ``period`` = L a) can have partners within ``reach`` [m] in the image ``image`` (+1: the
     copies one period down, seen from near s = L; -1: one period up, seen from near s = 0)."""
@@ -33,8 +34,13 @@ def image_in_reach(x: wp.vec3, period: wp.vec3, period_origin: wp.vec3, reach: f
 
 
 @wp.func
-def image_in_reach(x: wp.vec3d, period: wp.vec3d, period_origin: wp.vec3d,  # noqa: F811
-                   reach: float, image: int) -> bool:
+def image_in_reach(
+    x: wp.vec3d,
+    period: wp.vec3d,
+    period_origin: wp.vec3d,  # noqa: F811
+    reach: float,
+    image: int,
+) -> bool:
     """As above for float64 positions: the section coordinate s in float64."""
     length = wp.length(period)
     s = wp.dot(x - period_origin, period) / length

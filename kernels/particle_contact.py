@@ -88,16 +88,19 @@ def plane_overlap(x: wp.vec3, point: wp.vec3, normal: wp.vec3, radius: float) ->
 
 
 @wp.func
-def plane_overlap(x: wp.vec3d, point: wp.vec3, normal: wp.vec3,  # noqa: F811
-                  radius: float) -> float:
+def plane_overlap(
+    x: wp.vec3d,
+    point: wp.vec3,
+    normal: wp.vec3,  # noqa: F811
+    radius: float,
+) -> float:
     """As above in float64 (Warp overload by argument type), rounded once."""
     gap = wp.dot(x - wp.vec3d(point), wp.vec3d(normal))
     return float(wp.float64(radius) - gap)
 
 
 @wp.func
-def tube_geometry(x: wp.vec3, origin: wp.vec3, axis: wp.vec3, tube_radius: float,
-                  radius: float):
+def tube_geometry(x: wp.vec3, origin: wp.vec3, axis: wp.vec3, tube_radius: float, radius: float):
     """(s, r, rho, overlap) of a sphere inside a tube: axial coordinate s = (x - o) . a [m],
     radial offset r = (x - o) - s a [m], rho = |r|, overlap = radius - (R - rho) [m]."""
     rel = x - origin
@@ -108,8 +111,13 @@ def tube_geometry(x: wp.vec3, origin: wp.vec3, axis: wp.vec3, tube_radius: float
 
 
 @wp.func
-def tube_geometry(x: wp.vec3d, origin: wp.vec3, axis: wp.vec3,  # noqa: F811
-                  tube_radius: float, radius: float):
+def tube_geometry(
+    x: wp.vec3d,
+    origin: wp.vec3,
+    axis: wp.vec3,  # noqa: F811
+    tube_radius: float,
+    radius: float,
+):
     """As above, everything in float64 and each result rounded once."""
     rel = x - wp.vec3d(origin)
     a = wp.vec3d(axis)
@@ -121,8 +129,7 @@ def tube_geometry(x: wp.vec3d, origin: wp.vec3, axis: wp.vec3,  # noqa: F811
 
 
 @wp.func
-def shaft_geometry(x: wp.vec3, origin: wp.vec3, axis: wp.vec3, shaft_radius: float,
-                   radius: float):
+def shaft_geometry(x: wp.vec3, origin: wp.vec3, axis: wp.vec3, shaft_radius: float, radius: float):
     """(s, r, rho, overlap) of a sphere outside a shaft, overlap = radius - (rho - R) [m]."""
     rel = x - origin
     s = wp.dot(rel, axis)
@@ -132,8 +139,13 @@ def shaft_geometry(x: wp.vec3, origin: wp.vec3, axis: wp.vec3, shaft_radius: flo
 
 
 @wp.func
-def shaft_geometry(x: wp.vec3d, origin: wp.vec3, axis: wp.vec3,  # noqa: F811
-                   shaft_radius: float, radius: float):
+def shaft_geometry(
+    x: wp.vec3d,
+    origin: wp.vec3,
+    axis: wp.vec3,  # noqa: F811
+    shaft_radius: float,
+    radius: float,
+):
     """As above, everything in float64 and each result rounded once."""
     rel = x - wp.vec3d(origin)
     a = wp.vec3d(axis)
@@ -151,14 +163,25 @@ def axis_lever(x: wp.vec3, origin: wp.vec3, radial: wp.vec3, offset: wp.vec3) ->
 
 
 @wp.func
-def axis_lever(x: wp.vec3d, origin: wp.vec3, radial: wp.vec3,  # noqa: F811
-               offset: wp.vec3) -> wp.vec3:
+def axis_lever(
+    x: wp.vec3d,
+    origin: wp.vec3,
+    radial: wp.vec3,  # noqa: F811
+    offset: wp.vec3,
+) -> wp.vec3:
     """The lever without its axial part: r - offset (the same a x (p - o) and moment)."""
     return radial - offset
 
 
-def make_particle_force_kernel(tangential: str, rolling: bool, planes: bool, tubes: bool,
-                               shafts: bool, helicoid: bool = False, precision: str = "float32"):
+def make_particle_force_kernel(
+    tangential: str,
+    rolling: bool,
+    planes: bool,
+    tubes: bool,
+    shafts: bool,
+    helicoid: bool = False,
+    precision: str = "float32",
+):
     """Build the force kernel for one physics variant.
 
     tangential: ``"mindlin"`` (history) or ``"coulomb"`` (history-free); rolling: EDEM type-A
@@ -220,9 +243,19 @@ def make_particle_force_kernel(tangential: str, rolling: bool, planes: bool, tub
                     arm = ri - overlap
                     v_rel = vi + wp.cross(wi, -arm * n)
                     p = mat_i * pairs.material_count + walls.plane_material[w]
-                    cf = pair_law(overlap, n, v_rel, wall_spring[slot], ri, mi,
-                                  pairs.youngs[p], pairs.shear[p], pairs.damping[p],
-                                  pairs.friction[p], dt)
+                    cf = pair_law(
+                        overlap,
+                        n,
+                        v_rel,
+                        wall_spring[slot],
+                        ri,
+                        mi,
+                        pairs.youngs[p],
+                        pairs.shear[p],
+                        pairs.damping[p],
+                        pairs.friction[p],
+                        dt,
+                    )
                     wall_spring[slot] = cf.spring
                     force += cf.force
                     torque += wp.cross(-arm * n, cf.force)
@@ -236,7 +269,8 @@ def make_particle_force_kernel(tangential: str, rolling: bool, planes: bool, tub
             for w in range(walls.tube_count):
                 slot = i * walls.slot_count + walls.plane_count + w
                 s, radial, rho, overlap = tube_geometry(
-                    xi, walls.tube_origin[w], walls.tube_axis[w], walls.tube_radius[w], ri)
+                    xi, walls.tube_origin[w], walls.tube_axis[w], walls.tube_radius[w], ri
+                )
                 inside = rho < walls.tube_radius[w]  # a centre beyond the wall has escaped
                 within = s >= 0.0 and s <= walls.tube_length[w]
                 if overlap > 0.0 and inside and within and rho > 0.0:
@@ -244,9 +278,19 @@ def make_particle_force_kernel(tangential: str, rolling: bool, planes: bool, tub
                     arm = ri - overlap
                     v_rel = vi + wp.cross(wi, -arm * n)
                     p = mat_i * pairs.material_count + walls.tube_material[w]
-                    cf = pair_law(overlap, n, v_rel, wall_spring[slot], ri, mi,
-                                  pairs.youngs[p], pairs.shear[p], pairs.damping[p],
-                                  pairs.friction[p], dt)
+                    cf = pair_law(
+                        overlap,
+                        n,
+                        v_rel,
+                        wall_spring[slot],
+                        ri,
+                        mi,
+                        pairs.youngs[p],
+                        pairs.shear[p],
+                        pairs.damping[p],
+                        pairs.friction[p],
+                        dt,
+                    )
                     wall_spring[slot] = cf.spring
                     force += cf.force
                     torque += wp.cross(-arm * n, cf.force)
@@ -274,9 +318,19 @@ def make_particle_force_kernel(tangential: str, rolling: bool, planes: bool, tub
                     v_wall = wp.cross(omega * a, lever)
                     v_rel = vi + wp.cross(wi, -arm * n) - v_wall
                     p = mat_i * pairs.material_count + walls.shaft_material[w]
-                    cf = pair_law(overlap, n, v_rel, wall_spring[slot], ri, mi,
-                                  pairs.youngs[p], pairs.shear[p], pairs.damping[p],
-                                  pairs.friction[p], dt)
+                    cf = pair_law(
+                        overlap,
+                        n,
+                        v_rel,
+                        wall_spring[slot],
+                        ri,
+                        mi,
+                        pairs.youngs[p],
+                        pairs.shear[p],
+                        pairs.damping[p],
+                        pairs.friction[p],
+                        dt,
+                    )
                     wall_spring[slot] = cf.spring
                     force += cf.force
                     torque += wp.cross(-arm * n, cf.force)
@@ -302,8 +356,19 @@ def make_particle_force_kernel(tangential: str, rolling: bool, planes: bool, tub
                 lever = helicoid_lever(hel, xi, rel, arm * n)  # contact point - origin
                 v_rel = vi + wp.cross(wi, -arm * n) - helicoid_velocity_rel(hel, lever, t)
                 p = mat_i * pairs.material_count + hel.material
-                cf = pair_law(overlap, n, v_rel, wall_spring[slot], ri, mi, pairs.youngs[p],
-                              pairs.shear[p], pairs.damping[p], pairs.friction[p], dt)
+                cf = pair_law(
+                    overlap,
+                    n,
+                    v_rel,
+                    wall_spring[slot],
+                    ri,
+                    mi,
+                    pairs.youngs[p],
+                    pairs.shear[p],
+                    pairs.damping[p],
+                    pairs.friction[p],
+                    dt,
+                )
                 wall_spring[slot] = cf.spring
                 force += cf.force
                 torque += wp.cross(-arm * n, cf.force)

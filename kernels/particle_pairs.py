@@ -75,7 +75,8 @@ def make_pair_kernel(tangential: str, rolling: bool, half: bool, precision: str 
             j = code // 3
             rj = particle_radius[j]
             overlap, dist, d = separation(
-                xi - particle_position[j] - image_shift(code - 3 * j - 1, period), ri + rj)
+                xi - particle_position[j] - image_shift(code - 3 * j - 1, period), ri + rj
+            )
             if overlap > 0.0 and dist > 0.0:
                 n = d / dist
                 arm_i = ri - 0.5 * overlap
@@ -86,9 +87,17 @@ def make_pair_kernel(tangential: str, rolling: bool, half: bool, precision: str 
                 p = mat_i * pairs.material_count + particle_material[j]
                 mj = particle_mass[j]
                 cf = pair_law(
-                    overlap, n, v_rel, neighbour_spring[slot], ri * rj / (ri + rj),
-                    mi * mj / (mi + mj), pairs.youngs[p], pairs.shear[p], pairs.damping[p],
-                    pairs.friction[p], dt,
+                    overlap,
+                    n,
+                    v_rel,
+                    neighbour_spring[slot],
+                    ri * rj / (ri + rj),
+                    mi * mj / (mi + mj),
+                    pairs.youngs[p],
+                    pairs.shear[p],
+                    pairs.damping[p],
+                    pairs.friction[p],
+                    dt,
                 )
                 neighbour_spring[slot] = cf.spring
                 force += cf.force
@@ -100,8 +109,9 @@ def make_pair_kernel(tangential: str, rolling: bool, half: bool, precision: str 
                     wp.atomic_sub(particle_force, j, cf.force)
                     wp.atomic_add(particle_torque, j, wp.cross(-arm_j * n, cf.force))
                     if wp.static(rolling):
-                        wp.atomic_add(particle_rolling, j,
-                                      pairs.rolling[p] * cf.normal_force * arm_j)
+                        wp.atomic_add(
+                            particle_rolling, j, pairs.rolling[p] * cf.normal_force * arm_j
+                        )
                     wp.atomic_add(particle_contacts, j, 1)
             else:
                 neighbour_spring[slot] = wp.vec3(0.0)

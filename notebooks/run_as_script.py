@@ -29,8 +29,10 @@ def code_cells(path: str) -> list[str]:
         source = "".join(cell.get("source", []))
         for line in source.splitlines():
             if line.lstrip().startswith(("%", "!")):
-                raise SystemExit(f"{path}: cell {k} uses an IPython magic ({line.strip()!r}); "
-                                 f"run it with jupyter instead")
+                raise SystemExit(
+                    f"{path}: cell {k} uses an IPython magic ({line.strip()!r}); "
+                    f"run it with jupyter instead"
+                )
         cells.append(source)
     return cells
 

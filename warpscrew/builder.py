@@ -115,12 +115,19 @@ class SceneBuilder:
         n = positions.shape[0]
         radii = np.broadcast_to(np.asarray(radii, dtype=np.float64), (n,))
         vel = np.zeros((n, 3)) if velocities is None else np.asarray(velocities, float)
-        ang = np.zeros((n, 3)) if angular_velocities is None else np.asarray(
-            angular_velocities, float)
+        ang = (
+            np.zeros((n, 3))
+            if angular_velocities is None
+            else np.asarray(angular_velocities, float)
+        )
         for i in range(n):
-            self.add_sphere(position=tuple(positions[i]), radius=float(radii[i]),
-                            material=material, velocity=tuple(vel[i]),
-                            angular_velocity=tuple(ang[i]))
+            self.add_sphere(
+                position=tuple(positions[i]),
+                radius=float(radii[i]),
+                material=material,
+                velocity=tuple(vel[i]),
+                angular_velocity=tuple(ang[i]),
+            )
         return self
 
     def add_fill(self, **kwargs: Any) -> SceneBuilder:
@@ -129,8 +136,9 @@ class SceneBuilder:
         return self
 
     # walls ------------------------------------------------------------------------------
-    def add_plane(self, *, point: Vec3, normal: Vec3, material: str,
-                  name: str | None = None) -> SceneBuilder:
+    def add_plane(
+        self, *, point: Vec3, normal: Vec3, material: str, name: str | None = None
+    ) -> SceneBuilder:
         """An infinite plane; particles live on the side ``normal`` points to."""
         name = name or f"plane{len(self._planes)}"
         self._planes.append(Plane(tuple(point), tuple(normal), material, name))
@@ -146,35 +154,78 @@ class SceneBuilder:
                 n[axis] = side
                 p = [0.0, 0.0, 0.0]
                 p[axis] = point[axis]
-                self.add_plane(point=tuple(p), normal=tuple(n), material=material,
-                               name=f"box_{'xyz'[axis]}{'lo' if side > 0 else 'hi'}")
+                self.add_plane(
+                    point=tuple(p),
+                    normal=tuple(n),
+                    material=material,
+                    name=f"box_{'xyz'[axis]}{'lo' if side > 0 else 'hi'}",
+                )
         return self
 
-    def add_tube(self, *, origin: Vec3, axis: Vec3, radius: float, length: float,
-                 material: str, name: str | None = None) -> SceneBuilder:
+    def add_tube(
+        self,
+        *,
+        origin: Vec3,
+        axis: Vec3,
+        radius: float,
+        length: float,
+        material: str,
+        name: str | None = None,
+    ) -> SceneBuilder:
         """The inside of a finite cylinder (open ends)."""
         name = name or f"tube{len(self._tubes)}"
         self._tubes.append(Tube(tuple(origin), tuple(axis), radius, length, material, name))
         return self
 
-    def add_shaft(self, *, origin: Vec3, axis: Vec3, radius: float, length: float,
-                  material: str, angular_velocity: float = 0.0, rpm: float | None = None,
-                  name: str | None = None) -> SceneBuilder:
+    def add_shaft(
+        self,
+        *,
+        origin: Vec3,
+        axis: Vec3,
+        radius: float,
+        length: float,
+        material: str,
+        angular_velocity: float = 0.0,
+        rpm: float | None = None,
+        name: str | None = None,
+    ) -> SceneBuilder:
         """The outside of a rotating cylinder; ``rpm`` overrides ``angular_velocity`` [rad/s]."""
         if rpm is not None:
             angular_velocity = 2.0 * math.pi * rpm / 60.0
         name = name or f"shaft{len(self._shafts)}"
-        self._shafts.append(Shaft(tuple(origin), tuple(axis), radius, length, material,
-                                  angular_velocity, name))
+        self._shafts.append(
+            Shaft(tuple(origin), tuple(axis), radius, length, material, angular_velocity, name)
+        )
         return self
 
     # fibres and screws ------------------------------------------------------------------
-    def add_fibre(self, root: Vec3, direction: Vec3, length: float, diameter: float,
-                  material: str, *, segments: int = 8, damping: float = 0.05,
-                  clamped: bool = True, carrier: str | None = None) -> SceneBuilder:
+    def add_fibre(
+        self,
+        root: Vec3,
+        direction: Vec3,
+        length: float,
+        diameter: float,
+        material: str,
+        *,
+        segments: int = 8,
+        damping: float = 0.05,
+        clamped: bool = True,
+        carrier: str | None = None,
+    ) -> SceneBuilder:
         """A flexible fibre clamped at ``root`` [m] pointing along ``direction``."""
-        self._fibres.append(Fibre(tuple(root), tuple(direction), length, diameter, material,
-                                  segments, damping, clamped, carrier))
+        self._fibres.append(
+            Fibre(
+                tuple(root),
+                tuple(direction),
+                length,
+                diameter,
+                material,
+                segments,
+                damping,
+                clamped,
+                carrier,
+            )
+        )
         return self
 
     def add_screw(self, **kwargs: Any) -> SceneBuilder:
@@ -208,13 +259,17 @@ class SceneBuilder:
     def build(self) -> Scene:
         """Validate and freeze. Raises :class:`~warpscrew.SceneError` on the first bad value."""
         n = len(self._rad)
-        spheres = Spheres(
-            position=np.asarray(self._pos, dtype=np.float64).reshape(n, 3),
-            radius=np.asarray(self._rad, dtype=np.float64).reshape(n),
-            velocity=np.asarray(self._vel, dtype=np.float64).reshape(n, 3),
-            angular_velocity=np.asarray(self._ang, dtype=np.float64).reshape(n, 3),
-            material=tuple(self._mat),
-        ) if n else Spheres.empty()
+        spheres = (
+            Spheres(
+                position=np.asarray(self._pos, dtype=np.float64).reshape(n, 3),
+                radius=np.asarray(self._rad, dtype=np.float64).reshape(n),
+                velocity=np.asarray(self._vel, dtype=np.float64).reshape(n, 3),
+                angular_velocity=np.asarray(self._ang, dtype=np.float64).reshape(n, 3),
+                material=tuple(self._mat),
+            )
+            if n
+            else Spheres.empty()
+        )
         scene = Scene(
             name=self.name,
             gravity=self.gravity,  # type: ignore[arg-type]

@@ -73,7 +73,8 @@ class RunInterrupted(KeyboardInterrupt):
         self.message = (
             f"interrupted by {name} at t = {self.time:.6g} s (step {self.step_count}); "
             f"checkpoint written to {self.checkpoint}; resume with: "
-            f"warpscrew run --resume {self.checkpoint}")
+            f"warpscrew run --resume {self.checkpoint}"
+        )
         super().__init__(self.message)
 
     @property
@@ -87,8 +88,9 @@ class RunInterrupted(KeyboardInterrupt):
 # --------------------------------------------------------------------------------------------
 
 
-def atomic_write(path: str | os.PathLike[str], write: typing.Callable[[typing.BinaryIO], None]
-                 ) -> None:
+def atomic_write(
+    path: str | os.PathLike[str], write: typing.Callable[[typing.BinaryIO], None]
+) -> None:
     """Call ``write(f)`` on ``PATH.tmp`` opened for binary writing, fsync, then rename over
     ``path``: a reader sees the old file or the new one, never half of one."""
     path = os.fspath(path)
@@ -113,17 +115,18 @@ def write_results_table(results: Any, path: str | os.PathLike[str]) -> None:
     p = os.fspath(path)
     table = results.to_table()
     if p.endswith(".json"):
-        blob = json.dumps({"summary": results.summary(),
-                           "series": {k: v.tolist() for k, v in table.items()}},
-                          default=float, indent=1).encode()
+        blob = json.dumps(
+            {"summary": results.summary(), "series": {k: v.tolist() for k, v in table.items()}},
+            default=float,
+            indent=1,
+        ).encode()
         atomic_write(p, lambda f: f.write(blob))
         return
     keys = list(table)
     rows = [",".join(keys)]
     n = max((len(v) for v in table.values()), default=0)
     for i in range(n):
-        rows.append(",".join(repr(float(table[k][i])) if i < len(table[k]) else ""
-                             for k in keys))
+        rows.append(",".join(repr(float(table[k][i])) if i < len(table[k]) else "" for k in keys))
     blob = ("\n".join(rows) + "\n").encode()
     atomic_write(p, lambda f: f.write(blob))
 
@@ -152,8 +155,11 @@ def scene_from_dict(data: dict[str, Any]) -> Scene:
             if not isinstance(value, dict):
                 raise TypeError(f"{tp.__name__}: expected a mapping, got {type(value).__name__}")
             hints = typing.get_type_hints(tp, vars(scene_mod))
-            kwargs = {f.name: build(hints[f.name], value[f.name])
-                      for f in dataclasses.fields(tp) if f.name in value}
+            kwargs = {
+                f.name: build(hints[f.name], value[f.name])
+                for f in dataclasses.fields(tp)
+                if f.name in value
+            }
             if tp is scene_mod.Spheres:
                 for k in ("position", "velocity", "angular_velocity"):
                     kwargs[k] = np.asarray(value[k], dtype=np.float64).reshape(-1, 3)
@@ -222,18 +228,22 @@ def save(sim: Simulation, path: str | os.PathLike[str]) -> None:
         for name, a in _arrays(cp.candidates).items():  # the particle-fibre Verlet list
             arrays[f"fibre_list/{name}"] = a.numpy()
         header["fibres"] = {
-            "current": int(cp.current), "capacity": int(cp.capacity),
+            "current": int(cp.current),
+            "capacity": int(cp.capacity),
             "candidate_capacity": int(cp.candidates.capacity),
-            "torque_sum": float(cp._torque_sum), "torque_steps": int(cp._torque_steps),
-            "substeps_done": int(fs._substeps_done), "wall_radius": float(fs.wall_radius),
+            "torque_sum": float(cp._torque_sum),
+            "torque_steps": int(cp._torque_steps),
+            "substeps_done": int(fs._substeps_done),
+            "wall_radius": float(fs.wall_radius),
         }
     pr, res = sim.probes, sim.results
     header["probes"] = {
-        "frame": int(pr.frame), "steps_since": int(pr._steps_since),
-        "prev_time": float(pr._prev_time), "every_steps": int(pr.every_steps),
+        "frame": int(pr.frame),
+        "steps_since": int(pr._steps_since),
+        "prev_time": float(pr._prev_time),
+        "every_steps": int(pr.every_steps),
     }
-    header["results"] = {"series": res.series, "wall_time": float(res.wall_time),
-                         "meta": res.meta}
+    header["results"] = {"series": res.series, "wall_time": float(res.wall_time), "meta": res.meta}
     if pr._prev_axial is not None:
         arrays["probe/prev_axial"] = np.asarray(pr._prev_axial)
     if res.speed_bin_edges is not None:
@@ -251,8 +261,9 @@ def save(sim: Simulation, path: str | os.PathLike[str]) -> None:
     try:
         atomic_write(path, write)
     except OSError as err:
-        raise CheckpointError(f"checkpoint {os.fspath(path)}: cannot write ({err.strerror or err})"
-                              ) from None
+        raise CheckpointError(
+            f"checkpoint {os.fspath(path)}: cannot write ({err.strerror or err})"
+        ) from None
 
 
 def _json_default(x: Any) -> Any:
@@ -272,8 +283,9 @@ def read(path: str | os.PathLike[str]) -> tuple[dict[str, Any], dict[str, np.nda
         with np.load(p, allow_pickle=False) as z:
             arrays = {k: z[k] for k in z.files}
     except Exception as err:  # noqa: BLE001  (zipfile, OSError, ValueError, EOFError ...)
-        raise CheckpointError(f"checkpoint {p}: not a warpscrew checkpoint "
-                              f"({type(err).__name__}: {err})") from None
+        raise CheckpointError(
+            f"checkpoint {p}: not a warpscrew checkpoint ({type(err).__name__}: {err})"
+        ) from None
     if "header" not in arrays:
         raise CheckpointError(f"checkpoint {p}: no header; not a warpscrew checkpoint")
     try:
@@ -285,12 +297,14 @@ def read(path: str | os.PathLike[str]) -> tuple[dict[str, Any], dict[str, np.nda
     if header.get("format_version") != FORMAT_VERSION:
         raise CheckpointError(
             f"checkpoint {p}: format_version = {header.get('format_version')!r}; expected "
-            f"{FORMAT_VERSION} (written by another warpscrew version)")
+            f"{FORMAT_VERSION} (written by another warpscrew version)"
+        )
     if header.get("warpscrew_version") != _version():
         raise CheckpointError(
             f"checkpoint {p}: warpscrew_version = {header.get('warpscrew_version')!r}; expected "
             f"{_version()!r} (resume with the version that wrote it: a different engine would "
-            f"not continue the same run)")
+            f"not continue the same run)"
+        )
     return header, arrays
 
 
@@ -299,19 +313,24 @@ def _entry(arrays: Any, key: str, p: str) -> np.ndarray:
     try:
         return arrays[key]
     except KeyError:
-        raise CheckpointError(f"checkpoint {p}: no array {key!r} (written by another build of "
-                              f"warpscrew {_version()}, or corrupt)") from None
+        raise CheckpointError(
+            f"checkpoint {p}: no array {key!r} (written by another build of "
+            f"warpscrew {_version()}, or corrupt)"
+        ) from None
 
 
 def _restore_array(target: Any, data: np.ndarray, where: str, p: str) -> None:
     if tuple(target.numpy().shape) != tuple(data.shape):
-        raise CheckpointError(f"checkpoint {p}: {where} has shape {data.shape}; expected "
-                              f"{target.numpy().shape} (corrupt or another scene)")
+        raise CheckpointError(
+            f"checkpoint {p}: {where} has shape {data.shape}; expected "
+            f"{target.numpy().shape} (corrupt or another scene)"
+        )
     target.assign(np.ascontiguousarray(data))
 
 
-def load(path: str | os.PathLike[str], device: str | None = None,
-         scene: Scene | None = None) -> Simulation:
+def load(
+    path: str | os.PathLike[str], device: str | None = None, scene: Scene | None = None
+) -> Simulation:
     """Rebuild the simulation a checkpoint was written from (see :meth:`Simulation.resume`)."""
     import warp as wp
 
@@ -322,13 +341,15 @@ def load(path: str | os.PathLike[str], device: str | None = None,
     saved_hash = header.get("scene_hash")
     embedded = scene_from_dict(header["scene"])
     if embedded.content_hash() != saved_hash:
-        raise CheckpointError(f"checkpoint {p}: the embedded scene does not match its hash "
-                              f"(corrupt file)")
+        raise CheckpointError(
+            f"checkpoint {p}: the embedded scene does not match its hash (corrupt file)"
+        )
     if scene is not None and scene.content_hash() != saved_hash:
         raise CheckpointError(
             f"checkpoint {p}: scene_hash = {saved_hash[:12]}...; expected the hash of the given "
             f"scene {scene.name!r} ({scene.content_hash()[:12]}...): the checkpoint is of "
-            f"another scene (or the scene file was edited since)")
+            f"another scene (or the scene file was edited since)"
+        )
     try:
         sim = Simulation(embedded, device=device or header.get("device", "cpu"))
     except SceneError as err:
@@ -336,29 +357,34 @@ def load(path: str | os.PathLike[str], device: str | None = None,
     if sim.feed is not None:  # open feed: resize to the saved active count first (feed.py)
         sim.feed.load_state(header, arrays, p)
     if sim.dt != header["dt"] or sim.model.particle_count != header["particle_count"]:
-        raise CheckpointError(f"checkpoint {p}: dt = {header['dt']!r} s; the rebuilt scene "
-                              f"gives {sim.dt!r} s (another engine version?)")
+        raise CheckpointError(
+            f"checkpoint {p}: dt = {header['dt']!r} s; the rebuilt scene "
+            f"gives {sim.dt!r} s (another engine version?)"
+        )
     st = sim.state
     st.capacity = int(header["capacity"])
     current = st.arrays()
     for key, data in arrays.items():
         if not key.startswith("state/"):
             continue
-        name = key[len("state/"):]
+        name = key[len("state/") :]
         old = current.get(name)
         if old is None:
             raise CheckpointError(f"checkpoint {p}: unknown state array {name!r}")
         host = old.numpy()
         if data.dtype != host.dtype:  # assign() would convert silently (float64 <-> float32)
-            raise CheckpointError(f"checkpoint {p}: state/{name} is {data.dtype}; the scene's "
-                                  f"state holds {host.dtype} (settings.precision = "
-                                  f"{sim.scene.settings.precision!r}; corrupt file?)")
+            raise CheckpointError(
+                f"checkpoint {p}: state/{name} is {data.dtype}; the scene's "
+                f"state holds {host.dtype} (settings.precision = "
+                f"{sim.scene.settings.precision!r}; corrupt file?)"
+            )
         if tuple(old.shape) == tuple(data.shape[:1]) and host.shape == data.shape:
             old.assign(np.ascontiguousarray(data))
         else:  # capacity-dependent arrays (the neighbour list) may have grown
-            setattr(st, name, wp.array(np.ascontiguousarray(data), dtype=old.dtype,
-                                       device=sim.device))
-    missing = set(current) - {k[len("state/"):] for k in arrays if k.startswith("state/")}
+            setattr(
+                st, name, wp.array(np.ascontiguousarray(data), dtype=old.dtype, device=sim.device)
+            )
+    missing = set(current) - {k[len("state/") :] for k in arrays if k.startswith("state/")}
     if missing:
         raise CheckpointError(f"checkpoint {p}: state arrays missing: {sorted(missing)}")
     if sim.fibres is not None:
@@ -371,18 +397,22 @@ def load(path: str | os.PathLike[str], device: str | None = None,
         for name, a in _arrays(cp).items():
             _restore_array(a, _entry(arrays, f"coupling/{name}", p), f"coupling/{name}", p)
         if "candidate_capacity" not in meta:
-            raise CheckpointError(f"checkpoint {p}: no particle-fibre candidate list (written "
-                                  f"by an older build of warpscrew {_version()}; resume it "
-                                  f"with that build)")
+            raise CheckpointError(
+                f"checkpoint {p}: no particle-fibre candidate list (written "
+                f"by an older build of warpscrew {_version()}; resume it "
+                f"with that build)"
+            )
         cp.candidates.resize(int(meta["candidate_capacity"]))
         for name, a in _arrays(cp.candidates).items():
             _restore_array(a, _entry(arrays, f"fibre_list/{name}", p), f"fibre_list/{name}", p)
         cp.capacity = int(meta["capacity"])
         for k in range(2):
-            cp.slot_segment[k] = wp.array(arrays[f"coupling/slot_segment_{k}"], dtype=int,
-                                          device=sim.device)
-            cp.spring[k] = wp.array(arrays[f"coupling/spring_{k}"], dtype=wp.vec3,
-                                    device=sim.device)
+            cp.slot_segment[k] = wp.array(
+                arrays[f"coupling/slot_segment_{k}"], dtype=int, device=sim.device
+            )
+            cp.spring[k] = wp.array(
+                arrays[f"coupling/spring_{k}"], dtype=wp.vec3, device=sim.device
+            )
         cp.current = int(meta["current"])
         cp._torque_sum = float(meta["torque_sum"])
         cp._torque_steps = int(meta["torque_steps"])

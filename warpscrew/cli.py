@@ -65,17 +65,23 @@ def cmd_run(args: argparse.Namespace) -> int:
     overrides = parse_overrides(args.set)
     if args.resume:
         if overrides and not args.scene:
-            raise SceneError("--set", None, sorted(overrides), expected=None,
-                             message="--set cannot change a resumed run (the checkpoint holds "
-                             "its scene); pass SCENE too to check the checkpoint against it")
+            raise SceneError(
+                "--set",
+                None,
+                sorted(overrides),
+                expected=None,
+                message="--set cannot change a resumed run (the checkpoint holds "
+                "its scene); pass SCENE too to check the checkpoint against it",
+            )
         # with an explicit SCENE the checkpoint must be of that scene (content hash)
         given = None
         if args.scene:
             given = ws.load_scene(args.scene)
             if overrides:
                 given = given.with_overrides(overrides)
-        sim = ws.Simulation.resume(args.resume, device=args.device, scene=given,
-                                   threads=args.threads)
+        sim = ws.Simulation.resume(
+            args.resume, device=args.device, scene=given, threads=args.threads
+        )
         scene = sim.scene
         duration = args.duration
         if duration is None:  # the rest of the scene's duration
@@ -89,9 +95,14 @@ def cmd_run(args: argparse.Namespace) -> int:
     checkpoint = args.checkpoint or args.resume or f"{scene.name}.ckpt"
     try:
         if duration is None or round(duration / sim.dt) > 0:
-            results = sim.run(duration=duration, record=args.record, progress=not args.quiet,
-                              usd_trajectory=args.usd, checkpoint=checkpoint,
-                              checkpoint_every=args.checkpoint_every)
+            results = sim.run(
+                duration=duration,
+                record=args.record,
+                progress=not args.quiet,
+                usd_trajectory=args.usd,
+                checkpoint=checkpoint,
+                checkpoint_every=args.checkpoint_every,
+            )
         else:
             results = sim.results
     except RunInterrupted as stop:
@@ -117,35 +128,64 @@ def cmd_run(args: argparse.Namespace) -> int:
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="warpscrew",
-        description="DEM of screw conveyors with flexible fibre blades, on NVIDIA Warp.")
+        description="DEM of screw conveyors with flexible fibre blades, on NVIDIA Warp.",
+    )
     parser.add_argument("--debug", action="store_true", help="show tracebacks of user errors")
     sub = parser.add_subparsers(dest="command", required=True)
 
     run = sub.add_parser("run", help="run a scene (the packaged default when SCENE is omitted)")
-    run.add_argument("scene", nargs="?", help=f"packaged name or .usda/.usd/.usdc path "
-                     f"(default: {DEFAULT_SCENE})")
+    run.add_argument(
+        "scene",
+        nargs="?",
+        help=f"packaged name or .usda/.usd/.usdc path (default: {DEFAULT_SCENE})",
+    )
     run.add_argument("--device", default="cpu", help="cpu | cuda | cuda:N (default cpu)")
     run.add_argument("--duration", type=float, default=None, help="simulated seconds")
-    run.add_argument("--threads", type=int, default=None, metavar="N",
-                     help="CPU threads (default: WARPSCREW_THREADS or every core)")
+    run.add_argument(
+        "--threads",
+        type=int,
+        default=None,
+        metavar="N",
+        help="CPU threads (default: WARPSCREW_THREADS or every core)",
+    )
     run.add_argument("--record", default=None, help="stream a Rerun recording to this .rrd")
     run.add_argument("--usd", default=None, help="also export trajectories to this .usdc")
-    run.add_argument("--set", action="append", metavar="KEY=VALUE",
-                     help="override a scene value, e.g. --set screw.rpm=600 (repeatable)")
+    run.add_argument(
+        "--set",
+        action="append",
+        metavar="KEY=VALUE",
+        help="override a scene value, e.g. --set screw.rpm=600 (repeatable)",
+    )
     run.add_argument("--json", action="store_true", help="print the summary as JSON")
     run.add_argument("--quiet", action="store_true", help="no progress bar")
-    run.add_argument("--checkpoint", default=None, metavar="PATH",
-                     help="checkpoint file written on SIGINT/SIGTERM and by --checkpoint-every "
-                     "(default: the --resume PATH, else SCENE_NAME.ckpt)")
-    run.add_argument("--checkpoint-every", type=float, default=None, metavar="S",
-                     help="also write a checkpoint every S seconds of simulated time")
-    run.add_argument("--resume", default=None, metavar="PATH",
-                     help="continue the run saved in this checkpoint (to the scene's duration "
-                     "unless --duration); with SCENE, refuse a checkpoint of another scene")
-    run.add_argument("--strict", action="store_true",
-                     help="refuse designs that break the paper's design rules (fibre root "
-                     "stress above [sigma], Eq. 5) instead of warning; same as "
-                     "WARPSCREW_STRICT=1")
+    run.add_argument(
+        "--checkpoint",
+        default=None,
+        metavar="PATH",
+        help="checkpoint file written on SIGINT/SIGTERM and by --checkpoint-every "
+        "(default: the --resume PATH, else SCENE_NAME.ckpt)",
+    )
+    run.add_argument(
+        "--checkpoint-every",
+        type=float,
+        default=None,
+        metavar="S",
+        help="also write a checkpoint every S seconds of simulated time",
+    )
+    run.add_argument(
+        "--resume",
+        default=None,
+        metavar="PATH",
+        help="continue the run saved in this checkpoint (to the scene's duration "
+        "unless --duration); with SCENE, refuse a checkpoint of another scene",
+    )
+    run.add_argument(
+        "--strict",
+        action="store_true",
+        help="refuse designs that break the paper's design rules (fibre root "
+        "stress above [sigma], Eq. 5) instead of warning; same as "
+        "WARPSCREW_STRICT=1",
+    )
     run.set_defaults(func=cmd_run)
 
     try:
@@ -154,8 +194,12 @@ def build_parser() -> argparse.ArgumentParser:
         add_model_parser = None
     if add_model_parser is not None:
         add_model_parser(sub)
-    from .tradeoff import add_tradeoff_parser; add_tradeoff_parser(sub)  # noqa: E702, I001
-    from .sweep import add_sweep_parser; add_sweep_parser(sub)  # noqa: E702, I001
+    from .tradeoff import add_tradeoff_parser
+
+    add_tradeoff_parser(sub)  # noqa: E702, I001
+    from .sweep import add_sweep_parser
+
+    add_sweep_parser(sub)  # noqa: E702, I001
     return parser
 
 

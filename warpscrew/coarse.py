@@ -86,10 +86,13 @@ def coarse_fill(fill: ParticleFill, factor: float, index: int = 0) -> ParticleFi
         need = 2.1 * max_radius(coarse)
         if any(h - lo_ < need for lo_, h in zip(lo, hi)):
             raise SceneError(
-                f"fill {index}", "box_hi", hi,
+                f"fill {index}",
+                "box_hi",
+                hi,
                 f"a box at least {need:g} m (2.1 coarse-grained radii, r' = {f:.4g} x "
                 f"{fill.radius:g} m with settings.coarse_graining = {factor:g}) above box_lo "
-                f"{lo} on every axis: lower settings.coarse_graining or enlarge the box")
+                f"{lo} on every axis: lower settings.coarse_graining or enlarge the box",
+            )
     return coarse
 
 

@@ -19,16 +19,18 @@ from .scene import Material, Scene
 # --------------------------------------------------------------------------------------------
 
 
-def effective_youngs(a: Material, b: Material, softening_a: float = 1.0,
-                     softening_b: float = 1.0) -> float:
+def effective_youngs(
+    a: Material, b: Material, softening_a: float = 1.0, softening_b: float = 1.0
+) -> float:
     """E* [Pa]: 1/E* = (1 - nu_a^2)/E_a + (1 - nu_b^2)/E_b  (Hertz; EDEM theory guide)."""
     ea = a.youngs_modulus / softening_a
     eb = b.youngs_modulus / softening_b
     return 1.0 / ((1.0 - a.poisson_ratio**2) / ea + (1.0 - b.poisson_ratio**2) / eb)
 
 
-def effective_shear(a: Material, b: Material, softening_a: float = 1.0,
-                    softening_b: float = 1.0) -> float:
+def effective_shear(
+    a: Material, b: Material, softening_a: float = 1.0, softening_b: float = 1.0
+) -> float:
     """G* [Pa]: 1/G* = 2(2 - nu_a)(1 + nu_a)/E_a + 2(2 - nu_b)(1 + nu_b)/E_b  (Mindlin; EDEM)."""
     ea = a.youngs_modulus / softening_a
     eb = b.youngs_modulus / softening_b
@@ -125,26 +127,33 @@ def rayleigh_time(radius: float, material: Material, softening: float = 1.0) -> 
     """T_R = pi R sqrt(rho / G) / (0.1631 nu + 0.8766) [s] (Rayleigh wave crossing a particle;
     EDEM / Li et al. 2005)."""
     g = material.shear_modulus / softening
-    return math.pi * radius * math.sqrt(material.density / g) / (
-        0.1631 * material.poisson_ratio + 0.8766
+    return (
+        math.pi
+        * radius
+        * math.sqrt(material.density / g)
+        / (0.1631 * material.poisson_ratio + 0.8766)
     )
 
 
-def hertz_contact_time(effective_radius: float, effective_mass: float, youngs: float,
-                       impact_speed: float) -> float:
+def hertz_contact_time(
+    effective_radius: float, effective_mass: float, youngs: float, impact_speed: float
+) -> float:
     """Duration of an undamped Hertz impact [s]:
     t_c = 2.9432 (m*^2 / (R* E*^2 v))^(1/5)  (Johnson, Contact Mechanics, 11.2:
     t_c = 2.94 delta_max / v with delta_max = (15 m* v^2 / (16 E* sqrt(R*)))^(2/5))."""
-    delta_max = (15.0 * effective_mass * impact_speed**2
-                 / (16.0 * youngs * math.sqrt(effective_radius))) ** 0.4
+    delta_max = (
+        15.0 * effective_mass * impact_speed**2 / (16.0 * youngs * math.sqrt(effective_radius))
+    ) ** 0.4
     return 2.9432 * delta_max / impact_speed
 
 
-def hertz_max_overlap(effective_radius: float, effective_mass: float, youngs: float,
-                      impact_speed: float) -> float:
+def hertz_max_overlap(
+    effective_radius: float, effective_mass: float, youngs: float, impact_speed: float
+) -> float:
     """delta_max = (15 m* v^2 / (16 E* sqrt(R*)))^(2/5) [m] (undamped Hertz impact)."""
-    return (15.0 * effective_mass * impact_speed**2
-            / (16.0 * youngs * math.sqrt(effective_radius))) ** 0.4
+    return (
+        15.0 * effective_mass * impact_speed**2 / (16.0 * youngs * math.sqrt(effective_radius))
+    ) ** 0.4
 
 
 # --------------------------------------------------------------------------------------------

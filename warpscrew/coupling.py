@@ -35,8 +35,9 @@ class FibreCandidates:
     Checkpoints save and restore it (warpscrew/checkpoint.py), so a resumed run continues
     bitwise."""
 
-    def __init__(self, n: int, nodes: int, position_dtype, device: str,
-                 capacity: int = FIBRE_CANDIDATES) -> None:
+    def __init__(
+        self, n: int, nodes: int, position_dtype, device: str, capacity: int = FIBRE_CANDIDATES
+    ) -> None:
         self.n, self.nodes, self.position_dtype, self.device = n, nodes, position_dtype, device
         self.rebuild = wp.ones(1, dtype=int, device=device)  # build at the first coupling
         self.overflow = wp.zeros(1, dtype=int, device=device)
@@ -49,8 +50,9 @@ class FibreCandidates:
         ``n`` particles, rebuilt at the next coupling."""
         if n != self.n:
             self.n = n
-            self.position_at_build = wp.zeros(max(n, 1), dtype=self.position_dtype,
-                                              device=self.device)
+            self.position_at_build = wp.zeros(
+                max(n, 1), dtype=self.position_dtype, device=self.device
+            )
             self.resize(self.capacity)
 
     def resize(self, capacity: int) -> None:
@@ -80,8 +82,12 @@ class FibreCoupling:
             raise SceneError("scene", "fibres", 0, "at least one fibre")
         carriers = {f.carrier for f in fibres}
         if len(carriers) > 1:
-            raise SceneError("fibres", "carrier", sorted(map(str, carriers)),
-                             "a single carrier for all fibres of a scene")
+            raise SceneError(
+                "fibres",
+                "carrier",
+                sorted(map(str, carriers)),
+                "a single carrier for all fibres of a scene",
+            )
         carrier = carriers.pop()
         self.carrier = carrier
         origin, axis, self._omega_fn, self._angle_fn = (0.0, 0.0, 0.0), (0.0, 0.0, 1.0), None, None
@@ -102,25 +108,49 @@ class FibreCoupling:
         if tube is not None:
             a, b = self.fibre_material_index, scene.material_index(tube.material)
             if not pt.defined[a, b]:
-                raise SceneError(f"interaction {fibre_material!r}/{tube.material!r}", None, None,
-                                 message=f"no interaction defined between the fibre material "
-                                 f"{fibre_material!r} and the tube material {tube.material!r}")
-            tube_props = FibreWallProps(float(pt.youngs[a, b]), float(pt.shear[a, b]),
-                                        float(pt.damping[a, b]), float(pt.friction[a, b]))
+                raise SceneError(
+                    f"interaction {fibre_material!r}/{tube.material!r}",
+                    None,
+                    None,
+                    message=f"no interaction defined between the fibre material "
+                    f"{fibre_material!r} and the tube material {tube.material!r}",
+                )
+            tube_props = FibreWallProps(
+                float(pt.youngs[a, b]),
+                float(pt.shear[a, b]),
+                float(pt.damping[a, b]),
+                float(pt.friction[a, b]),
+            )
         fibre_props = None
         if scene.settings.fibre_fibre_contact:  # fibre-fibre pair from the interaction table
             a = self.fibre_material_index
             if not pt.defined[a, a]:
-                raise SceneError(f"interaction {fibre_material!r}/{fibre_material!r}", None,
-                                 None, message=f"no interaction defined between the fibre "
-                                 f"material {fibre_material!r} and itself "
-                                 f"(settings.fibre_fibre_contact is on)")
-            fibre_props = FibreWallProps(float(pt.youngs[a, a]), float(pt.shear[a, a]),
-                                         float(pt.damping[a, a]), float(pt.friction[a, a]))
+                raise SceneError(
+                    f"interaction {fibre_material!r}/{fibre_material!r}",
+                    None,
+                    None,
+                    message=f"no interaction defined between the fibre "
+                    f"material {fibre_material!r} and itself "
+                    f"(settings.fibre_fibre_contact is on)",
+                )
+            fibre_props = FibreWallProps(
+                float(pt.youngs[a, a]),
+                float(pt.shear[a, a]),
+                float(pt.damping[a, a]),
+                float(pt.friction[a, a]),
+            )
         self.system = FibreSystem.from_fibres(
-            fibres, materials, device=sim.device, settings=scene.settings,
-            carrier_origin=origin, carrier_axis=axis, tube=tube, tube_contact=tube_props,
-            gravity=scene.gravity, fibre_contact=fibre_props)
+            fibres,
+            materials,
+            device=sim.device,
+            settings=scene.settings,
+            carrier_origin=origin,
+            carrier_axis=axis,
+            tube=tube,
+            tube_contact=tube_props,
+            gravity=scene.gravity,
+            fibre_contact=fibre_props,
+        )
         if screw is not None and len(screw.fibre_nodes0):
             self._prebend(screw, len(scene.fibres))
         self.sim = sim
@@ -177,8 +207,9 @@ class FibreCoupling:
         # from a seam has no partner across it
         longest = max(f.length for f in self.fibre_specs)
         # (+ half the skin: particles are wrapped only at neighbour rebuilds)
-        self.image_reach = (rmax * (1.0 + 0.5 * sim.scene.settings.neighbour_skin)
-                            + self.query_extra + longest)
+        self.image_reach = (
+            rmax * (1.0 + 0.5 * sim.scene.settings.neighbour_skin) + self.query_extra + longest
+        )
         # twice the query radius on the CPU: 8 cells per query instead of 27 over a sparse
         # set of segments (particle-fibre contact 17 -> 9.3 ms on the default screw)
         from .simulation import grid_cell_factor
@@ -186,10 +217,12 @@ class FibreCoupling:
         self.cell = max(grid_cell_factor(sim.device) * (rmax + self.query_extra), 1e-6)
         self.capacity = FIBRE_SLOTS
         dev = sim.device
-        self.slot_segment = [wp.full(max(n * self.capacity, 1), -1, dtype=int, device=dev)
-                             for _ in range(2)]
-        self.spring = [wp.zeros(max(n * self.capacity, 1), dtype=wp.vec3, device=dev)
-                       for _ in range(2)]
+        self.slot_segment = [
+            wp.full(max(n * self.capacity, 1), -1, dtype=int, device=dev) for _ in range(2)
+        ]
+        self.spring = [
+            wp.zeros(max(n * self.capacity, 1), dtype=wp.vec3, device=dev) for _ in range(2)
+        ]
         self.current = 0
         self.midpoint = wp.zeros(self.segment_count, dtype=wp.vec3, device=dev)
         self.grid = wp.HashGrid(32, 32, 32, device=dev)
@@ -198,17 +231,20 @@ class FibreCoupling:
         # the Verlet list of fibre segments: the same skin as the sphere neighbour list
         self.skin = s.neighbour_skin * rmax
         self.candidates = FibreCandidates(
-            n, fs.fibre_count * fs.nodes_per_fibre,
-            wp.vec3d if s.precision == "float64" else wp.vec3, dev)
+            n,
+            fs.fibre_count * fs.nodes_per_fibre,
+            wp.vec3d if s.precision == "float64" else wp.vec3,
+            dev,
+        )
         self._kernel = None
         from .kernels.fibre_coupling import fibre_candidate_kernels
 
         periodic = sim.screw is not None and sim.screw.periodic
-        self._k_candidates, self._k_particle_moved = fibre_candidate_kernels(
-            periodic, s.precision)
+        self._k_candidates, self._k_particle_moved = fibre_candidate_kernels(periodic, s.precision)
         if n:
             self._kernel = make_particle_fibre_kernel(
-                s.tangential_model, s.rolling_model != "none", periodic, precision=s.precision)
+                s.tangential_model, s.rolling_model != "none", periodic, precision=s.precision
+            )
 
     # ------------------------------------------------------------------------------------
     def couple(self, sim: Simulation, history_dt: float | None = None) -> None:
@@ -223,21 +259,47 @@ class FibreCoupling:
         n = sim.model.particle_count
         if not n:
             return
-        wp.launch(segment_midpoints, self.segment_count,
-                  inputs=[fs.node_position, fs.segment_node_a, fs.segment_node_b],
-                  outputs=[self.midpoint], device=sim.device)
+        wp.launch(
+            segment_midpoints,
+            self.segment_count,
+            inputs=[fs.node_position, fs.segment_node_a, fs.segment_node_b],
+            outputs=[self.midpoint],
+            device=sim.device,
+        )
         st, md = sim.state, sim.model
         cl = self._update_candidates(sim)
         src, dst = self.current, 1 - self.current
-        common = [md.particle_radius, md.particle_mass, md.particle_material,
-                  fs.node_mass, fs.node_radius, fs.segment_node_a, fs.segment_node_b,
-                  self.fibre_material_index, md.pairs, cl.candidate, cl.candidate_count,
-                  cl.capacity, st.particle_position, st.particle_velocity,
-                  st.particle_angular_velocity, fs.node_position, fs.node_velocity,
-                  fs.node_angular_velocity, self.slot_segment[src], self.spring[src],
-                  self.capacity, sim.period, sim.dt if history_dt is None else history_dt,
-                  self.slot_segment[dst], self.spring[dst], st.particle_force,
-                  st.particle_torque, st.particle_rolling, st.particle_contacts]
+        common = [
+            md.particle_radius,
+            md.particle_mass,
+            md.particle_material,
+            fs.node_mass,
+            fs.node_radius,
+            fs.segment_node_a,
+            fs.segment_node_b,
+            self.fibre_material_index,
+            md.pairs,
+            cl.candidate,
+            cl.candidate_count,
+            cl.capacity,
+            st.particle_position,
+            st.particle_velocity,
+            st.particle_angular_velocity,
+            fs.node_position,
+            fs.node_velocity,
+            fs.node_angular_velocity,
+            self.slot_segment[src],
+            self.spring[src],
+            self.capacity,
+            sim.period,
+            sim.dt if history_dt is None else history_dt,
+            self.slot_segment[dst],
+            self.spring[dst],
+            st.particle_force,
+            st.particle_torque,
+            st.particle_rolling,
+            st.particle_contacts,
+        ]
         main = [fs.node_external_force, fs.node_external_torque]
         ranges = sim.launcher.ranges(n)
         # with several CPU threads, range k > 0 scatters its node loads into its own arrays
@@ -247,11 +309,18 @@ class FibreCoupling:
             for a in buffers:
                 a.zero_()
         sim.launcher.launch_each(
-            self._kernel, n,
-            lambda k: common + (main if k == 0 else self._node_scatter[k - 1]) + [self.overflow])
+            self._kernel,
+            n,
+            lambda k: common + (main if k == 0 else self._node_scatter[k - 1]) + [self.overflow],
+        )
         for buffers in self._node_scatter[: ranges - 1]:  # in range order: deterministic
-            wp.launch(add_node_loads, fs.node_external_force.shape[0], inputs=buffers,
-                      outputs=main, device=sim.device)
+            wp.launch(
+                add_node_loads,
+                fs.node_external_force.shape[0],
+                inputs=buffers,
+                outputs=main,
+                device=sim.device,
+            )
         # the overflow flag is sticky: read (and cleared) when the simulation reads its other
         # flags, every step on the CPU, every check_interval steps on the GPU
         over, who = 0, 0
@@ -265,13 +334,20 @@ class FibreCoupling:
                 f"{sim.step_count}): particle {who} at {x.tolist()} touches at least {over} "
                 f"fibre segments, above the capacity {self.capacity}; "
                 f"this means fibres are packed tighter than a particle diameter -- coarsen "
-                f"screw.fibre_segments or check the fibre gap")
+                f"screw.fibre_segments or check the fibre gap"
+            )
         if fs.treatment == "quasi_static":  # the massless fibres take these contacts implicitly
             periodic = sim.screw is not None and sim.screw.periodic
             fs.set_particle_contact_stiffness(
-                md.particle_radius, md.particle_material, st.particle_position,
-                self.fibre_material_index, md.pairs, self.slot_segment[dst], self.capacity,
-                sim.period if periodic else None)
+                md.particle_radius,
+                md.particle_material,
+                st.particle_position,
+                self.fibre_material_index,
+                md.pairs,
+                self.slot_segment[dst],
+                self.capacity,
+                sim.period if periodic else None,
+            )
         self.current = dst
 
     def _update_candidates(self, sim: Simulation) -> FibreCandidates:
@@ -291,18 +367,37 @@ class FibreCoupling:
         self.grid.build(self.midpoint, self.cell)
         nodes = fs.node_position.shape[0]
         half_skin = 0.5 * self.skin
-        sim.launcher.launch(self._k_particle_moved, n,
-                            inputs=[st.particle_position, cl.position_at_build, half_skin],
-                            outputs=[cl.rebuild])
-        wp.launch(fibre_node_moved, nodes, inputs=[fs.node_position, cl.node_at_build, half_skin],
-                  outputs=[cl.rebuild], device=sim.device)
+        sim.launcher.launch(
+            self._k_particle_moved,
+            n,
+            inputs=[st.particle_position, cl.position_at_build, half_skin],
+            outputs=[cl.rebuild],
+        )
+        wp.launch(
+            fibre_node_moved,
+            nodes,
+            inputs=[fs.node_position, cl.node_at_build, half_skin],
+            outputs=[cl.rebuild],
+            device=sim.device,
+        )
         while True:
             sim.launcher.launch(
-                self._k_candidates, n,
-                inputs=[cl.rebuild, self.grid.id, self.midpoint, md.particle_radius,
-                        st.particle_position, self.query_extra + self.skin, sim.period,
-                        sim.period_origin, self.image_reach + self.skin, cl.capacity],
-                outputs=[cl.candidate, cl.candidate_count, cl.position_at_build, cl.overflow])
+                self._k_candidates,
+                n,
+                inputs=[
+                    cl.rebuild,
+                    self.grid.id,
+                    self.midpoint,
+                    md.particle_radius,
+                    st.particle_position,
+                    self.query_extra + self.skin,
+                    sim.period,
+                    sim.period_origin,
+                    self.image_reach + self.skin,
+                    cl.capacity,
+                ],
+                outputs=[cl.candidate, cl.candidate_count, cl.position_at_build, cl.overflow],
+            )
             if not (sim.check_interval == 1 or sim._host_check_due):
                 break
             need = int(cl.overflow.numpy()[0])
@@ -315,11 +410,17 @@ class FibreCoupling:
                     f"{self.query_extra + self.skin:.3g} m of its surface, above "
                     f"{MAX_FIBRE_CANDIDATES}; the fibres are packed far tighter than a "
                     f"particle diameter -- coarsen screw.fibre_segments or lower "
-                    f"settings.neighbour_skin")
+                    f"settings.neighbour_skin"
+                )
             cl.overflow.zero_()
             cl.resize(min(MAX_FIBRE_CANDIDATES, max(need, 2 * cl.capacity)))
-        wp.launch(fibre_node_snapshot, nodes, inputs=[cl.rebuild, fs.node_position],
-                  outputs=[cl.node_at_build], device=sim.device)
+        wp.launch(
+            fibre_node_snapshot,
+            nodes,
+            inputs=[cl.rebuild, fs.node_position],
+            outputs=[cl.node_at_build],
+            device=sim.device,
+        )
         cl.rebuild.zero_()
         return cl
 

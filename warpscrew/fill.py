@@ -80,7 +80,9 @@ def expand_fill(
         pts = pts[accept(pts, rmax)]
     if len(pts) < fill.count:
         raise SceneError(
-            f"fill {index}", "count", fill.count,
+            f"fill {index}",
+            "count",
+            fill.count,
             f"at most {len(pts)} particles of radius {rmax:g} m in this region "
             f"(lattice spacing {spacing:g} m)",
         )

@@ -142,8 +142,12 @@ class Model:
     # ------------------------------------------------------------------------------------
     @staticmethod
     def _collect_walls(scene: Scene, screw_geometry) -> WallSet:
-        ws = WallSet(planes=list(scene.planes), tubes=list(scene.tubes),
-                     shafts=list(scene.shafts), shaft_ramp=[0.0] * len(scene.shafts))
+        ws = WallSet(
+            planes=list(scene.planes),
+            tubes=list(scene.tubes),
+            shafts=list(scene.shafts),
+            shaft_ramp=[0.0] * len(scene.shafts),
+        )
         if screw_geometry is not None:
             ws.planes.extend(screw_geometry.planes)
             tube, shaft = screw_geometry.tube, screw_geometry.shaft

@@ -113,7 +113,11 @@ def check_precision(sim: Simulation) -> None:
         "the float32 spacing of its coordinates (%.3g m): its resting contact force will be "
         "quantisation noise of order m g (docs/tradeoff.md, Precision); use "
         "settings.precision = 'float64' or put the scene's origin near the particles",
-        k, np.round(x, 4).tolist(), ratio, float(np.spacing(np.float32(np.abs(x).max()))))
+        k,
+        np.round(x, 4).tolist(),
+        ratio,
+        float(np.spacing(np.float32(np.abs(x).max()))),
+    )
 
 
 def _period_of(sim: Simulation) -> tuple[np.ndarray, np.ndarray, float] | None:
@@ -132,9 +136,9 @@ def _cell_hash(c: np.ndarray) -> np.ndarray:
         return (c[:, 0] * 73856093) ^ (c[:, 1] * 19349663) ^ (c[:, 2] * 83492791)
 
 
-def overlapping_pairs(position: np.ndarray, radius: np.ndarray,
-                      tolerance: float = OVERLAP_TOLERANCE) -> tuple[np.ndarray, np.ndarray,
-                                                                     np.ndarray]:
+def overlapping_pairs(
+    position: np.ndarray, radius: np.ndarray, tolerance: float = OVERLAP_TOLERANCE
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Pairs (i < j) whose overlap r_i + r_j - |x_i - x_j| exceeds ``tolerance`` min(r_i, r_j).
 
     Cell list of edge 2 r_max: every touching pair lies in the same or adjacent cells.
@@ -153,8 +157,13 @@ def overlapping_pairs(position: np.ndarray, radius: np.ndarray,
     sorted_key = key[order]
     out_i, out_j, out_o = [], [], []
     # half of the 26 neighbour offsets (+ the own cell): each pair of cells is visited once
-    offsets = [(dx, dy, dz) for dx in (-1, 0, 1) for dy in (-1, 0, 1) for dz in (-1, 0, 1)
-               if (dx, dy, dz) >= (0, 0, 0)]
+    offsets = [
+        (dx, dy, dz)
+        for dx in (-1, 0, 1)
+        for dy in (-1, 0, 1)
+        for dz in (-1, 0, 1)
+        if (dx, dy, dz) >= (0, 0, 0)
+    ]
     for off in offsets:
         nk = _cell_hash(c + np.array(off, dtype=np.int64))
         start = np.searchsorted(sorted_key, nk, side="left")
@@ -182,9 +191,9 @@ def overlapping_pairs(position: np.ndarray, radius: np.ndarray,
     return i[first], j[first], o[first]
 
 
-def periodic_images(position: np.ndarray, radius: np.ndarray,
-                    period: tuple[np.ndarray, np.ndarray, float]
-                    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def periodic_images(
+    position: np.ndarray, radius: np.ndarray, period: tuple[np.ndarray, np.ndarray, float]
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Spheres plus their images one section length up and down the axis, for the spheres
     within 2 r_max of a seam (only those can touch across it): (positions, radii, index of the
     original sphere of each row)."""
@@ -203,9 +212,12 @@ def periodic_images(position: np.ndarray, radius: np.ndarray,
     return xs, rs, src
 
 
-def check_overlaps(position: np.ndarray, radius: np.ndarray,
-                   tolerance: float = OVERLAP_TOLERANCE,
-                   period: tuple[np.ndarray, np.ndarray, float] | None = None) -> None:
+def check_overlaps(
+    position: np.ndarray,
+    radius: np.ndarray,
+    tolerance: float = OVERLAP_TOLERANCE,
+    period: tuple[np.ndarray, np.ndarray, float] | None = None,
+) -> None:
     """Raise :class:`SceneError` naming the worst overlapping pair of spheres, if any.
     ``period`` (origin, unit axis, length): also pairs across the seams of a periodic
     section (a sphere near s = L against one near s = 0)."""
@@ -225,15 +237,18 @@ def check_overlaps(position: np.ndarray, radius: np.ndarray,
     a, b = int(i[k]), int(j[k])
     rmin = float(min(radius[a], radius[b]))
     raise SceneError(
-        f"spheres {a} and {b}", "position",
+        f"spheres {a} and {b}",
+        "position",
         (tuple(float(v) for v in position[a]), tuple(float(v) for v in position[b])),
         f"initial overlaps of at most {tolerance:.0%} of the smaller radius; they overlap by "
         f"{float(ov[k]):.3g} m = {float(ov[k]) / rmin:.1%} of {rmin:.3g} m "
-        f"({len(i)} such pair(s); spread the spheres or use a fill)")
+        f"({len(i)} such pair(s); spread the spheres or use a fill)",
+    )
 
 
-def wall_overlaps(sim: Simulation, position: np.ndarray, radius: np.ndarray
-                  ) -> list[tuple[float, int, str]]:
+def wall_overlaps(
+    sim: Simulation, position: np.ndarray, radius: np.ndarray
+) -> list[tuple[float, int, str]]:
     """(overlap / r, sphere, wall) for every explicit sphere that starts overlapping a plane,
     the inside of a tube or a shaft by more than ``OVERLAP_TOLERANCE`` of its radius, or
     whose centre lies beyond the wall (outside a tube, inside a shaft, behind a plane)."""
@@ -247,8 +262,10 @@ def wall_overlaps(sim: Simulation, position: np.ndarray, radius: np.ndarray
         n = np.asarray(p.normal, float)
         n = n / np.linalg.norm(n)
         ov = r - (x - np.asarray(p.point, float)) @ n
-        out += [(float(ov[i] / r[i]), int(i), f"plane {k}") for i in
-                np.flatnonzero(ov > OVERLAP_TOLERANCE * r)]
+        out += [
+            (float(ov[i] / r[i]), int(i), f"plane {k}")
+            for i in np.flatnonzero(ov > OVERLAP_TOLERANCE * r)
+        ]
     for kind, items, sign in (("tube", ws.tubes, 1.0), ("shaft", ws.shafts, -1.0)):
         for k, c in enumerate(items):
             a = np.asarray(c.axis, float)
@@ -271,10 +288,13 @@ def check_wall_overlaps(sim: Simulation, position: np.ndarray, radius: np.ndarra
         return
     frac, i, wall = max(bad)
     raise SceneError(
-        f"sphere {i}", "position", tuple(float(v) for v in position[i]),
+        f"sphere {i}",
+        "position",
+        tuple(float(v) for v in position[i]),
         f"a sphere clear of the walls (at most {OVERLAP_TOLERANCE:.0%} of its radius in "
         f"contact); it starts {frac:.1%} of its radius {float(radius[i]):.3g} m into {wall} "
-        f"({len(bad)} such sphere(s); move them or use a fill)")
+        f"({len(bad)} such sphere(s); move them or use a fill)",
+    )
 
 
 # --------------------------------------------------------------------------------------------
@@ -302,7 +322,10 @@ def check_fibres(scene: Scene, *, strict: bool | None = None) -> None:
         log.warning(
             "screw: fibre_length = %.4g m is shorter than the clearance (D - d_z)/2 = %.4g m: "
             "the fibres never touch the tube wall (the no-load test case; no conveying by "
-            "wall preload)", s.fibre_length, s.clearance)
+            "wall preload)",
+            s.fibre_length,
+            s.clearance,
+        )
         return
     sigma = fibre_root_stress(scene)
     if sigma is None or sigma <= ALLOWABLE_STRESS:
@@ -311,14 +334,19 @@ def check_fibres(scene: Scene, *, strict: bool | None = None) -> None:
 
     E = scene.material(s.fibre_material).youngs_modulus
     mu1 = scene.interaction(s.fibre_material, s.tube_material).friction
-    limit = stress_length_limit(ALLOWABLE_STRESS, mu1,
-                                euler_preload(E, s.fibre_diameter, s.fibre_length),
-                                s.fibre_diameter)
-    what = (f"fibres with a root bending stress <= [sigma] = {ALLOWABLE_STRESS / 1e6:g} MPa "
-            f"(paper Eq. 5 with Eqs. 1-2); this design gives {sigma / 1e6:.3g} MPa "
-            f"(l <= {limit * 1e3:.3g} mm at this preload)")
+    limit = stress_length_limit(
+        ALLOWABLE_STRESS, mu1, euler_preload(E, s.fibre_diameter, s.fibre_length), s.fibre_diameter
+    )
+    what = (
+        f"fibres with a root bending stress <= [sigma] = {ALLOWABLE_STRESS / 1e6:g} MPa "
+        f"(paper Eq. 5 with Eqs. 1-2); this design gives {sigma / 1e6:.3g} MPa "
+        f"(l <= {limit * 1e3:.3g} mm at this preload)"
+    )
     if strict:
         raise SceneError("screw", "fibre_length", s.fibre_length, what)
-    log.warning("screw: fibre_length = %.4g m; the paper's design rule asks for %s; "
-                "the fibres would yield (set WARPSCREW_STRICT=1 to refuse such designs)",
-                s.fibre_length, what)
+    log.warning(
+        "screw: fibre_length = %.4g m; the paper's design rule asks for %s; "
+        "the fibres would yield (set WARPSCREW_STRICT=1 to refuse such designs)",
+        s.fibre_length,
+        what,
+    )

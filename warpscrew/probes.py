@@ -56,9 +56,18 @@ class Results:
         t = self["time"]
         start = int(len(t) * settle_fraction)
         sel = slice(start, None)
-        for key in ("drive_torque", "power", "mass_flow", "mean_axial_velocity", "mean_speed",
-                    "kinetic_energy", "contact_count", "fill_level",
-                    "inlet_mass_flow", "outlet_mass_flow"):  # the last two: open feed only
+        for key in (
+            "drive_torque",
+            "power",
+            "mass_flow",
+            "mean_axial_velocity",
+            "mean_speed",
+            "kinetic_energy",
+            "contact_count",
+            "fill_level",
+            "inlet_mass_flow",
+            "outlet_mass_flow",
+        ):  # the last two: open feed only
             if key in self.series:
                 vals = self[key][sel]
                 out[f"mean_{key}"] = float(np.mean(vals)) if len(vals) else math.nan
@@ -86,8 +95,12 @@ class Probes:
         out = sim.scene.output
         self.every_steps = out.every_steps or max(1, int(round(out.every_time / sim.dt)))
         self.results = Results()
-        self.results.meta = {"device": sim.device, "dt": sim.dt,
-                             "particles": sim.model.particle_count, "scene": sim.scene.name}
+        self.results.meta = {
+            "device": sim.device,
+            "dt": sim.dt,
+            "particles": sim.model.particle_count,
+            "scene": sim.scene.name,
+        }
         self.recorder = None
         self.usd_writer = None
         self.frame = 0
@@ -100,8 +113,9 @@ class Probes:
             self.origin = np.asarray(screw.origin)
             self.length = screw.length
             self.flow_plane = out.flow_plane * screw.length
-            self.annulus_volume = math.pi * (screw.tube_radius**2 - screw.shaft_radius**2) \
-                * screw.length
+            self.annulus_volume = (
+                math.pi * (screw.tube_radius**2 - screw.shaft_radius**2) * screw.length
+            )
         volumes = 4.0 / 3.0 * math.pi * sim.model.init.radius**3
         self.particle_volume = float(volumes.sum())
         self.speed_edges = np.linspace(0.0, out.speed_max, out.speed_bins + 1)
@@ -182,11 +196,13 @@ class Probes:
         if sim.periodic:
             # unwrap jumps across the periodic boundary (a particle moves << L per frame)
             cur = cur + np.round((prev - cur) / self.length) * self.length
-            crossings = (np.floor((cur - self.flow_plane) / self.length)
-                         - np.floor((prev - self.flow_plane) / self.length))
+            crossings = np.floor((cur - self.flow_plane) / self.length) - np.floor(
+                (prev - self.flow_plane) / self.length
+            )
         else:
             crossings = ((prev < self.flow_plane) & (cur >= self.flow_plane)).astype(float) - (
-                (prev >= self.flow_plane) & (cur < self.flow_plane)).astype(float)
+                (prev >= self.flow_plane) & (cur < self.flow_plane)
+            ).astype(float)
         flow = float(np.sum(crossings * sim.model.particle_mass_host)) / (t - self._prev_time)
         self._prev_axial, self._prev_time = axial, t
         return flow
@@ -215,10 +231,15 @@ class Probes:
         if self.recorder is not None:
             scalars = {k: val for k, val in (values or {}).items() if k != "time"}
             self.recorder.log_frame(
-                time=sim.time, frame=self.frame, positions=x, radii=sim.model.init.radius,
-                velocities=v, fibre_nodes=nodes,
+                time=sim.time,
+                frame=self.frame,
+                positions=x,
+                radii=sim.model.init.radius,
+                velocities=v,
+                fibre_nodes=nodes,
                 shaft_angle=sim.screw.angle_at(sim.time) if sim.screw is not None else None,
-                scalars=scalars)
+                scalars=scalars,
+            )
         if self.usd_writer is not None:
             self.usd_writer.write_frame(sim.time, x, sim.model.init.radius, fibre_nodes=nodes)
 

@@ -347,13 +347,16 @@ class ScrewDesign:
         _non_negative(ent, "rigid_clearance", self.rigid_clearance)
         if self.blade == "rigid" and self.rigid_clearance >= self.clearance:
             raise SceneError(
-                ent, "rigid_clearance", self.rigid_clearance,
+                ent,
+                "rigid_clearance",
+                self.rigid_clearance,
                 f"less than the radial clearance {self.clearance:g} m",
             )
         _finite(ent, "rpm", self.rpm)
         _non_negative(ent, "ramp_time", self.ramp_time)
-        _in_range(ent, "inclination_deg", self.inclination_deg, 0.0, 90.0,
-                  lo_open=False, hi_open=False)
+        _in_range(
+            ent, "inclination_deg", self.inclination_deg, 0.0, 90.0, lo_open=False, hi_open=False
+        )
         _vec3(ent, "origin", self.origin)
         _choice(ent, "feed", self.feed, ("periodic", "closed", "open"))
 
@@ -388,8 +391,7 @@ class ParticleFill:
         hi = _vec3(ent, "box_hi", self.box_hi)
         if self.region == "box" and any(h - l < 2.0 * r for l, h in zip(lo, hi)):
             raise SceneError(ent, "box_hi", hi, f"at least one diameter above box_lo {lo}")
-        _choice(ent, "radius_distribution", self.radius_distribution,
-                ("mono", "uniform", "normal"))
+        _choice(ent, "radius_distribution", self.radius_distribution, ("mono", "uniform", "normal"))
         spread = _non_negative(ent, "radius_spread", self.radius_spread)
         if self.radius_distribution != "mono" and spread * 2.0 >= r:
             raise SceneError(ent, "radius_spread", spread, f"less than radius/2 ({r / 2:g} m)")
@@ -419,15 +421,23 @@ class TimeStep:
         ent = "time_step"
         if self.dt is not None:
             _positive(ent, "dt", self.dt)
-        _in_range(ent, "rayleigh_fraction", self.rayleigh_fraction, 0.0, 1.0,
-                  lo_open=True, hi_open=False)
+        _in_range(
+            ent, "rayleigh_fraction", self.rayleigh_fraction, 0.0, 1.0, lo_open=True, hi_open=False
+        )
         if self.max_impact_speed is not None:
             _positive(ent, "max_impact_speed", self.max_impact_speed)
         if not isinstance(self.force, bool):
             raise SceneError(ent, "force", self.force, "true or false")
         if self.restitution_tolerance is not None:
-            _in_range(ent, "restitution_tolerance", self.restitution_tolerance, 0.0, 1.0,
-                      lo_open=True, hi_open=False)
+            _in_range(
+                ent,
+                "restitution_tolerance",
+                self.restitution_tolerance,
+                0.0,
+                1.0,
+                lo_open=True,
+                hi_open=False,
+            )
 
 
 @dataclass(frozen=True)
@@ -471,23 +481,36 @@ class Settings:
         _choice(ent, "tangential_model", self.tangential_model, ("mindlin", "coulomb"))
         _choice(ent, "rolling_model", self.rolling_model, ("constant", "none"))
         _choice(ent, "precision", self.precision, ("float32", "float64"))
-        _in_range(ent, "neighbour_skin", self.neighbour_skin, 0.0, 2.0, lo_open=False,
-                  hi_open=False)
+        _in_range(
+            ent, "neighbour_skin", self.neighbour_skin, 0.0, 2.0, lo_open=False, hi_open=False
+        )
         _int_at_least(ent, "rebuild_interval", self.rebuild_interval, 0)
         _int_at_least(ent, "contacts_per_particle", self.contacts_per_particle, 1)
         _choice(ent, "pair_list", self.pair_list, ("auto", "full", "half"))
-        _in_range(ent, "youngs_softening", self.youngs_softening, 1.0, 1e6, lo_open=False,
-                  hi_open=False)
-        _choice(ent, "fibre_treatment", self.fibre_treatment,
-                ("substep", "axial_scaled", "quasi_static", "rigid"))
+        _in_range(
+            ent, "youngs_softening", self.youngs_softening, 1.0, 1e6, lo_open=False, hi_open=False
+        )
+        _choice(
+            ent,
+            "fibre_treatment",
+            self.fibre_treatment,
+            ("substep", "axial_scaled", "quasi_static", "rigid"),
+        )
         _int_at_least(ent, "fibre_substeps", self.fibre_substeps, 0)
-        _in_range(ent, "fibre_axial_stiffness_scale", self.fibre_axial_stiffness_scale,
-                  0.0, 1.0, lo_open=True, hi_open=False)
+        _in_range(
+            ent,
+            "fibre_axial_stiffness_scale",
+            self.fibre_axial_stiffness_scale,
+            0.0,
+            1.0,
+            lo_open=True,
+            hi_open=False,
+        )
         if not isinstance(self.fibre_fibre_contact, bool):
-            raise SceneError(ent, "fibre_fibre_contact", self.fibre_fibre_contact,
-                             "true or false")
-        _in_range(ent, "coarse_graining", self.coarse_graining, 1.0, 100.0, lo_open=False,
-                  hi_open=False)
+            raise SceneError(ent, "fibre_fibre_contact", self.fibre_fibre_contact, "true or false")
+        _in_range(
+            ent, "coarse_graining", self.coarse_graining, 1.0, 100.0, lo_open=False, hi_open=False
+        )
 
 
 @dataclass(frozen=True)
@@ -600,8 +623,9 @@ class Scene:
         for m in self.materials:
             if m.name == name:
                 return m
-        raise SceneError("scene", "material", name,
-                         "one of " + ", ".join(repr(m.name) for m in self.materials))
+        raise SceneError(
+            "scene", "material", name, "one of " + ", ".join(repr(m.name) for m in self.materials)
+        )
 
     def material_index(self, name: str) -> int:
         return [m.name for m in self.materials].index(self.material(name).name)
@@ -611,8 +635,12 @@ class Scene:
         for it in self.interactions:
             if it.key == key:
                 return it
-        raise SceneError(f"interaction {a!r}/{b!r}", None, None,
-                         message=f"no interaction defined between materials {a!r} and {b!r}")
+        raise SceneError(
+            f"interaction {a!r}/{b!r}",
+            None,
+            None,
+            message=f"no interaction defined between materials {a!r} and {b!r}",
+        )
 
     def used_material_pairs(self) -> set[tuple[str, str]]:
         """Material pairs that can touch: particle-particle, particle-wall, particle-fibre,
@@ -659,20 +687,28 @@ class Scene:
         for it in self.interactions:
             for mname in (it.material_a, it.material_b):
                 if mname not in names:
-                    raise SceneError(f"interaction {it.material_a!r}/{it.material_b!r}",
-                                     "material", mname,
-                                     "a defined material (" + ", ".join(names) + ")")
+                    raise SceneError(
+                        f"interaction {it.material_a!r}/{it.material_b!r}",
+                        "material",
+                        mname,
+                        "a defined material (" + ", ".join(names) + ")",
+                    )
             it.validate()
             if it.key in seen:
-                raise SceneError(f"interaction {it.material_a!r}/{it.material_b!r}", None,
-                                 None, message="interaction defined twice")
+                raise SceneError(
+                    f"interaction {it.material_a!r}/{it.material_b!r}",
+                    None,
+                    None,
+                    message="interaction defined twice",
+                )
             seen.add(it.key)
         self.spheres.validate()
 
         def known(entity: str, mname: str) -> None:
             if mname not in names:
-                raise SceneError(entity, "material", mname,
-                                 "a defined material (" + ", ".join(names) + ")")
+                raise SceneError(
+                    entity, "material", mname, "a defined material (" + ", ".join(names) + ")"
+                )
 
         for i, mname in enumerate(self.spheres.material):
             if mname not in names:
@@ -690,11 +726,14 @@ class Scene:
         for i, f in enumerate(self.fibres):
             f.validate(i)
             known(f"fibre {i}", f.material)
-            if f.carrier is not None and f.carrier not in shaft_names and not (
-                self.screw is not None and f.carrier == "screw"
+            if (
+                f.carrier is not None
+                and f.carrier not in shaft_names
+                and not (self.screw is not None and f.carrier == "screw")
             ):
-                raise SceneError(f"fibre {i}", "carrier", f.carrier,
-                                 "the name of a shaft in the scene, or none")
+                raise SceneError(
+                    f"fibre {i}", "carrier", f.carrier, "the name of a shaft in the scene, or none"
+                )
         for i, fill in enumerate(self.fills):
             fill.validate(i)
             known(f"fill {i}", fill.material)
@@ -796,8 +835,9 @@ def _parse_value(entity: str, name: str, annotation: Any, value: Any) -> Any:
         if typing.get_origin(hints) is tuple:
             return tuple(float(v) for v in text.strip("()[] ").split(","))
     except ValueError:
-        raise SceneError(entity, name, value, f"a value of type {getattr(hints, '__name__', hints)}"
-                         ) from None
+        raise SceneError(
+            entity, name, value, f"a value of type {getattr(hints, '__name__', hints)}"
+        ) from None
     return text
 
 
@@ -822,8 +862,9 @@ def _apply_override(scene: Scene, key: str, value: Any) -> Scene:
     if head == "screw" and len(parts) == 2:
         if scene.screw is None:
             raise SceneError("override", key, value, "a scene with a screw")
-        return dataclasses.replace(scene, screw=_replace_field(scene.screw, "screw", parts[1],
-                                                                value))
+        return dataclasses.replace(
+            scene, screw=_replace_field(scene.screw, "screw", parts[1], value)
+        )
     if head == "materials" and len(parts) == 3:
         mats = list(scene.materials)
         for i, m in enumerate(mats):
@@ -846,5 +887,6 @@ def _apply_override(scene: Scene, key: str, value: Any) -> Scene:
                 coll[i] = _replace_field(item, f"{head[:-1]} {parts[1]!r}", parts[2], value)
                 return dataclasses.replace(scene, **{head: tuple(coll)})
         raise SceneError("override", key, parts[1], f"a name or index in {head}")
-    raise SceneError("override", key, value,
-                     "a key like screw.rpm, settings.precision, materials.NAME.FIELD")
+    raise SceneError(
+        "override", key, value, "a key like screw.rpm, settings.precision, materials.NAME.FIELD"
+    )

@@ -31,8 +31,9 @@ def _frame(axis: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return e1, e2
 
 
-def bent_arc(root_radius: float, length: float, wall_radius: float,
-             nodes: int) -> tuple[np.ndarray, np.ndarray]:
+def bent_arc(
+    root_radius: float, length: float, wall_radius: float, nodes: int
+) -> tuple[np.ndarray, np.ndarray]:
     """A fibre of ``length`` clamped radially at ``root_radius``, bent on a circular arc (in the
     plane normal to the axis, trailing towards -phi) so its tip lies at ``wall_radius``.
 
@@ -87,17 +88,24 @@ class ScrewGeometry:
         self.shaft_radius = 0.5 * d.shaft_diameter
         self.handed = 1.0 if d.handedness == "right" else -1.0
         self.omega = -self.handed * d.angular_velocity  # signed, about +axis
-        self.tube = Tube(self.origin, self.axis, self.tube_radius, self.length, d.tube_material,
-                         "screw_tube")
-        self.shaft = Shaft(self.origin, self.axis, self.shaft_radius, self.length,
-                           d.shaft_material, self.omega, "screw_shaft")
+        self.tube = Tube(
+            self.origin, self.axis, self.tube_radius, self.length, d.tube_material, "screw_tube"
+        )
+        self.shaft = Shaft(
+            self.origin,
+            self.axis,
+            self.shaft_radius,
+            self.length,
+            d.shaft_material,
+            self.omega,
+            "screw_shaft",
+        )
         self.planes: list[Plane] = []
         if not self.periodic:
             o = np.asarray(self.origin)
             self.planes = [
                 Plane(tuple(o), tuple(a), d.tube_material, "screw_inlet_plate"),
-                Plane(tuple(o + a * self.length), tuple(-a), d.tube_material,
-                      "screw_outlet_plate"),
+                Plane(tuple(o + a * self.length), tuple(-a), d.tube_material, "screw_outlet_plate"),
             ]
         self.fibres: list[Fibre] = []
         self.fibre_nodes0 = np.zeros((0, 0, 3))
@@ -114,8 +122,11 @@ class ScrewGeometry:
         per_turn_len = math.hypot(2.0 * math.pi * self.shaft_radius, self.pitch)
         per_turn = max(1, int(math.floor(per_turn_len / spacing)))
         turns = self.length / self.pitch
-        count = int(math.floor(per_turn * turns + 1e-9)) if self.periodic else \
-            int(math.floor(per_turn * turns)) + 1
+        count = (
+            int(math.floor(per_turn * turns + 1e-9))
+            if self.periodic
+            else int(math.floor(per_turn * turns)) + 1
+        )
         out = []
         dphi = 2.0 * math.pi / per_turn
         for k in range(d.starts):
@@ -130,8 +141,9 @@ class ScrewGeometry:
 
     def _make_fibres(self, d: ScrewDesign) -> None:
         nodes = d.fibre_segments + 1
-        radius, ang = bent_arc(self.shaft_radius, d.fibre_length,
-                               self.tube_radius - 0.5 * d.fibre_diameter, nodes)
+        radius, ang = bent_arc(
+            self.shaft_radius, d.fibre_length, self.tube_radius - 0.5 * d.fibre_diameter, nodes
+        )
         # bent_arc trails towards -phi, i.e. against a rotation with omega_signed > 0
         if self.omega < 0:
             ang = -ang
@@ -141,16 +153,30 @@ class ScrewGeometry:
         all_tangents = []
         for phi, s in self.root_angles():
             theta = phi + ang
-            pts = (o + s * a + radius[:, None] * (np.cos(theta)[:, None] * self.e1
-                                                  + np.sin(theta)[:, None] * self.e2))
+            pts = (
+                o
+                + s * a
+                + radius[:, None]
+                * (np.cos(theta)[:, None] * self.e1 + np.sin(theta)[:, None] * self.e2)
+            )
             tang = np.gradient(pts, axis=0)
             tang /= np.linalg.norm(tang, axis=1, keepdims=True)
             root = pts[0]
             direction = pts[0] - (o + s * a)
             direction /= np.linalg.norm(direction)
-            self.fibres.append(Fibre(tuple(root), tuple(direction), d.fibre_length,
-                                     d.fibre_diameter, d.fibre_material, d.fibre_segments,
-                                     d.fibre_damping, True, "screw"))
+            self.fibres.append(
+                Fibre(
+                    tuple(root),
+                    tuple(direction),
+                    d.fibre_length,
+                    d.fibre_diameter,
+                    d.fibre_material,
+                    d.fibre_segments,
+                    d.fibre_damping,
+                    True,
+                    "screw",
+                )
+            )
             all_nodes.append(pts)
             all_tangents.append(tang)
         self.fibre_nodes0 = np.asarray(all_nodes)
@@ -205,7 +231,7 @@ class ScrewGeometry:
         out = np.ones(len(pts), dtype=bool)
         idx = np.flatnonzero(mask)
         for start in range(0, len(idx), 2048):
-            sel = idx[start:start + 2048]
+            sel = idx[start : start + 2048]
             p = pts[sel][:, None, :]
             t = np.clip(np.einsum("pij,ij->pi", p - a[None], ab) / ab2[None], 0.0, 1.0)
             closest = a[None] + t[..., None] * ab[None]

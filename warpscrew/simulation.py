@@ -58,8 +58,13 @@ class Simulation:
     (:class:`~warpscrew.probes.Results`), ``time_step_report``.
     """
 
-    def __init__(self, scene: Scene, device: str = "cpu", threads: int | None = None,
-                 check_interval: int | None = None) -> None:
+    def __init__(
+        self,
+        scene: Scene,
+        device: str = "cpu",
+        threads: int | None = None,
+        check_interval: int | None = None,
+    ) -> None:
         _init_warp()
         if not isinstance(scene, Scene):
             raise SceneError("Simulation", "scene", type(scene).__name__, "a warpscrew.Scene")
@@ -69,8 +74,9 @@ class Simulation:
         try:
             self.device = str(wp.get_device(device))
         except Exception:  # noqa: BLE001  (Warp raises several types for an unknown device)
-            raise SceneError("Simulation", "device", device,
-                             "'cpu' or an available CUDA device ('cuda:0')") from None
+            raise SceneError(
+                "Simulation", "device", device, "'cpu' or an available CUDA device ('cuda:0')"
+            ) from None
         self.set_threads(threads)
         self.check_interval = self._resolve_check_interval(check_interval)
         self.stale_list_steps = 0
@@ -95,7 +101,8 @@ class Simulation:
         if self.model.feed is not None:  # open feed: plan dt for the particles it will insert
             init = self.model.feed.time_step_init(init)
         self.time_step_report: TimeStepReport = choose_time_step(
-            scene, init.radius, init.material, init.position, init.velocity)
+            scene, init.radius, init.material, init.position, init.velocity
+        )
         self.fibres = None
         if screw_geometry is not None or scene.fibres:
             from .coupling import build_fibres
@@ -129,8 +136,13 @@ class Simulation:
 
     def _check_memory(self, n: int) -> None:
         k = self.scene.settings.contacts_per_particle
-        slots = max(len(self.scene.planes) + len(self.scene.tubes) + len(self.scene.shafts)
-                    + (2 if self.scene.screw else 0), 1)
+        slots = max(
+            len(self.scene.planes)
+            + len(self.scene.tubes)
+            + len(self.scene.shafts)
+            + (2 if self.scene.screw else 0),
+            1,
+        )
         need = n * (4 * 3 * 10 + k * (4 + 12) + slots * 12 + 16)
         dev = wp.get_device(self.device)
         avail = None
@@ -144,9 +156,13 @@ class Simulation:
             except (ValueError, OSError, AttributeError):
                 avail = None
         if avail is not None and need > 0.8 * avail:
-            raise SceneError("scene", "particle count", n,
-                             f"a count whose state (~{need / 2**30:.2f} GiB) fits the free "
-                             f"memory of {self.device} ({avail / 2**30:.2f} GiB)")
+            raise SceneError(
+                "scene",
+                "particle count",
+                n,
+                f"a count whose state (~{need / 2**30:.2f} GiB) fits the free "
+                f"memory of {self.device} ({avail / 2**30:.2f} GiB)",
+            )
 
     def _combined_dt(self) -> float:
         dt = self.time_step_report.dt
@@ -164,13 +180,21 @@ class Simulation:
         self.periodic = self.screw is not None and self.screw.periodic
         cuda = wp.get_device(self.device).is_cuda
         self.half_list = s.pair_list == "half" or (s.pair_list == "auto" and not cuda)
-        self._k_build = make_neighbour_build_kernel(self.periodic, half=self.half_list,
-                                                    precision=s.precision)
+        self._k_build = make_neighbour_build_kernel(
+            self.periodic, half=self.half_list, precision=s.precision
+        )
         self._k_force = make_particle_force_kernel(
-            s.tangential_model, s.rolling_model != "none", bool(ws.planes), bool(ws.tubes),
-            bool(ws.shafts), helicoid=ws.helicoid is not None, precision=s.precision)
-        self._k_pairs = make_pair_kernel(s.tangential_model, s.rolling_model != "none",
-                                         self.half_list, precision=s.precision)
+            s.tangential_model,
+            s.rolling_model != "none",
+            bool(ws.planes),
+            bool(ws.tubes),
+            bool(ws.shafts),
+            helicoid=ws.helicoid is not None,
+            precision=s.precision,
+        )
+        self._k_pairs = make_pair_kernel(
+            s.tangential_model, s.rolling_model != "none", self.half_list, precision=s.precision
+        )
         from .kernels.integrate import kick_drift_kernel, period_vectors_f64
         from .kernels.neighbours import displacement_kernel
 
@@ -186,20 +210,26 @@ class Simulation:
             self.period = wp.vec3(*(a * self.screw.length))
             self.period_origin = wp.vec3(*self.screw.origin)
             reach = 2.0 * self.model.particle_radius_max + s.neighbour_skin * (
-                self.model.particle_radius_max)
+                self.model.particle_radius_max
+            )
             if self.screw.length <= 2.0 * reach:
                 raise SceneError(
-                    "screw", "length", self.screw.length,
+                    "screw",
+                    "length",
+                    self.screw.length,
                     f"a periodic section longer than twice the neighbour reach "
                     f"(2 x {reach:.4g} m): a pair must not see two images of the same "
-                    f"particle")
+                    f"particle",
+                )
         else:
             self.period = wp.vec3(0.0, 0.0, 0.0)
             self.period_origin = wp.vec3(0.0, 0.0, 0.0)
         if s.precision == "float64":  # the one float64 L a of the wrap, build and pair kernels
             self.period, self.period_origin = (
                 period_vectors_f64(self.screw.origin, self.screw.axis, self.screw.length)
-                if self.periodic else (wp.vec3d(0.0, 0.0, 0.0), wp.vec3d(0.0, 0.0, 0.0)))
+                if self.periodic
+                else (wp.vec3d(0.0, 0.0, 0.0), wp.vec3d(0.0, 0.0, 0.0))
+            )
         rmax = self.model.particle_radius_max
         self.skin = s.neighbour_skin * rmax
         # hash-grid cell = GRID_CELL_FACTOR x the largest query radius: on the CPU a query
@@ -217,8 +247,13 @@ class Simulation:
             dims = 128 if wp.get_device(self.device).is_cuda else 64
             from .kernels.precision import position_scalar
 
-            self._grid = wp.HashGrid(dims, dims, dims, device=self.device,
-                                     dtype=position_scalar(self.scene.settings.precision))
+            self._grid = wp.HashGrid(
+                dims,
+                dims,
+                dims,
+                device=self.device,
+                dtype=position_scalar(self.scene.settings.precision),
+            )
         if self.periodic:
             # periodic images are applied only here, as LAMMPS does on reneighbouring steps:
             # between builds a particle may stray up to half the skin past a seam (the tube
@@ -227,24 +262,42 @@ class Simulation:
             from .kernels.integrate import wrap_inputs, wrap_kernel
 
             prec = self.scene.settings.precision
-            wp.launch(wrap_kernel(prec), n,
-                      inputs=wrap_inputs(prec, self.screw.origin, self.screw.axis,
-                                         self.screw.length, self.period),
-                      outputs=[st.particle_position], device=self.device)
+            wp.launch(
+                wrap_kernel(prec),
+                n,
+                inputs=wrap_inputs(
+                    prec, self.screw.origin, self.screw.axis, self.screw.length, self.period
+                ),
+                outputs=[st.particle_position],
+                device=self.device,
+            )
         self._grid.build(st.particle_position, self._cell)
         old_index, old_count, old_spring, old_cap = (
-            st.neighbour_index, st.neighbour_count, st.neighbour_spring, st.capacity)
+            st.neighbour_index,
+            st.neighbour_count,
+            st.neighbour_spring,
+            st.capacity,
+        )
         cap = st.capacity
         while True:
             new_index = wp.zeros(n * cap, dtype=int, device=self.device)
             new_count = wp.zeros(n, dtype=int, device=self.device)
             st.overflow.zero_()
             self.launcher.launch(
-                self._k_build, n,
-                inputs=[md.particle_radius, self._grid.id, st.particle_position,
-                        self.model.particle_radius_max + self.skin, self.skin, cap,
-                        self.period, self.period_origin],
-                outputs=[new_index, new_count, st.overflow])
+                self._k_build,
+                n,
+                inputs=[
+                    md.particle_radius,
+                    self._grid.id,
+                    st.particle_position,
+                    self.model.particle_radius_max + self.skin,
+                    self.skin,
+                    cap,
+                    self.period,
+                    self.period_origin,
+                ],
+                outputs=[new_index, new_count, st.overflow],
+            )
             need, who = (int(v) for v in st.overflow.numpy())
             if need == 0:
                 break
@@ -258,14 +311,22 @@ class Simulation:
                     f"than the hard limit {MAX_CAPACITY} (largest count {need}); the packing "
                     f"is unphysical (initial overlaps?), the radii span too wide a range for "
                     f"one list, or settings.neighbour_skin "
-                    f"({self.scene.settings.neighbour_skin}) is too large")
+                    f"({self.scene.settings.neighbour_skin}) is too large"
+                )
             cap = min(MAX_CAPACITY, max(need, 2 * cap))  # grow, never drop contacts
         new_spring = wp.zeros(n * cap, dtype=wp.vec3, device=self.device)
-        wp.launch(neighbour_carry_history, n,
-                  inputs=[old_index, old_count, old_spring, old_cap, new_index, new_count, cap],
-                  outputs=[new_spring], device=self.device)
+        wp.launch(
+            neighbour_carry_history,
+            n,
+            inputs=[old_index, old_count, old_spring, old_cap, new_index, new_count, cap],
+            outputs=[new_spring],
+            device=self.device,
+        )
         st.neighbour_index, st.neighbour_count, st.neighbour_spring = (
-            new_index, new_count, new_spring)
+            new_index,
+            new_count,
+            new_spring,
+        )
         st.capacity = cap
         wp.copy(st.position_at_build, st.particle_position)
         self.rebuild_count += 1
@@ -278,12 +339,30 @@ class Simulation:
         st, md = self.state, self.model
         n = md.particle_count
         self.launcher.launch(
-            self._k_force, n,
-            inputs=[md.particle_radius, md.particle_mass, md.particle_material, md.pairs,
-                    md.walls, st.particle_position, st.particle_velocity,
-                    st.particle_angular_velocity, st.time, dt],
-            outputs=[st.wall_spring, st.particle_force, st.particle_torque,
-                     st.particle_rolling, st.particle_contacts, st.shaft_torque, st.guard])
+            self._k_force,
+            n,
+            inputs=[
+                md.particle_radius,
+                md.particle_mass,
+                md.particle_material,
+                md.pairs,
+                md.walls,
+                st.particle_position,
+                st.particle_velocity,
+                st.particle_angular_velocity,
+                st.time,
+                dt,
+            ],
+            outputs=[
+                st.wall_spring,
+                st.particle_force,
+                st.particle_torque,
+                st.particle_rolling,
+                st.particle_contacts,
+                st.shaft_torque,
+                st.guard,
+            ],
+        )
         if n:  # the sphere pairs, added to the walls' sums
             self._launch_pairs(dt)
         if self.fibres is not None:
@@ -297,27 +376,42 @@ class Simulation:
 
         st, md = self.state, self.model
         n = md.particle_count
-        common = [md.particle_radius, md.particle_mass, md.particle_material, md.pairs,
-                  st.particle_position, st.particle_velocity, st.particle_angular_velocity,
-                  st.neighbour_index, st.neighbour_count, st.capacity, self.period, dt,
-                  st.neighbour_spring]
-        main = [st.particle_force, st.particle_torque, st.particle_rolling,
-                st.particle_contacts]
+        common = [
+            md.particle_radius,
+            md.particle_mass,
+            md.particle_material,
+            md.pairs,
+            st.particle_position,
+            st.particle_velocity,
+            st.particle_angular_velocity,
+            st.neighbour_index,
+            st.neighbour_count,
+            st.capacity,
+            self.period,
+            dt,
+            st.neighbour_spring,
+        ]
+        main = [st.particle_force, st.particle_torque, st.particle_rolling, st.particle_contacts]
         ranges = self.launcher.ranges(n)
         if not self.half_list or ranges == 1:
             self.launcher.launch(self._k_pairs, n, inputs=common, outputs=main)
             return
         if len(self._scatter) != ranges - 1 or self._scatter[0][0].shape[0] != n:
             self._scatter = [
-                [wp.zeros(n, dtype=wp.vec3, device=self.device),
-                 wp.zeros(n, dtype=wp.vec3, device=self.device),
-                 wp.zeros(n, dtype=float, device=self.device),
-                 wp.zeros(n, dtype=int, device=self.device)] for _ in range(ranges - 1)]
+                [
+                    wp.zeros(n, dtype=wp.vec3, device=self.device),
+                    wp.zeros(n, dtype=wp.vec3, device=self.device),
+                    wp.zeros(n, dtype=float, device=self.device),
+                    wp.zeros(n, dtype=int, device=self.device),
+                ]
+                for _ in range(ranges - 1)
+            ]
         for buffers in self._scatter:
             for a in buffers:
                 a.zero_()
         self.launcher.launch_each(
-            self._k_pairs, n, lambda k: common + (main if k == 0 else self._scatter[k - 1]))
+            self._k_pairs, n, lambda k: common + (main if k == 0 else self._scatter[k - 1])
+        )
         for buffers in self._scatter:  # in range order: deterministic for a thread count
             self.launcher.launch(add_particle_loads, n, inputs=buffers, outputs=main)
 
@@ -329,25 +423,45 @@ class Simulation:
         g = wp.vec3(*self.scene.gravity)
         if n:
             self.launcher.launch(
-                self._k_kick_drift, n,
-                inputs=[md.particle_mass, md.particle_inertia, md.particle_radius,
-                        st.particle_force, st.particle_torque, st.particle_rolling, g,
-                        self.dt, MAX_STEP_FRACTION],
-                outputs=[st.particle_position, st.particle_velocity,
-                         st.particle_angular_velocity, st.guard])
+                self._k_kick_drift,
+                n,
+                inputs=[
+                    md.particle_mass,
+                    md.particle_inertia,
+                    md.particle_radius,
+                    st.particle_force,
+                    st.particle_torque,
+                    st.particle_rolling,
+                    g,
+                    self.dt,
+                    MAX_STEP_FRACTION,
+                ],
+                outputs=[
+                    st.particle_position,
+                    st.particle_velocity,
+                    st.particle_angular_velocity,
+                    st.guard,
+                ],
+            )
             if self.check_interval == 1:
                 st.rebuild_flag.zero_()
-                wp.launch(self._k_displacement, n,
-                          inputs=[st.particle_position, st.position_at_build, 0.5 * self.skin],
-                          outputs=[st.rebuild_flag], device=self.device)
+                wp.launch(
+                    self._k_displacement,
+                    n,
+                    inputs=[st.particle_position, st.position_at_build, 0.5 * self.skin],
+                    outputs=[st.rebuild_flag],
+                    device=self.device,
+                )
                 flags = np.concatenate([st.rebuild_flag.numpy(), st.guard.numpy()])
                 if flags[1]:
                     self._raise_guard(int(flags[1]), int(flags[2]))
                 rebuild = bool(flags[0])
             else:
                 rebuild = self._deferred_check()
-            if rebuild or (self.scene.settings.rebuild_interval
-                           and self.step_count % self.scene.settings.rebuild_interval == 0):
+            if rebuild or (
+                self.scene.settings.rebuild_interval
+                and self.step_count % self.scene.settings.rebuild_interval == 0
+            ):
                 self._rebuild_neighbours()
         wp.launch(advance_time, 1, inputs=[st.time, self.dt], device=self.device)
         if self.fibres is not None:
@@ -355,10 +469,19 @@ class Simulation:
         if n:
             self._compute_forces()
             self.launcher.launch(
-                particle_kick, n,
-                inputs=[md.particle_mass, md.particle_inertia, st.particle_force,
-                        st.particle_torque, st.particle_rolling, g, self.dt],
-                outputs=[st.particle_velocity, st.particle_angular_velocity])
+                particle_kick,
+                n,
+                inputs=[
+                    md.particle_mass,
+                    md.particle_inertia,
+                    st.particle_force,
+                    st.particle_torque,
+                    st.particle_rolling,
+                    g,
+                    self.dt,
+                ],
+                outputs=[st.particle_velocity, st.particle_angular_velocity],
+            )
         self.step_count += 1
         self.time = self.step_count * self.dt
 
@@ -374,10 +497,19 @@ class Simulation:
         already outrun (the sticky ``exceeded``) is counted in ``stale_list_steps``, warned
         about, and halves K. Returns whether to rebuild now."""
         st = self.state
-        wp.launch(self._k_displacement_stats, self.model.particle_count,
-                  inputs=[st.particle_position, st.position_at_build, st.particle_velocity,
-                          0.5 * self.skin, self.dt],
-                  outputs=[st.rebuild_flag, self._neighbour_stats], device=self.device)
+        wp.launch(
+            self._k_displacement_stats,
+            self.model.particle_count,
+            inputs=[
+                st.particle_position,
+                st.position_at_build,
+                st.particle_velocity,
+                0.5 * self.skin,
+                self.dt,
+            ],
+            outputs=[st.rebuild_flag, self._neighbour_stats],
+            device=self.device,
+        )
         self._steps_to_check -= 1
         self._host_check_due = self._steps_to_check <= 0
         if not self._host_check_due:
@@ -398,7 +530,9 @@ class Simulation:
                 f"a particle moved more than half the neighbour skin between two host checks "
                 f"(t = {self.time:.6g} s, step {self.step_count}, check_interval "
                 f"{self.check_interval}): a pair may have been missed for up to "
-                f"{self.check_interval} steps; halving check_interval", stacklevel=3)
+                f"{self.check_interval} steps; halving check_interval",
+                stacklevel=3,
+            )
             self.check_interval = max(1, self.check_interval // 2)
         step = math.sqrt(s2)
         margin = 0.5 * self.skin - (0.0 if exceeded else math.sqrt(d2))
@@ -416,15 +550,18 @@ class Simulation:
         when = f"t = {self.time:.6g} s (step {self.step_count})"
         if self.check_interval > 1:  # the flag is sticky: it tripped since the last check
             since = self.step_count + 1 - self._last_check_step
-            when = (f"t = {self.time:.6g} s (found at the host check of step "
-                    f"{self.step_count}; it tripped within the last {since} steps)")
+            when = (
+                f"t = {self.time:.6g} s (found at the host check of step "
+                f"{self.step_count}; it tripped within the last {since} steps)"
+            )
         if code == 1:
             raise StabilityError(
                 f"non-finite state at {when}: particle "
                 f"{particle} at {x.tolist()} with velocity {v.tolist()}; the time step "
                 f"({self.dt:.3e} s) is probably above the stable bound "
                 f"({self.time_step_report.stable_bound:.3e} s): lower time_step.dt or "
-                f"time_step.rayleigh_fraction")
+                f"time_step.rayleigh_fraction"
+            )
         r = float(self.model.init.radius[particle])
         if code == 3:
             raise StabilityError(
@@ -432,12 +569,14 @@ class Simulation:
                 f"wholly outside the tube wall, "
                 f"moving at {np.linalg.norm(v):.3g} m/s; it tunnelled through the wall or "
                 f"started outside: lower time_step.rayleigh_fraction, raise the wall's "
-                f"stiffness, or move the particle inside")
+                f"stiffness, or move the particle inside"
+            )
         raise StabilityError(
             f"particle {particle} moved {np.linalg.norm(v) * self.dt:.3g} m in one step "
             f"(> {MAX_STEP_FRACTION} of its radius {r:.3g} m) at {when}, at "
             f"{x.tolist()} with speed {np.linalg.norm(v):.3g} m/s: risk of tunnelling through "
-            f"walls or fibres; lower time_step.rayleigh_fraction or time_step.dt")
+            f"walls or fibres; lower time_step.rayleigh_fraction or time_step.dt"
+        )
 
     # ------------------------------------------------------------------------------------
     def step(self, n: int = 1) -> None:
@@ -448,9 +587,16 @@ class Simulation:
                 self.feed.after_step()  # open-feed insertion/removal events (feed.py)
             self.probes.after_step()
 
-    def run(self, duration: float | None = None, *, record: str | None = None,
-            progress: bool = False, usd_trajectory: str | None = None,
-            checkpoint: str | None = None, checkpoint_every: float | None = None) -> Results:
+    def run(
+        self,
+        duration: float | None = None,
+        *,
+        record: str | None = None,
+        progress: bool = False,
+        usd_trajectory: str | None = None,
+        checkpoint: str | None = None,
+        checkpoint_every: float | None = None,
+    ) -> Results:
         """Run for ``duration`` [s] (default: the scene's), optionally recording to ``.rrd``.
 
         The recording streams while the run goes; an exception or Ctrl-C leaves a readable
@@ -474,12 +620,20 @@ class Simulation:
         every = 0
         if checkpoint_every is not None:
             if checkpoint is None:
-                raise SceneError("run", "checkpoint_every", checkpoint_every,
-                                 "a checkpoint path as well (checkpoint=PATH)")
+                raise SceneError(
+                    "run",
+                    "checkpoint_every",
+                    checkpoint_every,
+                    "a checkpoint path as well (checkpoint=PATH)",
+                )
             ce = float(checkpoint_every)
             if not (ce > 0 and math.isfinite(ce)):
-                raise SceneError("run", "checkpoint_every", checkpoint_every,
-                                 "a finite number > 0 [s of simulated time]")
+                raise SceneError(
+                    "run",
+                    "checkpoint_every",
+                    checkpoint_every,
+                    "a finite number > 0 [s of simulated time]",
+                )
             every = max(1, int(round(ce / self.dt)))
         steps = int(round(duration / self.dt))
         if record is not None:
@@ -489,6 +643,7 @@ class Simulation:
         caught: list[int] = []
         previous: dict[int, Any] = {}
         if checkpoint is not None and threading.current_thread() is threading.main_thread():
+
             def _on_signal(signum: int, frame: Any) -> None:  # noqa: ARG001
                 caught.append(signum)  # checked between steps: never stop mid-step
 
@@ -581,8 +736,10 @@ class Simulation:
         r = self.model.init.radius
         v = self.velocities()
         w = self.angular_velocities()
-        return float(0.5 * np.sum(m * np.sum(v * v, axis=1))
-                     + 0.5 * np.sum(0.4 * m * r**2 * np.sum(w * w, axis=1)))
+        return float(
+            0.5 * np.sum(m * np.sum(v * v, axis=1))
+            + 0.5 * np.sum(0.4 * m * r**2 * np.sum(w * w, axis=1))
+        )
 
     def contact_count(self) -> int:
         """Touching contacts summed over particles: a particle-particle pair counts twice
@@ -596,14 +753,37 @@ class Simulation:
         size = float(np.ptp(x, axis=0).max() * 1.5) if len(x) > 1 else 0.2
         out: list[dict[str, Any]] = []
         for p in ws.planes:
-            out.append({"kind": "plane", "name": p.name, "point": p.point, "normal": p.normal,
-                        "size": size})
+            out.append(
+                {
+                    "kind": "plane",
+                    "name": p.name,
+                    "point": p.point,
+                    "normal": p.normal,
+                    "size": size,
+                }
+            )
         for t in ws.tubes:
-            out.append({"kind": "tube", "name": t.name, "origin": t.origin, "axis": t.axis,
-                        "radius": t.radius, "length": t.length})
+            out.append(
+                {
+                    "kind": "tube",
+                    "name": t.name,
+                    "origin": t.origin,
+                    "axis": t.axis,
+                    "radius": t.radius,
+                    "length": t.length,
+                }
+            )
         for sh in ws.shafts:
-            out.append({"kind": "shaft", "name": sh.name, "origin": sh.origin, "axis": sh.axis,
-                        "radius": sh.radius, "length": sh.length})
+            out.append(
+                {
+                    "kind": "shaft",
+                    "name": sh.name,
+                    "origin": sh.origin,
+                    "axis": sh.axis,
+                    "radius": sh.radius,
+                    "length": sh.length,
+                }
+            )
         if self.screw is not None:
             out.extend(self.screw.extra_geometry())
         return out
@@ -627,8 +807,14 @@ class Simulation:
         save(self, path)
 
     @classmethod
-    def resume(cls, path: str, device: str | None = None, *,
-               scene: Scene | None = None, threads: int | None = None) -> Simulation:
+    def resume(
+        cls,
+        path: str,
+        device: str | None = None,
+        *,
+        scene: Scene | None = None,
+        threads: int | None = None,
+    ) -> Simulation:
         """The simulation a checkpoint was written from, ready to continue (bitwise on CPU).
 
         ``device`` defaults to the one it was written on. With ``scene``, a checkpoint of

@@ -24,11 +24,13 @@ class State:
         n = model.particle_count
         init = model.init
         with wp.ScopedDevice(model.device):
-            self.particle_position = wp.array(init.position.astype(model.position_dtype),
-                                              dtype=model.position_vec)
+            self.particle_position = wp.array(
+                init.position.astype(model.position_dtype), dtype=model.position_vec
+            )
             self.particle_velocity = wp.array(init.velocity.astype(np.float32), dtype=wp.vec3)
             self.particle_angular_velocity = wp.array(
-                init.angular_velocity.astype(np.float32), dtype=wp.vec3)
+                init.angular_velocity.astype(np.float32), dtype=wp.vec3
+            )
             self.particle_force = wp.zeros(n, dtype=wp.vec3)
             self.particle_torque = wp.zeros(n, dtype=wp.vec3)
             self.particle_rolling = wp.zeros(n, dtype=float)

@@ -121,11 +121,13 @@ class TimeStepReport:
     limit: str = ""
 
     def describe(self) -> str:
-        return (f"dt = {self.dt:.3e} s ({self.dt / self.rayleigh_time:.3f} T_R; "
-                f"T_R = {self.rayleigh_time:.3e} s, Hertz t_c = {self.hertz_time:.3e} s at "
-                f"{self.impact_speed:.3g} m/s, damping limit {self.damping_limit:.3e} s, "
-                f"restitution step {self.restitution_step:.3e} s, stable bound "
-                f"{self.stable_bound:.3e} s{'; set by ' + self.limit if self.limit else ''})")
+        return (
+            f"dt = {self.dt:.3e} s ({self.dt / self.rayleigh_time:.3f} T_R; "
+            f"T_R = {self.rayleigh_time:.3e} s, Hertz t_c = {self.hertz_time:.3e} s at "
+            f"{self.impact_speed:.3g} m/s, damping limit {self.damping_limit:.3e} s, "
+            f"restitution step {self.restitution_step:.3e} s, stable bound "
+            f"{self.stable_bound:.3e} s{'; set by ' + self.limit if self.limit else ''})"
+        )
 
 
 # --------------------------------------------------------------------------------------------
@@ -138,8 +140,7 @@ OMEGA_UNIT = math.sqrt(1.5 * 1.25**0.2)
 S_n / m* = 1.5 sqrt(x), x_max = (5/4)^(2/5)."""
 
 
-def discrete_restitution(damping_ratio: float, omega_dt: float,
-                         phases: np.ndarray) -> np.ndarray:
+def discrete_restitution(damping_ratio: float, omega_dt: float, phases: np.ndarray) -> np.ndarray:
     """Restitution the engine's scheme gives for one Hertz normal impact [-], per phase.
 
     In the units of :func:`warpscrew.contact.hertz_damped_restitution`, the overlap obeys
@@ -175,13 +176,17 @@ def restitution_error(restitution: float, omega_dt: float, phases: int = 32) -> 
     """Worst relative error |e_sim - e| / e over ``phases`` evenly spread contact starts."""
     ph = (np.arange(phases) + 0.5) / phases
     zeta = calibrated_damping_ratio(restitution)
-    return float(np.abs(discrete_restitution(zeta, omega_dt, ph) - restitution).max()
-                 / restitution)
+    return float(np.abs(discrete_restitution(zeta, omega_dt, ph) - restitution).max() / restitution)
 
 
-def measure_restitution_step(restitution: float, tolerance: float = TABLE_TOLERANCE, *,
-                             start: float = 0.005, growth: float = 1.02,
-                             stop: float = 1.6) -> float:
+def measure_restitution_step(
+    restitution: float,
+    tolerance: float = TABLE_TOLERANCE,
+    *,
+    start: float = 0.005,
+    growth: float = 1.02,
+    stop: float = 1.6,
+) -> float:
     """The largest omega dt of an ascending scan (``start`` x ``growth``^k) whose every step
     reproduces ``restitution`` within ``tolerance`` (the generator of the table; seconds)."""
     s = start
@@ -270,8 +275,14 @@ class PairLimit:
     tangential_limit: float = math.inf
 
 
-def tangential_limit(shear_star: float, r_eff: float, m_eff: float, delta: float,
-                     damping_ratio: float, bodies: list[tuple[float, float]]) -> float:
+def tangential_limit(
+    shear_star: float,
+    r_eff: float,
+    m_eff: float,
+    delta: float,
+    damping_ratio: float,
+    bodies: list[tuple[float, float]],
+) -> float:
     """dt_tan [s]: the explicit limit of the damped tangential-rotational contact mode.
 
     ``bodies``: (mass [kg], radius [m]) of the spheres in the contact (one for a wall).
@@ -291,8 +302,9 @@ def tangential_limit(shear_star: float, r_eff: float, m_eff: float, delta: float
     return 2.0 * (math.sqrt(1.0 + xi * xi) - xi) / omega
 
 
-def pair_limits(scene: Scene, radius: np.ndarray, material: np.ndarray,
-                impact_speed: float) -> list[PairLimit]:
+def pair_limits(
+    scene: Scene, radius: np.ndarray, material: np.ndarray, impact_speed: float
+) -> list[PairLimit]:
     """Every contact configuration that can occur (see the module docstring)."""
     mats = scene.materials
     soft = scene.settings.youngs_softening
@@ -306,8 +318,15 @@ def pair_limits(scene: Scene, radius: np.ndarray, material: np.ndarray,
     mindlin = scene.settings.tangential_model == "mindlin"
     out = []
 
-    def add(a: int, name_b: str, kind: str, r_eff: float, m_eff: float, soft_b: float,
-            bodies: list[tuple[float, float]]) -> None:
+    def add(
+        a: int,
+        name_b: str,
+        kind: str,
+        r_eff: float,
+        m_eff: float,
+        soft_b: float,
+        bodies: list[tuple[float, float]],
+    ) -> None:
         key = tuple(sorted((mats[a].name, name_b)))
         if key not in used:
             return
@@ -318,16 +337,21 @@ def pair_limits(scene: Scene, radius: np.ndarray, material: np.ndarray,
         zeta = calibrated_damping_ratio(e)
         delta = hertz_max_overlap(r_eff, m_eff, e_star, impact_speed)
         omega = math.sqrt(2.0 * e_star * math.sqrt(r_eff * delta) / m_eff)
-        out.append(PairLimit(
-            pair=f"{mats[a].name}/{name_b} ({kind}, e = {e:g})",
-            restitution=e, omega=omega,
-            hertz_time=hertz_contact_time(r_eff, m_eff, e_star, impact_speed),
-            damping_limit=damping_limit_omega_dt(zeta) / omega,
-            restitution_step=restitution_omega_dt(e, tol) / omega,
-            # no tangential spring without friction (F_t is capped at mu F_n = 0), and none in
-            # the history-free Coulomb model
-            tangential_limit=tangential_limit(g_star, r_eff, m_eff, delta, zeta, bodies)
-            if mindlin and scene.interaction(*key).friction > 0.0 else math.inf))
+        out.append(
+            PairLimit(
+                pair=f"{mats[a].name}/{name_b} ({kind}, e = {e:g})",
+                restitution=e,
+                omega=omega,
+                hertz_time=hertz_contact_time(r_eff, m_eff, e_star, impact_speed),
+                damping_limit=damping_limit_omega_dt(zeta) / omega,
+                restitution_step=restitution_omega_dt(e, tol) / omega,
+                # no tangential spring without friction (F_t is capped at mu F_n = 0), and none in
+                # the history-free Coulomb model
+                tangential_limit=tangential_limit(g_star, r_eff, m_eff, delta, zeta, bodies)
+                if mindlin and scene.interaction(*key).friction > 0.0
+                else math.inf,
+            )
+        )
 
     for a in present:
         ra = smallest[a]
@@ -337,16 +361,35 @@ def pair_limits(scene: Scene, radius: np.ndarray, material: np.ndarray,
                 continue
             rb = smallest[b]
             mb = mats[b].density * 4.0 / 3.0 * math.pi * rb**3
-            add(a, mats[b].name, "particle-particle", ra * rb / (ra + rb), ma * mb / (ma + mb),
-                soft, [(ma, ra), (mb, rb)])
+            add(
+                a,
+                mats[b].name,
+                "particle-particle",
+                ra * rb / (ra + rb),
+                ma * mb / (ma + mb),
+                soft,
+                [(ma, ra), (mb, rb)],
+            )
         for name in sorted(walls):
-            add(a, name, "particle-wall", ra, ma, soft if name in particle_names else 1.0,
-                [(ma, ra)])
+            add(
+                a,
+                name,
+                "particle-wall",
+                ra,
+                ma,
+                soft if name in particle_names else 1.0,
+                [(ma, ra)],
+            )
     return out
 
 
-def choose_time_step(scene: Scene, radius: np.ndarray, material: np.ndarray,
-                     position: np.ndarray, velocity: np.ndarray) -> TimeStepReport:
+def choose_time_step(
+    scene: Scene,
+    radius: np.ndarray,
+    material: np.ndarray,
+    position: np.ndarray,
+    velocity: np.ndarray,
+) -> TimeStepReport:
     """Pick or check dt for the scene's particles (see module docstring)."""
     policy = scene.time_step
     soft = scene.settings.youngs_softening
@@ -368,18 +411,30 @@ def choose_time_step(scene: Scene, radius: np.ndarray, material: np.ndarray,
     dt_tan = tang.tangential_limit if tang else math.inf
     dt_damp = damp.damping_limit if damp else math.inf
     dt_e = rest.restitution_step if rest else math.inf
-    candidates = [(tr, "the Rayleigh time"),
-                  (tc / STEPS_PER_IMPACT, f"{STEPS_PER_IMPACT:g} steps per Hertz impact"),
-                  (dt_damp, f"the damping limit of {damp.pair}" if damp else ""),
-                  (dt_tan, f"the tangential-rotational limit of {tang.pair}" if tang else "")]
+    candidates = [
+        (tr, "the Rayleigh time"),
+        (tc / STEPS_PER_IMPACT, f"{STEPS_PER_IMPACT:g} steps per Hertz impact"),
+        (dt_damp, f"the damping limit of {damp.pair}" if damp else ""),
+        (dt_tan, f"the tangential-rotational limit of {tang.pair}" if tang else ""),
+    ]
     bound, bound_why = min(candidates, key=lambda c: c[0])
     if policy.dt is None:
-        dt, why = min([(policy.rayleigh_fraction * tr,
-                        f"time_step.rayleigh_fraction = {policy.rayleigh_fraction:g}"),
-                       (bound, bound_why),
-                       (dt_e, f"the restitution of {rest.pair} within "
-                              f"{policy.restitution_tolerance}" if rest else "")],
-                      key=lambda c: c[0])
+        dt, why = min(
+            [
+                (
+                    policy.rayleigh_fraction * tr,
+                    f"time_step.rayleigh_fraction = {policy.rayleigh_fraction:g}",
+                ),
+                (bound, bound_why),
+                (
+                    dt_e,
+                    f"the restitution of {rest.pair} within {policy.restitution_tolerance}"
+                    if rest
+                    else "",
+                ),
+            ],
+            key=lambda c: c[0],
+        )
     else:
         dt, why = policy.dt, "time_step.dt"
         if dt > bound and not policy.force:

@@ -43,8 +43,13 @@ from .scene import Scene
 QUANTITIES = ("mean_torque", "torque_std", "mass_flow", "mean_axial_speed", "speed_w1")
 """Summary quantities compared with the reference (speed_w1: histogram distance)."""
 
-QUANTITY_UNITS = {"mean_torque": "N m", "torque_std": "N m", "mass_flow": "kg/s",
-                  "mean_axial_speed": "m/s", "speed_w1": "m/s"}
+QUANTITY_UNITS = {
+    "mean_torque": "N m",
+    "torque_std": "N m",
+    "mass_flow": "kg/s",
+    "mean_axial_speed": "m/s",
+    "speed_w1": "m/s",
+}
 
 REFERENCE = {
     "time_step.rayleigh_fraction": 0.1,
@@ -77,40 +82,61 @@ def default_variants(scene: Scene) -> list[Variant]:
     v = [
         # dt: the policy takes min(fraction T_R, stable bound, restitution step), so each
         # variant says which of the three it moves (the reference keeps e within 5 %)
-        Variant("restitution_tol_0.25", "time_step.restitution_tolerance",
-                {"time_step.restitution_tolerance": 0.25}),
-        Variant("rayleigh_0.2", "time_step.rayleigh_fraction",
-                {"time_step.rayleigh_fraction": 0.2, "time_step.restitution_tolerance": None}),
-        Variant("dt_at_bound", "time_step.rayleigh_fraction",
-                {"time_step.rayleigh_fraction": 1.0, "time_step.restitution_tolerance": None}),
+        Variant(
+            "restitution_tol_0.25",
+            "time_step.restitution_tolerance",
+            {"time_step.restitution_tolerance": 0.25},
+        ),
+        Variant(
+            "rayleigh_0.2",
+            "time_step.rayleigh_fraction",
+            {"time_step.rayleigh_fraction": 0.2, "time_step.restitution_tolerance": None},
+        ),
+        Variant(
+            "dt_at_bound",
+            "time_step.rayleigh_fraction",
+            {"time_step.rayleigh_fraction": 1.0, "time_step.restitution_tolerance": None},
+        ),
         Variant("softening_10", "settings.youngs_softening", {"settings.youngs_softening": 10.0}),
-        Variant("softening_100", "settings.youngs_softening",
-                {"settings.youngs_softening": 100.0}),
+        Variant("softening_100", "settings.youngs_softening", {"settings.youngs_softening": 100.0}),
         Variant("coulomb", "settings.tangential_model", {"settings.tangential_model": "coulomb"}),
         Variant("rolling_none", "settings.rolling_model", {"settings.rolling_model": "none"}),
         Variant("float32", "settings.precision", {"settings.precision": "float32"}),
         Variant("skin_0.1", "settings.neighbour_skin", {"settings.neighbour_skin": 0.1}),
         Variant("skin_0.8", "settings.neighbour_skin", {"settings.neighbour_skin": 0.8}),
-        Variant("rebuild_every_10", "settings.rebuild_interval",
-                {"settings.rebuild_interval": 10}),
+        Variant("rebuild_every_10", "settings.rebuild_interval", {"settings.rebuild_interval": 10}),
         Variant("coarse_grain_2", "settings.coarse_graining", {"settings.coarse_graining": 2.0}),
     ]
     has_fibres = bool(scene.fibres) or (scene.screw is not None and scene.screw.blade == "fibre")
     if has_fibres:
         v += [
-            Variant("axial_scaled_0.01", "settings.fibre_treatment",
-                    {"settings.fibre_treatment": "axial_scaled",
-                     "settings.fibre_axial_stiffness_scale": 0.01}),
-            Variant("fibre_quasi_static", "settings.fibre_treatment",
-                    {"settings.fibre_treatment": "quasi_static"}),
-            Variant("fibre_rigid", "settings.fibre_treatment",
-                    {"settings.fibre_treatment": "rigid"}),
+            Variant(
+                "axial_scaled_0.01",
+                "settings.fibre_treatment",
+                {
+                    "settings.fibre_treatment": "axial_scaled",
+                    "settings.fibre_axial_stiffness_scale": 0.01,
+                },
+            ),
+            Variant(
+                "fibre_quasi_static",
+                "settings.fibre_treatment",
+                {"settings.fibre_treatment": "quasi_static"},
+            ),
+            Variant(
+                "fibre_rigid", "settings.fibre_treatment", {"settings.fibre_treatment": "rigid"}
+            ),
         ]
     if scene.screw is not None and scene.screw.blade == "fibre":
         seg = scene.screw.fibre_segments
         if seg > 2:
-            v.append(Variant(f"fibre_segments_{seg // 2}", "screw.fibre_segments",
-                             {"screw.fibre_segments": seg // 2}))
+            v.append(
+                Variant(
+                    f"fibre_segments_{seg // 2}",
+                    "screw.fibre_segments",
+                    {"screw.fibre_segments": seg // 2},
+                )
+            )
     return v
 
 
@@ -126,8 +152,14 @@ def _probe_scene(overrides: dict[str, Any]) -> Scene:
     b.add_material("m", youngs_modulus=1e7, poisson_ratio=0.3, density=1000.0)
     b.set_interaction("m", "m", restitution=0.5, friction=0.3)
     b.add_plane(point=(0, 0, 0), normal=(0, 0, 1), material="m")
-    b.add_fill(count=8, radius=0.001, material="m", box_lo=(0, 0, 0),
-               box_hi=(0.0045, 0.0045, 0.0045), seed=0)
+    b.add_fill(
+        count=8,
+        radius=0.001,
+        material="m",
+        box_lo=(0, 0, 0),
+        box_hi=(0.0045, 0.0045, 0.0045),
+        seed=0,
+    )
     return b.build().with_overrides(overrides)
 
 
@@ -180,8 +212,14 @@ class RunRecord:
         return self.wall / self.simulated if self.simulated > 0 else math.nan
 
 
-def run_one(scene: Scene, name: str, knob: str, overrides: dict[str, Any], duration: float,
-            device: str = "cpu") -> RunRecord:
+def run_one(
+    scene: Scene,
+    name: str,
+    knob: str,
+    overrides: dict[str, Any],
+    duration: float,
+    device: str = "cpu",
+) -> RunRecord:
     """Run ``scene`` with ``overrides`` for ``duration`` [s]; errors become a status."""
     from .simulation import Simulation
 
@@ -209,8 +247,11 @@ def run_one(scene: Scene, name: str, knob: str, overrides: dict[str, Any], durat
     rec.simulated = sim.time - t0_sim
     rec.steps = sim.step_count - steps0
     rec.summary = sim.results.summary()
-    rec.histogram = None if sim.results.speed_histogram is None else \
-        np.asarray(sim.results.speed_histogram, dtype=np.float64)
+    rec.histogram = (
+        None
+        if sim.results.speed_histogram is None
+        else np.asarray(sim.results.speed_histogram, dtype=np.float64)
+    )
     rec.edges = sim.results.speed_bin_edges
     rec.series = {k: list(v) for k, v in sim.results.series.items()}
     return rec
@@ -254,9 +295,16 @@ def compare(rec: RunRecord, ref: RunRecord) -> dict[str, float]:
 
 
 def _identical(a: RunRecord, b: RunRecord) -> bool:
-    return bool(a.series) and a.series == b.series and a.dt == b.dt and (
-        a.histogram is not None and b.histogram is not None
-        and np.array_equal(a.histogram, b.histogram))
+    return (
+        bool(a.series)
+        and a.series == b.series
+        and a.dt == b.dt
+        and (
+            a.histogram is not None
+            and b.histogram is not None
+            and np.array_equal(a.histogram, b.histogram)
+        )
+    )
 
 
 @dataclass
@@ -274,11 +322,16 @@ class TradeoffResult:
 
     # ---- output -----------------------------------------------------------------------
     def format_table(self) -> str:
-        head = (f"{'variant':<20} {'status':<16} {'dt [s]':>9} {'wall/sim':>9} {'speed-up':>8} "
-                + " ".join(f"{q:>16}" for q in QUANTITIES))
-        lines = [f"trade-off study of {self.scene!r}, {self.duration:g} s simulated per run; "
-                 f"errors relative to the reference (speed_w1: W1 / mean speed)", head,
-                 "-" * len(head)]
+        head = (
+            f"{'variant':<20} {'status':<16} {'dt [s]':>9} {'wall/sim':>9} {'speed-up':>8} "
+            + " ".join(f"{q:>16}" for q in QUANTITIES)
+        )
+        lines = [
+            f"trade-off study of {self.scene!r}, {self.duration:g} s simulated per run; "
+            f"errors relative to the reference (speed_w1: W1 / mean speed)",
+            head,
+            "-" * len(head),
+        ]
         for r in self.rows:
             cells = []
             for q in QUANTITIES:
@@ -286,19 +339,27 @@ class TradeoffResult:
             su = r["speed_up"]
             lines.append(
                 f"{r['variant']:<20} {r['status']:<16} {_fmt(r['dt'], '.2e'):>9} "
-                f"{_fmt(r['wall_per_sim_s'], '.4g'):>9} {_fmt(su, '.3g'):>8} " + " ".join(cells))
-        lines.append("noise (reference, other seeds): " + ", ".join(
-            f"{q} {_fmt(self.noise.get(q, math.nan), '.2g')}" for q in QUANTITIES)
-            + f"; wall-time noise {_fmt(self.timing_noise, '.2g')}")
+                f"{_fmt(r['wall_per_sim_s'], '.4g'):>9} {_fmt(su, '.3g'):>8} " + " ".join(cells)
+            )
+        lines.append(
+            "noise (reference, other seeds): "
+            + ", ".join(f"{q} {_fmt(self.noise.get(q, math.nan), '.2g')}" for q in QUANTITIES)
+            + f"; wall-time noise {_fmt(self.timing_noise, '.2g')}"
+        )
         return "\n".join(lines)
 
     def format_markdown(self) -> str:
-        cols = ["variant", "knob", "status", "dt [s]", "wall s / sim s", "speed-up",
-                *QUANTITIES]
+        cols = ["variant", "knob", "status", "dt [s]", "wall s / sim s", "speed-up", *QUANTITIES]
         out = ["| " + " | ".join(cols) + " |", "|" + "---|" * len(cols)]
         for r in self.rows:
-            cells = [r["variant"], f"`{r['knob']}`", r["status"], _fmt(r["dt"], ".2e"),
-                     _fmt(r["wall_per_sim_s"], ".4g"), _fmt(r["speed_up"], ".3g")]
+            cells = [
+                r["variant"],
+                f"`{r['knob']}`",
+                r["status"],
+                _fmt(r["dt"], ".2e"),
+                _fmt(r["wall_per_sim_s"], ".4g"),
+                _fmt(r["speed_up"], ".3g"),
+            ]
             cells += [r.get(q + "_text", "") for q in QUANTITIES]
             out.append("| " + " | ".join(cells) + " |")
         return "\n".join(out)
@@ -318,8 +379,7 @@ class TradeoffResult:
             w = csv.DictWriter(fh, fieldnames=keys)
             w.writeheader()
             for r in self.rows:
-                w.writerow({k: (json.dumps(v) if isinstance(v, dict) else v)
-                            for k, v in r.items()})
+                w.writerow({k: (json.dumps(v) if isinstance(v, dict) else v) for k, v in r.items()})
         paths.append(csv_path)
         try:
             import pyarrow as pa
@@ -327,8 +387,13 @@ class TradeoffResult:
         except ImportError:
             pa = None
         if pa is not None:
-            cols = {k: [(json.dumps(r.get(k)) if isinstance(r.get(k), dict) else r.get(k))
-                        for r in self.rows] for k in keys}
+            cols = {
+                k: [
+                    (json.dumps(r.get(k)) if isinstance(r.get(k), dict) else r.get(k))
+                    for r in self.rows
+                ]
+                for k in keys
+            }
             pq_path = os.path.join(folder, "tradeoff.parquet")
             pq.write_table(pa.table(cols), pq_path)
             paths.append(pq_path)
@@ -389,10 +454,17 @@ def _seed_overrides(scene: Scene, k: int) -> dict[str, Any]:
     return {f"fills.{i}.seed": fill.seed + k for i, fill in enumerate(scene.fills)}
 
 
-def run_tradeoff(scene: Scene, variants: list[Variant] | list[dict[str, Any]] | None = None, *,
-                 duration: float = 0.02, repeat: int = 3, device: str = "cpu",
-                 reference: dict[str, Any] | None = None, every_time: float | None = None,
-                 log: Any = None) -> TradeoffResult:
+def run_tradeoff(
+    scene: Scene,
+    variants: list[Variant] | list[dict[str, Any]] | None = None,
+    *,
+    duration: float = 0.02,
+    repeat: int = 3,
+    device: str = "cpu",
+    reference: dict[str, Any] | None = None,
+    every_time: float | None = None,
+    log: Any = None,
+) -> TradeoffResult:
     """Run the reference ``repeat`` times (fill seeds +0, +1, ...) and every variant once.
 
     Args:
@@ -421,8 +493,10 @@ def run_tradeoff(scene: Scene, variants: list[Variant] | list[dict[str, Any]] | 
         ref_over["settings.precision"] = "float64"
     if variants is None:
         variants = default_variants(scene)
-    vs = [v if isinstance(v, Variant) else Variant(f"variant_{i}", ",".join(v), dict(v))
-          for i, v in enumerate(variants)]
+    vs = [
+        v if isinstance(v, Variant) else Variant(f"variant_{i}", ",".join(v), dict(v))
+        for i, v in enumerate(variants)
+    ]
     base_scene = scene.with_overrides(base)
 
     refs: list[RunRecord] = []
@@ -433,8 +507,9 @@ def run_tradeoff(scene: Scene, variants: list[Variant] | list[dict[str, Any]] | 
         rec = run_one(base_scene, name, "(all at the most accurate)", over, duration, device)
         refs.append(rec)
         if rec.status != "ok":
-            raise StabilityError(f"the reference run {name} did not complete "
-                                 f"({rec.status}): {rec.message}")
+            raise StabilityError(
+                f"the reference run {name} did not complete ({rec.status}): {rec.message}"
+            )
     ref = refs[0]
     records = list(refs)
     noise = {q: 0.0 for q in QUANTITIES}
@@ -457,8 +532,9 @@ def run_tradeoff(scene: Scene, variants: list[Variant] | list[dict[str, Any]] | 
             else:
                 res = engine_honours(key, value)
             if res is False:
-                probe = (f"the engine ignores {key} = {value!r} (probe: the built engine "
-                         f"is unchanged)")
+                probe = (
+                    f"the engine ignores {key} = {value!r} (probe: the built engine is unchanged)"
+                )
         if probe:
             say(f"{v.name}: not implemented")
             rec = RunRecord(v.name, v.knob, over, status="not implemented", message=probe)
@@ -466,8 +542,13 @@ def run_tradeoff(scene: Scene, variants: list[Variant] | list[dict[str, Any]] | 
             continue
         if all(ref_over.get(k) == val for k, val in v.overrides.items()):
             # the variant is the reference setting (e.g. float32 when float64 is not honoured)
-            rec = RunRecord(v.name, v.knob, over, status="same as reference",
-                            message="the reference already uses this setting")
+            rec = RunRecord(
+                v.name,
+                v.knob,
+                over,
+                status="same as reference",
+                message="the reference already uses this setting",
+            )
             records.append(rec)
             continue
         say(f"running {v.name}")
@@ -479,18 +560,23 @@ def run_tradeoff(scene: Scene, variants: list[Variant] | list[dict[str, Any]] | 
 
     rows = []
     for rec in records:
-        row: dict[str, Any] = {"variant": rec.name, "knob": rec.knob, "status": rec.status,
-                               "overrides": {k: v for k, v in rec.overrides.items()},
-                               "dt": rec.dt, "steps": rec.steps,
-                               "simulated_s": rec.simulated, "wall_s": rec.wall,
-                               "wall_per_sim_s": rec.wall_per_sim_s,
-                               "speed_up": (ref_wall / rec.wall_per_sim_s
-                                            if rec.status == "ok" else math.nan),
-                               # contention-free cost proxy: the step-count ratio (dt knobs)
-                               "steps_ratio": (ref.steps / rec.steps
-                                               if rec.status == "ok" and rec.steps else
-                                               math.nan),
-                               "message": rec.message}
+        row: dict[str, Any] = {
+            "variant": rec.name,
+            "knob": rec.knob,
+            "status": rec.status,
+            "overrides": {k: v for k, v in rec.overrides.items()},
+            "dt": rec.dt,
+            "steps": rec.steps,
+            "simulated_s": rec.simulated,
+            "wall_s": rec.wall,
+            "wall_per_sim_s": rec.wall_per_sim_s,
+            "speed_up": (ref_wall / rec.wall_per_sim_s if rec.status == "ok" else math.nan),
+            # contention-free cost proxy: the step-count ratio (dt knobs)
+            "steps_ratio": (
+                ref.steps / rec.steps if rec.status == "ok" and rec.steps else math.nan
+            ),
+            "message": rec.message,
+        }
         vals = _values(rec) if rec.summary else {}
         errs = compare(rec, ref) if rec.status == "ok" else {}
         for q in QUANTITIES:
@@ -521,11 +607,18 @@ def run_tradeoff(scene: Scene, variants: list[Variant] | list[dict[str, Any]] | 
 # --------------------------------------------------------------------------------------------
 
 
-def stability_map(scene: Scene, *, rpms: tuple[float, ...] = (200.0, 400.0, 800.0),
-                  youngs: tuple[float, ...] = (2e7, 2e8),
-                  fractions: tuple[float, ...] = (0.2, 0.4, 0.7, 1.0, 1.5, 2.5),
-                  duration: float = 0.01, material: str | None = None, device: str = "cpu",
-                  stop_at_first_failure: bool = True, log: Any = None) -> list[dict[str, Any]]:
+def stability_map(
+    scene: Scene,
+    *,
+    rpms: tuple[float, ...] = (200.0, 400.0, 800.0),
+    youngs: tuple[float, ...] = (2e7, 2e8),
+    fractions: tuple[float, ...] = (0.2, 0.4, 0.7, 1.0, 1.5, 2.5),
+    duration: float = 0.01,
+    material: str | None = None,
+    device: str = "cpu",
+    stop_at_first_failure: bool = True,
+    log: Any = None,
+) -> list[dict[str, Any]]:
     """For each rpm x particle Young's modulus, run ``duration`` [s] at dt = fraction x the
     policy's stable bound (``time_step.force = true`` above it) and record whether it stayed
     stable (finished with a finite state) or which guard stopped it.
@@ -556,17 +649,27 @@ def stability_map(scene: Scene, *, rpms: tuple[float, ...] = (200.0, 400.0, 800.
             del probe
             failed = False
             for f in fractions:
-                row = {"rpm": rpm, "youngs": e, "fraction": f, "dt": f * bound, "bound": bound,
-                       "status": "skipped", "message": "", "wall_s": 0.0,
-                       "max_speed": math.nan}
+                row = {
+                    "rpm": rpm,
+                    "youngs": e,
+                    "fraction": f,
+                    "dt": f * bound,
+                    "bound": bound,
+                    "status": "skipped",
+                    "message": "",
+                    "wall_s": 0.0,
+                    "max_speed": math.nan,
+                }
                 if failed:
                     rows.append(row)
                     continue
                 say(f"rpm {rpm:g}, E {e:.3g} Pa, {f:g} x bound")
                 t0 = _time.perf_counter()
                 try:
-                    sim = Simulation(sc.with_overrides({"time_step.dt": f * bound,
-                                                        "time_step.force": True}), device=device)
+                    sim = Simulation(
+                        sc.with_overrides({"time_step.dt": f * bound, "time_step.force": True}),
+                        device=device,
+                    )
                     sim.run(duration=duration)
                     v = sim.velocities()
                     finite = bool(np.isfinite(v).all() and np.isfinite(sim.positions()).all())
@@ -595,8 +698,7 @@ def format_stability_map(rows: list[dict[str, Any]]) -> str:
         k = (r["rpm"], r["youngs"])
         if k not in keys:
             keys.append(k)
-    head = ["rpm", "E [Pa]", "bound [s]"] + [f"{f:g} x bound" for f in fracs] + \
-        ["largest stable"]
+    head = ["rpm", "E [Pa]", "bound [s]"] + [f"{f:g} x bound" for f in fracs] + ["largest stable"]
     out = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for rpm, e in keys:
         sel = {r["fraction"]: r for r in rows if (r["rpm"], r["youngs"]) == (rpm, e)}
@@ -609,8 +711,17 @@ def format_stability_map(rows: list[dict[str, Any]]) -> str:
                 continue
             s = r["status"]
             if s == "unstable":
-                s = "unstable (" + ("non-finite" if "non-finite" in r["message"] else
-                                    "moved > r/4" if "moved" in r["message"] else "guard") + ")"
+                s = (
+                    "unstable ("
+                    + (
+                        "non-finite"
+                        if "non-finite" in r["message"]
+                        else "moved > r/4"
+                        if "moved" in r["message"]
+                        else "guard"
+                    )
+                    + ")"
+                )
             cells.append(s)
         cells.append(f"{max(stable):g}" if stable else "none")
         out.append("| " + " | ".join(cells) + " |")
@@ -625,23 +736,32 @@ def format_stability_map(rows: list[dict[str, Any]]) -> str:
 def add_tradeoff_parser(subparsers: Any) -> None:
     """``tradeoff [SCENE] [--duration S] [--out DIR] [--repeat K] [--set K=V] [--only NAMES]``."""
     p = subparsers.add_parser(
-        "tradeoff", help="speed/accuracy trade-off of the approximation knobs",
+        "tradeoff",
+        help="speed/accuracy trade-off of the approximation knobs",
         description="Runs a reference (every knob at its most accurate setting) and one-knob-at-"
         "a-time variants; prints wall time per simulated second, speed-up and the errors of "
         "torque, its std, mass flow, axial speed and the speed histogram (W1), flagging errors "
-        "below the run-to-run noise; writes CSV, Parquet and a Pareto PNG to --out.")
-    p.add_argument("scene", nargs="?", default=None, help="packaged name or USD path "
-                   "(default: flexible_screw)")
+        "below the run-to-run noise; writes CSV, Parquet and a Pareto PNG to --out.",
+    )
+    p.add_argument(
+        "scene", nargs="?", default=None, help="packaged name or USD path (default: flexible_screw)"
+    )
     p.add_argument("--duration", type=float, default=0.02, help="simulated seconds per run")
     p.add_argument("--out", default="tradeoff_out", help="folder for CSV/Parquet/PNG")
     p.add_argument("--repeat", type=int, default=3, help="reference runs with other fill seeds")
     p.add_argument("--device", default="cpu")
-    p.add_argument("--set", action="append", metavar="KEY=VALUE",
-                   help="override the scene before the study, e.g. fills.0.count=2000")
-    p.add_argument("--only", default=None,
-                   help="comma-separated variant names (default: all)")
-    p.add_argument("--stability-map", action="store_true",
-                   help="also run the stability map (rpm x E x dt fraction)")
+    p.add_argument(
+        "--set",
+        action="append",
+        metavar="KEY=VALUE",
+        help="override the scene before the study, e.g. fills.0.count=2000",
+    )
+    p.add_argument("--only", default=None, help="comma-separated variant names (default: all)")
+    p.add_argument(
+        "--stability-map",
+        action="store_true",
+        help="also run the stability map (rpm x E x dt fraction)",
+    )
     p.add_argument("--markdown", action="store_true", help="also print Markdown tables")
     p.set_defaults(func=cmd_tradeoff)
 
@@ -660,12 +780,22 @@ def cmd_tradeoff(args: argparse.Namespace) -> int:
         wanted = {s.strip() for s in args.only.split(",") if s.strip()}
         unknown = wanted - {v.name for v in variants}
         if unknown:
-            raise SceneError("--only", None, sorted(unknown),
-                             "names among " + ", ".join(v.name for v in variants))
+            raise SceneError(
+                "--only",
+                None,
+                sorted(unknown),
+                "names among " + ", ".join(v.name for v in variants),
+            )
         variants = [v for v in variants if v.name in wanted]
     t0 = _time.perf_counter()
-    res = run_tradeoff(scene, variants, duration=args.duration, repeat=args.repeat,
-                       device=args.device, log=lambda s: print(s, flush=True))
+    res = run_tradeoff(
+        scene,
+        variants,
+        duration=args.duration,
+        repeat=args.repeat,
+        device=args.device,
+        log=lambda s: print(s, flush=True),
+    )
     print(res.format_table())
     if args.markdown:
         print(res.format_markdown())
@@ -681,13 +811,30 @@ def cmd_tradeoff(args: argparse.Namespace) -> int:
     return 0
 
 
-__all__ = ["QUANTITIES", "REFERENCE", "TradeoffResult", "Variant", "compare", "default_variants",
-           "engine_honours", "format_stability_map", "run_tradeoff", "stability_map",
-           "tiny_screw_scene", "wasserstein1"]
+__all__ = [
+    "QUANTITIES",
+    "REFERENCE",
+    "TradeoffResult",
+    "Variant",
+    "compare",
+    "default_variants",
+    "engine_honours",
+    "format_stability_map",
+    "run_tradeoff",
+    "stability_map",
+    "tiny_screw_scene",
+    "wasserstein1",
+]
 
 
-def tiny_screw_scene(*, particles: int = 30, rpm: float = 400.0, fibre_segments: int = 4,
-                     fibre_gap: float = 0.004, seed: int = 1) -> Scene:
+def tiny_screw_scene(
+    *,
+    particles: int = 30,
+    rpm: float = 400.0,
+    fibre_segments: int = 4,
+    fibre_gap: float = 0.004,
+    seed: int = 1,
+) -> Scene:
     """A screw scene small enough for tests (seconds on one CPU core): the flexible_screw
     materials (Tables 1-2 of the paper), a 30 mm tube with a 10 mm shaft, one periodic pitch,
     few 1 mm fibres (gap ``fibre_gap`` [m], 11 mm long: 1 mm interference) and ``particles``
@@ -703,8 +850,15 @@ def tiny_screw_scene(*, particles: int = 30, rpm: float = 400.0, fibre_segments:
     b.set_interaction("starch", "pvc", restitution=0.3, friction=0.5, rolling_friction=0.01)
     b.set_interaction("nylon66", "pvc", restitution=0.5, friction=0.3)
     b.set_interaction("nylon66", "nylon66", restitution=0.5, friction=0.2)
-    b.add_screw(tube_diameter=0.030, shaft_diameter=0.010, length=0.034, fibre_length=0.011,
-                fibre_gap=fibre_gap, fibre_segments=fibre_segments, rpm=rpm)
+    b.add_screw(
+        tube_diameter=0.030,
+        shaft_diameter=0.010,
+        length=0.034,
+        fibre_length=0.011,
+        fibre_gap=fibre_gap,
+        fibre_segments=fibre_segments,
+        rpm=rpm,
+    )
     if particles:
         b.add_fill(count=particles, radius=0.0015, material="starch", region="screw", seed=seed)
     b.duration = 0.01

@@ -555,9 +555,13 @@ def load_scene(
         # binding that is not a relationship); that is the file's fault, not ours
         if not type(exc).__module__.startswith("pxr"):
             raise
-        raise SceneError("scene", None, None, source=source,
-                         message=f"not a readable warpscrew scene ({_first_line(exc)})"
-                         ) from None
+        raise SceneError(
+            "scene",
+            None,
+            None,
+            source=source,
+            message=f"not a readable warpscrew scene ({_first_line(exc)})",
+        ) from None
     try:
         scene.validate()
         if overrides:
@@ -817,8 +821,9 @@ class _Reader:
             try:
                 v = float(value)
             except (TypeError, ValueError):  # e.g. Sdf's UnregisteredValue from a mangled file
-                raise self.err(prim, name, f"<{type(value).__name__}>",
-                               f"a '{usd_type}' value") from None
+                raise self.err(
+                    prim, name, f"<{type(value).__name__}>", f"a '{usd_type}' value"
+                ) from None
             if not math.isfinite(v):
                 raise self.err(prim, name, v, "a finite number")
             return self.units.scale(v, dim)
@@ -826,8 +831,9 @@ class _Reader:
             try:
                 vec = tuple(float(x) for x in value)
             except (TypeError, ValueError):  # e.g. Sdf's UnregisteredValue from a mangled file
-                raise self.err(prim, name, f"<{type(value).__name__}>",
-                               f"a '{usd_type}' value") from None
+                raise self.err(
+                    prim, name, f"<{type(value).__name__}>", f"a '{usd_type}' value"
+                ) from None
             if not all(math.isfinite(x) for x in vec):
                 raise self.err(prim, name, vec, "three finite numbers")
             return tuple(self.units.scale(x, dim) for x in vec)
@@ -873,14 +879,24 @@ class _Reader:
         for fld, attr, usd_type, dim in specs:
             required = fld not in defaults
             if usd_type in ("double?", "token?"):
-                kw[fld] = self.get(prim, NS + attr, usd_type[:-1], required=False, default=None,
-                                   dim=dim)
+                kw[fld] = self.get(
+                    prim, NS + attr, usd_type[:-1], required=False, default=None, dim=dim
+                )
                 continue
             if usd_type == "double|off":  # absent: the default; ``<attr>Off = true``: None
                 off = self.get(prim, NS + attr + "Off", "bool", required=False, default=False)
-                kw[fld] = None if off else self.get(
-                    prim, NS + attr, "double", required=False, default=defaults.get(fld),
-                    dim=dim)
+                kw[fld] = (
+                    None
+                    if off
+                    else self.get(
+                        prim,
+                        NS + attr,
+                        "double",
+                        required=False,
+                        default=defaults.get(fld),
+                        dim=dim,
+                    )
+                )
                 continue
             if usd_type == "point3d":
                 usd_type = "double3"

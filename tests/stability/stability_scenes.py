@@ -22,19 +22,29 @@ def static_overlap(youngs: float, weight: float, radius: float = RADIUS) -> floa
     return (3.0 * weight / (4.0 * effective_youngs(mat, mat) * math.sqrt(radius))) ** (2.0 / 3.0)
 
 
-def sphere_on_plane(*, youngs: float = 2e7, restitution: float = 0.5, friction: float = 0.5,
-                    rolling: float = 0.0, gravity=(0.0, 0.0, -9.81), height: float | None = None,
-                    velocity=(0.0, 0.0, 0.0), plane_point=(0.0, 0.0, 0.0),
-                    plane_normal=(0.0, 0.0, 1.0), offset=(0.0, 0.0, 0.0),
-                    **time_step) -> ws.Scene:
+def sphere_on_plane(
+    *,
+    youngs: float = 2e7,
+    restitution: float = 0.5,
+    friction: float = 0.5,
+    rolling: float = 0.0,
+    gravity=(0.0, 0.0, -9.81),
+    height: float | None = None,
+    velocity=(0.0, 0.0, 0.0),
+    plane_point=(0.0, 0.0, 0.0),
+    plane_normal=(0.0, 0.0, 1.0),
+    offset=(0.0, 0.0, 0.0),
+    **time_step,
+) -> ws.Scene:
     """One sphere above (or resting on, ``height=None``) a plane of the same material.
 
     ``offset`` [m] moves the sphere and the plane together (far-from-origin tests); the
     sphere sits on the plane's normal through ``plane_point``."""
     b = ws.SceneBuilder(gravity=gravity)
     b.add_material("m", youngs_modulus=youngs, poisson_ratio=POISSON, density=DENSITY)
-    b.set_interaction("m", "m", restitution=restitution, friction=friction,
-                      rolling_friction=rolling)
+    b.set_interaction(
+        "m", "m", restitution=restitution, friction=friction, rolling_friction=rolling
+    )
     n = np.asarray(plane_normal, float)
     n /= np.linalg.norm(n)
     g = float(np.linalg.norm(gravity))
@@ -44,8 +54,7 @@ def sphere_on_plane(*, youngs: float = 2e7, restitution: float = 0.5, friction: 
     else:
         h = height
     p0 = np.asarray(plane_point, float) + np.asarray(offset, float)
-    b.add_sphere(position=tuple(p0 + h * n), radius=RADIUS, material="m",
-                 velocity=tuple(velocity))
+    b.add_sphere(position=tuple(p0 + h * n), radius=RADIUS, material="m", velocity=tuple(velocity))
     b.add_plane(point=tuple(p0), normal=tuple(n), material="m")
     if time_step:
         b.set_time_step(**time_step)

@@ -58,9 +58,16 @@ def test_stiffness_range_dt_adapts_and_rest_is_kept(youngs: float) -> None:
 # ---- restitution ------------------------------------------------------------------------------
 def drop_and_bounce(restitution: float, speed: float = 0.5, rayleigh_fraction: float = 0.2):
     """Zero gravity, sphere at v0 towards the plane: returns (v_out / v_in, sim)."""
-    sim = ws.Simulation(sphere_on_plane(restitution=restitution, friction=0.0, gravity=(0, 0, 0),
-                                        height=RADIUS * 1.001, velocity=(0, 0, -speed),
-                                        rayleigh_fraction=rayleigh_fraction))
+    sim = ws.Simulation(
+        sphere_on_plane(
+            restitution=restitution,
+            friction=0.0,
+            gravity=(0, 0, 0),
+            height=RADIUS * 1.001,
+            velocity=(0, 0, -speed),
+            rayleigh_fraction=rayleigh_fraction,
+        )
+    )
     started = False
     for _ in range(200000):
         sim.step(1)
@@ -149,23 +156,29 @@ NYLON = ws.Material("nylon66", 3.2e9, 0.28, 1130.0)
 
 
 @pytest.mark.parametrize("diameter", [0.5e-3, 2.5e-3])
-def test_thin_and_thick_long_fibre_builds_and_sags_boundedly(diameter: float, record_property
-                                                             ) -> None:
+def test_thin_and_thick_long_fibre_builds_and_sags_boundedly(
+    diameter: float, record_property
+) -> None:
     """l = 39 mm cantilever under gravity, 8 segments, 5 % damping, from rest straight: the
     stable_dt is finite, and the dynamic tip sag stays below twice the static one,
     w = q L^4 / (8 E I) (a suddenly applied load overshoots at most 2x, undamped)."""
     length = 0.039
     fs = FibreSystem.from_fibres(
         [ws.Fibre((0, 0, 0), (1, 0, 0), length, diameter, "nylon66", segments=8, damping=0.05)],
-        {"nylon66": NYLON}, device="cpu", settings=ws.Settings(), gravity=(0, 0, -G))
+        {"nylon66": NYLON},
+        device="cpu",
+        settings=ws.Settings(),
+        gravity=(0, 0, -G),
+    )
     dt = fs.stable_dt()
     record_property("stable_dt", dt)
     assert 0 < dt < 1e-3 and math.isfinite(dt)
     area, inertia = math.pi * diameter**2 / 4, math.pi * diameter**4 / 64
     w_static = NYLON.density * area * G * length**4 / (8 * NYLON.youngs_modulus * inertia)
     # a quarter period of the first mode, omega_1 = 1.8751^2 / L^2 sqrt(E I / (rho A))
-    omega1 = 1.8751**2 / length**2 * math.sqrt(NYLON.youngs_modulus * inertia
-                                                / (NYLON.density * area))
+    omega1 = (
+        1.8751**2 / length**2 * math.sqrt(NYLON.youngs_modulus * inertia / (NYLON.density * area))
+    )
     steps = int(math.ceil(2 * math.pi / omega1 / dt))  # one full period: passes the peak
     sag = []
     for _ in range(20):
@@ -180,13 +193,29 @@ def test_thinnest_longest_fibres_in_a_screw() -> None:
     b = ws.SceneBuilder()
     base = tiny_screw_scene(particles=0)
     for m in base.materials:
-        b.add_material(m.name, youngs_modulus=m.youngs_modulus, poisson_ratio=m.poisson_ratio,
-                       density=m.density)
+        b.add_material(
+            m.name,
+            youngs_modulus=m.youngs_modulus,
+            poisson_ratio=m.poisson_ratio,
+            density=m.density,
+        )
     for it in base.interactions:
-        b.set_interaction(it.material_a, it.material_b, restitution=it.restitution,
-                          friction=it.friction, rolling_friction=it.rolling_friction)
-    b.add_screw(tube_diameter=0.100, shaft_diameter=0.024, length=0.11, fibre_diameter=0.5e-3,
-                fibre_length=0.039, fibre_gap=0.012, fibre_segments=6)
+        b.set_interaction(
+            it.material_a,
+            it.material_b,
+            restitution=it.restitution,
+            friction=it.friction,
+            rolling_friction=it.rolling_friction,
+        )
+    b.add_screw(
+        tube_diameter=0.100,
+        shaft_diameter=0.024,
+        length=0.11,
+        fibre_diameter=0.5e-3,
+        fibre_length=0.039,
+        fibre_gap=0.012,
+        fibre_segments=6,
+    )
     b.add_fill(count=10, radius=0.0015, material="starch", region="screw", seed=1)
     b.set_output(every_time=5e-4)
     sim = ws.Simulation(b.build())

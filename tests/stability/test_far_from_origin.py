@@ -112,8 +112,9 @@ def test_preflight_warns_when_float32_cannot_hold_the_resting_contact(caplog) ->
     def warned(youngs: float, z: float, overrides: dict) -> bool:
         caplog.clear()
         with caplog.at_level(logging.WARNING, logger="warpscrew.preflight"):
-            sim = ws.Simulation(sphere_on_plane(youngs=youngs, offset=(0.0, 0.0, z))
-                                .with_overrides(overrides))
+            sim = ws.Simulation(
+                sphere_on_plane(youngs=youngs, offset=(0.0, 0.0, z)).with_overrides(overrides)
+            )
         if overrides == {}:
             ratio, _ = static_overlap_to_ulp(sim)
             x = float(sim.positions()[0, 2])

@@ -20,8 +20,11 @@ def spheres_in_box(n: int = 8, radius: float = 0.001, spacing: float = 0.003) ->
     k = int(np.ceil(n ** (1 / 3)))
     for i in range(n):
         x, y, z = i % k, (i // k) % k, i // (k * k)
-        b.add_sphere(position=(0.01 + x * spacing, 0.01 + y * spacing, 0.01 + z * spacing),
-                     radius=radius, material="m")
+        b.add_sphere(
+            position=(0.01 + x * spacing, 0.01 + y * spacing, 0.01 + z * spacing),
+            radius=radius,
+            material="m",
+        )
     return b.build()
 
 
@@ -145,8 +148,14 @@ def test_particle_fibre_overflow_names_particle_and_time() -> None:
     b.set_interaction("m", "nylon", restitution=0.5, friction=0.5)
     b.set_interaction("nylon", "nylon", restitution=0.5, friction=0.3)
     for k in range(12):
-        b.add_fibre(root=(0.0, (k - 5.5) * 0.001, 0.0), direction=(1.0, 0.0, 0.0), length=0.02,
-                    diameter=0.0005, material="nylon", segments=4)
+        b.add_fibre(
+            root=(0.0, (k - 5.5) * 0.001, 0.0),
+            direction=(1.0, 0.0, 0.0),
+            length=0.02,
+            diameter=0.0005,
+            material="nylon",
+            segments=4,
+        )
     b.add_sphere(position=(0.01, 0.0, 0.0055), radius=0.006, material="m")
     with pytest.raises(ws.CapacityError) as info:
         sim = ws.Simulation(b.build())

@@ -42,8 +42,14 @@ def closed_form_limit(delta: float) -> float:
 def test_limit_function_is_the_closed_form() -> None:
     delta = static_overlap(YOUNGS, MASS * G)
     mat = ws.Material("m", YOUNGS, POISSON, DENSITY)
-    got = tangential_limit(effective_shear(mat, mat), RADIUS, MASS, delta,
-                           calibrated_damping_ratio(RESTITUTION), [(MASS, RADIUS)])
+    got = tangential_limit(
+        effective_shear(mat, mat),
+        RADIUS,
+        MASS,
+        delta,
+        calibrated_damping_ratio(RESTITUTION),
+        [(MASS, RADIUS)],
+    )
     assert got == pytest.approx(closed_form_limit(delta), rel=1e-12)
 
 
@@ -52,7 +58,8 @@ def test_report_includes_the_limit_and_refuses_above_it() -> None:
     rep = ws.Simulation(scene).time_step_report
     assert rep.stable_bound <= closed_form_limit(
         # the report plans for the impact overlap at its planned speed (stiffer than resting)
-        static_overlap(YOUNGS, MASS * G))
+        static_overlap(YOUNGS, MASS * G)
+    )
     frictionless = sphere_on_plane(youngs=YOUNGS, restitution=RESTITUTION, friction=0.0)
     # without friction there is no tangential spring, so no such limit
     assert ws.Simulation(frictionless).time_step_report.stable_bound > rep.stable_bound
@@ -64,8 +71,14 @@ def tangential_ring(fraction: float) -> tuple[float, float]:
     50 steps."""
     delta = static_overlap(YOUNGS, MASS * G)
     dt = fraction * closed_form_limit(delta)
-    scene = sphere_on_plane(youngs=YOUNGS, restitution=RESTITUTION, friction=FRICTION,
-                            velocity=(1e-4, 0.0, 0.0), dt=dt, force=True)
+    scene = sphere_on_plane(
+        youngs=YOUNGS,
+        restitution=RESTITUTION,
+        friction=FRICTION,
+        velocity=(1e-4, 0.0, 0.0),
+        dt=dt,
+        force=True,
+    )
     sim = ws.Simulation(scene)
     f = []
     for _ in range(400):

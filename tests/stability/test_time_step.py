@@ -45,8 +45,7 @@ def test_forced_blow_up_is_stopped_with_a_clear_message() -> None:
     until the guard stops the run. The message names the particle, the time, where, and the
     knob; the recorded series hold only finite values (the last good frame)."""
     bound = bound_of(height=0.01, restitution=1.0)
-    sim = ws.Simulation(sphere_on_plane(height=0.01, restitution=1.0, dt=30 * bound,
-                                        force=True))
+    sim = ws.Simulation(sphere_on_plane(height=0.01, restitution=1.0, dt=30 * bound, force=True))
     with pytest.raises(ws.StabilityError) as info:
         sim.run(duration=1.0)
     msg = str(info.value)
@@ -63,8 +62,14 @@ def test_forced_blow_up_is_stopped_with_a_clear_message() -> None:
 # ---- contact damping in the bound (warpscrew/timestep.py) -------------------------------------
 def strongly_damped(**kw) -> ws.Scene:
     """e = 0.01 (zeta = 4.81), a sphere at 0.5 m/s towards the plane, no gravity or friction."""
-    return sphere_on_plane(restitution=0.01, friction=0.0, gravity=(0, 0, 0),
-                           height=RADIUS * 1.001, velocity=(0, 0, -0.5), **kw)
+    return sphere_on_plane(
+        restitution=0.01,
+        friction=0.0,
+        gravity=(0, 0, 0),
+        height=RADIUS * 1.001,
+        velocity=(0, 0, -0.5),
+        **kw,
+    )
 
 
 def test_damping_limit_is_belytschkos_closed_form() -> None:
@@ -118,11 +123,14 @@ def test_restitution_table_is_what_the_scheme_gives() -> None:
 def test_restitution_tolerance_off_keeps_the_rayleigh_fraction() -> None:
     """restitution_tolerance = None: only the stable bound limits dt (0.2 T_R < dt_damp at
     e = 0.3, 0.5 m/s); the default 5 % picks the restitution step (measured 0.18 T_R)."""
-    on = ws.Simulation(strongly_damped().with_overrides(
-        {"interactions.m/m.restitution": 0.3})).time_step_report
-    off = ws.Simulation(strongly_damped().with_overrides(
-        {"interactions.m/m.restitution": 0.3,
-         "time_step.restitution_tolerance": None})).time_step_report
+    on = ws.Simulation(
+        strongly_damped().with_overrides({"interactions.m/m.restitution": 0.3})
+    ).time_step_report
+    off = ws.Simulation(
+        strongly_damped().with_overrides(
+            {"interactions.m/m.restitution": 0.3, "time_step.restitution_tolerance": None}
+        )
+    ).time_step_report
     assert off.dt == pytest.approx(0.2 * off.rayleigh_time, rel=1e-12)
     assert on.dt == on.restitution_step < off.dt
 

@@ -29,8 +29,9 @@ def box_scene(count: int = 48) -> ws.Scene:
     g = np.arange(4) * 2.04 * r + 1.02 * r
     pos = np.stack(np.meshgrid(g, g, g, indexing="ij"), axis=-1).reshape(-1, 3)[:count]
     rng = np.random.default_rng(7)
-    b.add_spheres(positions=pos, radii=r, material="m",
-                  velocities=rng.normal(0.0, 0.3, size=pos.shape))
+    b.add_spheres(
+        positions=pos, radii=r, material="m", velocities=rng.normal(0.0, 0.3, size=pos.shape)
+    )
     b.set_output(every_steps=7)
     return b.build()
 
@@ -78,8 +79,11 @@ def _assert_same(a, b) -> None:
     assert a.probes.frame == b.probes.frame
 
 
-@pytest.mark.parametrize("make, n, m", [(box_scene, 150, 160), (screw_scene, 7, 8)],
-                         ids=["particles_walls", "screw_fibres"])
+@pytest.mark.parametrize(
+    "make, n, m",
+    [(box_scene, 150, 160), (screw_scene, 7, 8)],
+    ids=["particles_walls", "screw_fibres"],
+)
 def test_resume_is_bitwise(tmp_path, make, n, m):
     scene = make()
     ref = ws.Simulation(scene)
@@ -107,10 +111,16 @@ def test_neighbour_list_restored_not_rebuilt(tmp_path):
     path = tmp_path / "a.ckpt"
     sim.save_checkpoint(str(path))
     back = ws.Simulation.resume(str(path))
-    for name in ("neighbour_index", "neighbour_count", "neighbour_spring", "wall_spring",
-                 "position_at_build"):
-        assert np.array_equal(getattr(back.state, name).numpy(),
-                              getattr(sim.state, name).numpy()), name
+    for name in (
+        "neighbour_index",
+        "neighbour_count",
+        "neighbour_spring",
+        "wall_spring",
+        "position_at_build",
+    ):
+        assert np.array_equal(
+            getattr(back.state, name).numpy(), getattr(sim.state, name).numpy()
+        ), name
 
 
 def test_run_checkpoint_every_and_resume(tmp_path):
@@ -146,11 +156,14 @@ def _rewrite_header(path, **changes) -> None:
         np.savez(f, **arrays)
 
 
-@pytest.mark.parametrize("key, value, words", [
-    ("warpscrew_version", "0.0.0-other", "warpscrew_version"),
-    ("format_version", 999, "format_version"),
-    ("scene_hash", "0" * 64, "hash"),
-])
+@pytest.mark.parametrize(
+    "key, value, words",
+    [
+        ("warpscrew_version", "0.0.0-other", "warpscrew_version"),
+        ("format_version", 999, "format_version"),
+        ("scene_hash", "0" * 64, "hash"),
+    ],
+)
 def test_other_version_or_corrupt_header_refused(tmp_path, key, value, words):
     sim = ws.Simulation(box_scene())
     path = tmp_path / "a.ckpt"

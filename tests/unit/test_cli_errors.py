@@ -25,12 +25,14 @@ def tiny_scene(tmp_path: Path, duration: float = 0.05) -> Path:
     b.add_material("m", youngs_modulus=1e7, poisson_ratio=0.3, density=1000.0)
     b.set_interaction("m", "m", restitution=0.5, friction=0.5, rolling_friction=0.01)
     b.add_box(lo=(0, 0, 0), hi=(0.01, 0.01, 0.03), material="m")
-    b.add_fill(count=12, radius=0.0015, material="m", box_lo=(0, 0, 0),
-               box_hi=(0.01, 0.01, 0.03), seed=2)
+    b.add_fill(
+        count=12, radius=0.0015, material="m", box_lo=(0, 0, 0), box_hi=(0.01, 0.01, 0.03), seed=2
+    )
     b.set_output(every_steps=50)
     scene = b.build()
-    scene = ws.Scene(**{**{f: getattr(scene, f) for f in scene.__dataclass_fields__},
-                        "duration": duration})
+    scene = ws.Scene(
+        **{**{f: getattr(scene, f) for f in scene.__dataclass_fields__}, "duration": duration}
+    )
     path = tmp_path / "tiny.usda"
     scene.save(str(path))
     return path
@@ -69,8 +71,9 @@ def test_strict_refuses_the_overstressed_fibres(capsys, monkeypatch):
     from warpscrew import preflight
 
     monkeypatch.setattr(preflight, "STRICT", None)  # restored after the test
-    line = _one_line_error(capsys, ["run", "flexible_screw", "--quiet", "--strict",
-                                    "--duration", "1e-4"])
+    line = _one_line_error(
+        capsys, ["run", "flexible_screw", "--quiet", "--strict", "--duration", "1e-4"]
+    )
     assert "fibre_length" in line and "12 MPa" in line
 
 
@@ -105,22 +108,43 @@ def test_debug_shows_traceback(tmp_path):
 def test_subprocess_error_exit_2(tmp_path):
     p = tmp_path / "bad.usda"
     p.write_text("#usda 1.0\n(\n  metersPerUnit = -3\n)\n")
-    out = subprocess.run([PY, "-m", "warpscrew.cli", "run", str(p), "--quiet"],
-                         capture_output=True, text=True, timeout=120)
+    out = subprocess.run(
+        [PY, "-m", "warpscrew.cli", "run", str(p), "--quiet"],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
     assert out.returncode == 2, out.stderr
     assert "Traceback" not in out.stderr
     assert out.stderr.strip().count("\n") == 0 and "bad.usda" in out.stderr
 
 
-@pytest.mark.parametrize("sig, status", [(signal.SIGINT, 130), (signal.SIGTERM, 143)],
-                         ids=["SIGINT", "SIGTERM"])
+@pytest.mark.parametrize(
+    "sig, status", [(signal.SIGINT, 130), (signal.SIGTERM, 143)], ids=["SIGINT", "SIGTERM"]
+)
 def test_signal_checkpoints_and_resumes(tmp_path, sig, status):
     scene_path = tiny_scene(tmp_path, duration=5.0)  # far longer than we let it run
     ckpt = tmp_path / "run.ckpt"
     proc = subprocess.Popen(
-        [PY, "-m", "warpscrew.cli", "run", str(scene_path), "--quiet", "--checkpoint",
-         str(ckpt), "--checkpoint-every", "0.002", "--record", str(tmp_path / "run.rrd")],
-        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=tmp_path)
+        [
+            PY,
+            "-m",
+            "warpscrew.cli",
+            "run",
+            str(scene_path),
+            "--quiet",
+            "--checkpoint",
+            str(ckpt),
+            "--checkpoint-every",
+            "0.002",
+            "--record",
+            str(tmp_path / "run.rrd"),
+        ],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        cwd=tmp_path,
+    )
     try:
         deadline = time.monotonic() + 120
         while not ckpt.exists():  # the first periodic checkpoint: it is stepping
@@ -143,8 +167,7 @@ def test_signal_checkpoints_and_resumes(tmp_path, sig, status):
     assert sim.step_count > 0
     assert len(sim.results["time"]) == sim.step_count // 50  # every frame up to the stop kept
     # resume through the CLI for a few more steps
-    rc = main(["run", "--resume", str(ckpt), "--duration", str(20 * sim.dt), "--quiet",
-               "--json"])
+    rc = main(["run", "--resume", str(ckpt), "--duration", str(20 * sim.dt), "--quiet", "--json"])
     assert rc == 0
     again = ws.Simulation.resume(str(ckpt))
     assert again.step_count == sim.step_count  # --resume without a stop does not overwrite

@@ -17,8 +17,15 @@ DENSITY = 1500.0
 RADIUS = 1e-3
 
 
-def box_scene(count: int, factor: float, *, distribution: str = "mono", spread: float = 0.0,
-              side: float = 0.02, seed: int = 0) -> ws.Scene:
+def box_scene(
+    count: int,
+    factor: float,
+    *,
+    distribution: str = "mono",
+    spread: float = 0.0,
+    side: float = 0.02,
+    seed: int = 0,
+) -> ws.Scene:
     """A floor and four side walls (side x side [m]), one fill of ``count`` spheres."""
     b = ws.SceneBuilder(gravity=(0.0, 0.0, -9.81))
     b.add_material("m", youngs_modulus=1e6, poisson_ratio=0.25, density=DENSITY)
@@ -28,9 +35,16 @@ def box_scene(count: int, factor: float, *, distribution: str = "mono", spread: 
     b.add_plane(point=(side, 0, 0), normal=(-1, 0, 0), material="m", name="x1")
     b.add_plane(point=(0, 0, 0), normal=(0, 1, 0), material="m", name="y0")
     b.add_plane(point=(0, side, 0), normal=(0, -1, 0), material="m", name="y1")
-    b.add_fill(count=count, radius=RADIUS, material="m", box_lo=(0, 0, 0),
-               box_hi=(side, side, 0.2), radius_distribution=distribution,
-               radius_spread=spread, seed=seed)
+    b.add_fill(
+        count=count,
+        radius=RADIUS,
+        material="m",
+        box_lo=(0, 0, 0),
+        box_hi=(side, side, 0.2),
+        radius_distribution=distribution,
+        radius_spread=spread,
+        seed=seed,
+    )
     b.set_settings(coarse_graining=factor)
     return b.build()
 

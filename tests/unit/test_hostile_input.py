@@ -39,8 +39,7 @@ def two_spheres(gap_fraction: float) -> ws.Scene:
     r = 0.0015
     b = builder()
     b.add_sphere(position=(0.005, 0.005, 0.005), radius=r, material="m")
-    b.add_sphere(position=(0.005, 0.005, 0.005 + 2 * r + gap_fraction * r), radius=r,
-                 material="m")
+    b.add_sphere(position=(0.005, 0.005, 0.005 + 2 * r + gap_fraction * r), radius=r, material="m")
     return b.build()
 
 
@@ -49,9 +48,13 @@ def screw_builder(**screw) -> ws.SceneBuilder:
     b.add_material("starch", youngs_modulus=2e7, poisson_ratio=0.25, density=1500.0)
     b.add_material("nylon66", youngs_modulus=3.2e9, poisson_ratio=0.28, density=1130.0)
     b.add_material("pvc", youngs_modulus=3e6, poisson_ratio=0.35, density=1400.0)
-    for a, c, e, mu in (("starch", "starch", 0.1, 0.7), ("starch", "nylon66", 0.3, 0.5),
-                        ("starch", "pvc", 0.3, 0.5), ("nylon66", "pvc", 0.3, 0.4),
-                        ("nylon66", "nylon66", 0.3, 0.4)):
+    for a, c, e, mu in (
+        ("starch", "starch", 0.1, 0.7),
+        ("starch", "nylon66", 0.3, 0.5),
+        ("starch", "pvc", 0.3, 0.5),
+        ("nylon66", "pvc", 0.3, 0.4),
+        ("nylon66", "nylon66", 0.3, 0.4),
+    ):
         b.set_interaction(a, c, restitution=e, friction=mu)
     b.add_screw(**screw)
     return b
@@ -62,8 +65,10 @@ def _msg(excinfo) -> str:
 
 
 # ---- values ------------------------------------------------------------------------------
-@pytest.mark.parametrize("nu, expected", [(0.5, "(-1, 0.5)"), (-1.0, "(-1, 0.5)"),
-                                          (0.7, "(-1, 0.5)"), (float("nan"), "finite")])
+@pytest.mark.parametrize(
+    "nu, expected",
+    [(0.5, "(-1, 0.5)"), (-1.0, "(-1, 0.5)"), (0.7, "(-1, 0.5)"), (float("nan"), "finite")],
+)
 def test_poisson_outside_open_interval(nu, expected):
     with pytest.raises(ws.SceneError) as ei:
         builder(poisson=nu).build()
@@ -71,8 +76,9 @@ def test_poisson_outside_open_interval(nu, expected):
     assert "material 'm'" in m and "poisson_ratio" in m and expected in m
 
 
-@pytest.mark.parametrize("e, expected", [(0.0, "(0, 1]"), (-0.1, "(0, 1]"), (1.2, "(0, 1]"),
-                                         (float("inf"), "finite")])
+@pytest.mark.parametrize(
+    "e, expected", [(0.0, "(0, 1]"), (-0.1, "(0, 1]"), (1.2, "(0, 1]"), (float("inf"), "finite")]
+)
 def test_restitution_outside_half_open_interval(e, expected):
     with pytest.raises(ws.SceneError) as ei:
         builder(restitution=e).build()
@@ -95,8 +101,12 @@ def test_zero_negative_nan_radius(radius):
 
 def test_infinite_velocity():
     b = builder()
-    b.add_sphere(position=(0.005, 0.005, 0.005), radius=0.001, material="m",
-                 velocity=(0.0, float("inf"), 0.0))
+    b.add_sphere(
+        position=(0.005, 0.005, 0.005),
+        radius=0.001,
+        material="m",
+        velocity=(0.0, float("inf"), 0.0),
+    )
     with pytest.raises(ws.SceneError) as ei:
         b.build()
     assert "sphere 0" in _msg(ei) and "velocity" in _msg(ei) and "finite" in _msg(ei)
@@ -110,8 +120,9 @@ def test_unknown_material():
     assert "unobtainium" in _msg(ei) and "a defined material" in _msg(ei)
 
 
-@pytest.mark.parametrize("field, value", [("tube_diameter", -0.07), ("fibre_diameter", 0.0),
-                                          ("length", float("nan"))])
+@pytest.mark.parametrize(
+    "field, value", [("tube_diameter", -0.07), ("fibre_diameter", 0.0), ("length", float("nan"))]
+)
 def test_screw_sizes(field, value):
     with pytest.raises(ws.SceneError) as ei:
         screw_builder(**{field: value}).build()
@@ -186,8 +197,9 @@ def test_memory_refused_before_allocation(monkeypatch):
 
     monkeypatch.setattr(simulation, "Model", no_model)
     b = builder()
-    b.add_fill(count=10**10, radius=0.0001, material="m", box_lo=(0, 0, 0),
-               box_hi=(0.01, 0.01, 0.03))
+    b.add_fill(
+        count=10**10, radius=0.0001, material="m", box_lo=(0, 0, 0), box_hi=(0.01, 0.01, 0.03)
+    )
     with pytest.raises(ws.SceneError) as ei:
         ws.Simulation(b.build())
     m = _msg(ei)
@@ -200,8 +212,7 @@ def test_memory_refused_with_mocked_free_memory(monkeypatch):
     real = os.sysconf
 
     def tiny(name):  # no free page: 2 particles (~1 KiB of state) cannot fit
-        return 0 if name == "SC_AVPHYS_PAGES" else (4096 if name == "SC_PAGE_SIZE"
-                                                      else real(name))
+        return 0 if name == "SC_AVPHYS_PAGES" else (4096 if name == "SC_PAGE_SIZE" else real(name))
 
     monkeypatch.setattr(os, "sysconf", tiny)
     with pytest.raises(ws.SceneError) as ei:
@@ -256,27 +267,47 @@ def test_fibre_not_reaching_wall_warns(caplog):
 def saved(tmp_path: Path) -> Path:
     b = builder()
     b.add_sphere(position=(0.005, 0.005, 0.005), radius=0.0015, material="m")
-    b.add_sphere(position=(0.005, 0.005, 0.009), radius=0.0015, material="m",
-                 velocity=(0, 0, -1))
+    b.add_sphere(position=(0.005, 0.005, 0.009), radius=0.0015, material="m", velocity=(0, 0, -1))
     p = tmp_path / "ok.usda"
     b.build().save(str(p))
     return p
 
 
-@pytest.mark.parametrize("old, new, words", [
-    ("custom double warpscrew:poissonRatio = 0.3", "custom double warpscrew:poissonRatio = 0.5",
-     ["poisson_ratio", "(-1, 0.5)"]),
-    ("custom double warpscrew:restitution = 0.5", "custom double warpscrew:restitution = 0",
-     ["restitution", "(0, 1]"]),
-    ("float physics:density = 1000\n            custom double warpscrew:density = 1000\n", "",
-     ["</World/Materials/m>", "density"]),
-    ("custom double[] warpscrew:radii = [0.0015, 0.0015]",  # and remove the display twin
-     "custom double[] warpscrew:radii = [0.0015, -0.0015]", ["sphere 1", "radius", "> 0"]),
-    ("custom double warpscrew:youngsModulus = 10000000",
-     'custom string warpscrew:youngsModulus = "ten"', ["warpscrew:youngsModulus"]),
-    ("custom double warpscrew:duration = 0.1", "custom double warpscrew:duration = nan",
-     ["duration", "nan"]),
-])
+@pytest.mark.parametrize(
+    "old, new, words",
+    [
+        (
+            "custom double warpscrew:poissonRatio = 0.3",
+            "custom double warpscrew:poissonRatio = 0.5",
+            ["poisson_ratio", "(-1, 0.5)"],
+        ),
+        (
+            "custom double warpscrew:restitution = 0.5",
+            "custom double warpscrew:restitution = 0",
+            ["restitution", "(0, 1]"],
+        ),
+        (
+            "float physics:density = 1000\n            custom double warpscrew:density = 1000\n",
+            "",
+            ["</World/Materials/m>", "density"],
+        ),
+        (
+            "custom double[] warpscrew:radii = [0.0015, 0.0015]",  # and remove the display twin
+            "custom double[] warpscrew:radii = [0.0015, -0.0015]",
+            ["sphere 1", "radius", "> 0"],
+        ),
+        (
+            "custom double warpscrew:youngsModulus = 10000000",
+            'custom string warpscrew:youngsModulus = "ten"',
+            ["warpscrew:youngsModulus"],
+        ),
+        (
+            "custom double warpscrew:duration = 0.1",
+            "custom double warpscrew:duration = nan",
+            ["duration", "nan"],
+        ),
+    ],
+)
 def test_bad_file_values_name_file_and_attribute(tmp_path, old, new, words):
     p = saved(tmp_path)
     text = p.read_text()
@@ -326,7 +357,7 @@ def test_sublayer_outside_folder_refused(tmp_path):
     inner = tmp_path / "inner"
     inner.mkdir()
     p = saved(inner)
-    text = p.read_text().replace("(\n", '(\n    subLayers = [@../outside.usda@]\n', 1)
+    text = p.read_text().replace("(\n", "(\n    subLayers = [@../outside.usda@]\n", 1)
     p.write_text(text)
     with pytest.raises(ws.SceneError) as ei:
         load_scene(p)
@@ -335,8 +366,22 @@ def test_sublayer_outside_folder_refused(tmp_path):
 
 # ---- fuzz --------------------------------------------------------------------------------------
 NUMBER = re.compile(r"(?<![\w.])-?\d+(?:\.\d+)?(?:e[-+]?\d+)?(?![\w.])")
-REPLACEMENTS = ["nan", "-nan", "inf", "-inf", "-1", "0", "-0.001", "1e308", "1e-320",
-                "99999999999999999999", '"x"', "(1, 2)", "[]", "true"]
+REPLACEMENTS = [
+    "nan",
+    "-nan",
+    "inf",
+    "-inf",
+    "-1",
+    "0",
+    "-0.001",
+    "1e308",
+    "1e-320",
+    "99999999999999999999",
+    '"x"',
+    "(1, 2)",
+    "[]",
+    "true",
+]
 TYPES = ["double ", "float ", "int ", "string ", "token ", "bool ", "double3 ", "double[] "]
 
 
@@ -371,7 +416,7 @@ def mutate(text: str, ops) -> str:
             ms = list(NUMBER.finditer(text))
             if ms:
                 m = ms[k % len(ms)]
-                text = text[: m.start()] + arg + text[m.end():]
+                text = text[: m.start()] + arg + text[m.end() :]
         elif kind == "delete_line":
             lines = text.splitlines(keepends=True)
             if lines:
@@ -381,7 +426,7 @@ def mutate(text: str, ops) -> str:
             ms = [m for t in TYPES for m in re.finditer(re.escape(t), text)]
             if ms:
                 m = ms[k % len(ms)]
-                text = text[: m.start()] + arg + text[m.end():]
+                text = text[: m.start()] + arg + text[m.end() :]
         elif kind == "truncate":
             text = text[: k % max(len(text), 1)]
         else:
@@ -390,8 +435,11 @@ def mutate(text: str, ops) -> str:
     return text
 
 
-@settings(max_examples=int(os.environ.get("WARPSCREW_FUZZ_EXAMPLES", "100")), deadline=None,
-          suppress_health_check=[HealthCheck.function_scoped_fixture, HealthCheck.too_slow])
+@settings(
+    max_examples=int(os.environ.get("WARPSCREW_FUZZ_EXAMPLES", "100")),
+    deadline=None,
+    suppress_health_check=[HealthCheck.function_scoped_fixture, HealthCheck.too_slow],
+)
 @given(which=st.integers(0, 1), ops=st.lists(mutation, min_size=1, max_size=3))
 def test_fuzzed_files_give_scene_or_scene_error(tmp_path, base_texts, which, ops):
     text = mutate(base_texts[which], ops)
@@ -420,8 +468,9 @@ def test_fuzzed_files_give_scene_or_scene_error(tmp_path, base_texts, which, ops
 # ---- limits instead of corruption ----------------------------------------------------------
 def falling_bed() -> ws.Scene:
     b = builder()
-    b.add_fill(count=12, radius=0.0015, material="m", box_lo=(0, 0, 0),
-               box_hi=(0.01, 0.01, 0.03), seed=4)
+    b.add_fill(
+        count=12, radius=0.0015, material="m", box_lo=(0, 0, 0), box_hi=(0.01, 0.01, 0.03), seed=4
+    )
     b.set_output(every_steps=10)
     return b.build()
 
@@ -440,10 +489,14 @@ def _inject_at(sim, step: int, particle: int, velocity) -> None:
     sim.step = step_and_inject
 
 
-@pytest.mark.parametrize("velocity, words", [
-    ((float("nan"), 0.0, 0.0), ["non-finite state", "time_step.dt"]),
-    ((0.0, 0.0, -1.0e3), ["moved", "tunnelling", "time_step.rayleigh_fraction"]),
-], ids=["non_finite", "too_fast"])
+@pytest.mark.parametrize(
+    "velocity, words",
+    [
+        ((float("nan"), 0.0, 0.0), ["non-finite state", "time_step.dt"]),
+        ((0.0, 0.0, -1.0e3), ["moved", "tunnelling", "time_step.rayleigh_fraction"]),
+    ],
+    ids=["non_finite", "too_fast"],
+)
 def test_guard_names_particle_position_time_knob_and_keeps_results(tmp_path, velocity, words):
     sim = ws.Simulation(falling_bed())
     _inject_at(sim, 55, 7, velocity)
@@ -470,8 +523,12 @@ def test_contact_list_grows_instead_of_dropping():
         b = builder()
         b.add_sphere(position=(0.005, 0.005, 0.005), radius=r, material="m")
         for d in ((1, 0, 0), (-1, 0, 0), (0, 1, 0), (0, 0, 1)):
-            b.add_sphere(position=tuple(0.005 + 2.02 * r * np.array(d)), radius=r, material="m",
-                         velocity=tuple(-0.2 * np.array(d)))
+            b.add_sphere(
+                position=tuple(0.005 + 2.02 * r * np.array(d)),
+                radius=r,
+                material="m",
+                velocity=tuple(-0.2 * np.array(d)),
+            )
         b.set_settings(contacts_per_particle=cap)
         scenes.append(b.build())
     small, big = ws.Simulation(scenes[0]), ws.Simulation(scenes[1])

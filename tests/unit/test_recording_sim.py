@@ -11,7 +11,8 @@ from warpscrew.recording import read_series
 
 def test_recorded_torque_equals_results(tmp_path) -> None:
     scene = paper_scene(spiral_angle_deg=30.0, length=0.05).with_overrides(
-        {"time_step.dt": 1e-5, "output.every_steps": 20})
+        {"time_step.dt": 1e-5, "output.every_steps": 20}
+    )
     sim = ws.Simulation(scene)
     path = tmp_path / "run.rrd"
     sim.run(duration=1e-3, record=str(path))

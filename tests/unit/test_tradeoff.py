@@ -42,8 +42,11 @@ def study(tmp_path_factory):
         Variant("rolling_none", "settings.rolling_model", {"settings.rolling_model": "none"}),
         Variant("coulomb", "settings.tangential_model", {"settings.tangential_model": "coulomb"}),
         Variant("float32", "settings.precision", {"settings.precision": "float32"}),
-        Variant("fibre_quasi_static", "settings.fibre_treatment",
-                {"settings.fibre_treatment": "quasi_static"}),
+        Variant(
+            "fibre_quasi_static",
+            "settings.fibre_treatment",
+            {"settings.fibre_treatment": "quasi_static"},
+        ),
         Variant("softening_10", "settings.youngs_softening", {"settings.youngs_softening": 10.0}),
     ]
     res = run_tradeoff(scene, variants, duration=0.004, repeat=2)
@@ -92,12 +95,12 @@ def test_obvious_knobs_change_results(study) -> None:
     # delta_max ~ E*^(-2/5), so omega ~ E*^(2/5) and dt ~ 10^(2/5)
     scene = tiny_screw_scene(particles=30).with_overrides(REFERENCE)
     limit = ws.Simulation(scene).time_step_report.limit
-    soft_limit = ws.Simulation(scene.with_overrides(
-        {"settings.youngs_softening": 10.0})).time_step_report.limit
+    soft_limit = ws.Simulation(
+        scene.with_overrides({"settings.youngs_softening": 10.0})
+    ).time_step_report.limit
     assert ("rayleigh" in limit) == ("rayleigh" in soft_limit)  # the same limit binds
-    factor = math.sqrt(10.0) if "rayleigh" in limit else 10.0 ** 0.4
-    assert by["softening_10"]["dt"] == pytest.approx(by["reference"]["dt"] * factor,
-                                                     rel=1e-9)
+    factor = math.sqrt(10.0) if "rayleigh" in limit else 10.0**0.4
+    assert by["softening_10"]["dt"] == pytest.approx(by["reference"]["dt"] * factor, rel=1e-9)
 
 
 def test_unimplemented_knobs_are_reported_not_faked(study) -> None:

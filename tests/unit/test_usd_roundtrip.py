@@ -600,11 +600,20 @@ def test_screw_feed_keys_round_trip(feed, tmp_path):
     come back as a periodic section)."""
     over = {"screw.feed": feed}
     if feed == "open":
-        over.update({"screw.feed_rate": 0.2, "screw.feed_material": "starch",
-                     "screw.feed_radius": 0.0015, "screw.feed_radius_distribution": "normal",
-                     "screw.feed_radius_spread": 1e-4, "screw.feed_seed": 3,
-                     "screw.feed_capacity": 20000, "screw.feed_inlet_length": 0.02,
-                     "screw.feed_interval": 0.004, "screw.feed_fill_level": 0.3})
+        over.update(
+            {
+                "screw.feed_rate": 0.2,
+                "screw.feed_material": "starch",
+                "screw.feed_radius": 0.0015,
+                "screw.feed_radius_distribution": "normal",
+                "screw.feed_radius_spread": 1e-4,
+                "screw.feed_seed": 3,
+                "screw.feed_capacity": 20000,
+                "screw.feed_inlet_length": 0.02,
+                "screw.feed_interval": 0.004,
+                "screw.feed_fill_level": 0.3,
+            }
+        )
     scene = load_scene("flexible_screw").with_overrides(over)
     save_scene(scene, tmp_path / "feed.usda")
     back = load_scene(tmp_path / "feed.usda")

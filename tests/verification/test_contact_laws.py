@@ -19,20 +19,32 @@ RADIUS = 0.001
 DENSITY = 2500.0
 
 
-def one_sphere_scene(*, youngs: float, speed: float, restitution: float = 1.0,
-                     friction: float = 0.0, rolling: float = 0.0, gravity=(0.0, 0.0, 0.0),
-                     velocity=None, pair: bool = False, dt: float | None = None,
-                     rayleigh_fraction: float = 0.05) -> ws.Scene:
+def one_sphere_scene(
+    *,
+    youngs: float,
+    speed: float,
+    restitution: float = 1.0,
+    friction: float = 0.0,
+    rolling: float = 0.0,
+    gravity=(0.0, 0.0, 0.0),
+    velocity=None,
+    pair: bool = False,
+    dt: float | None = None,
+    rayleigh_fraction: float = 0.05,
+) -> ws.Scene:
     b = ws.SceneBuilder(gravity=gravity)
     b.add_material("m", youngs_modulus=youngs, poisson_ratio=0.3, density=DENSITY)
-    b.set_interaction("m", "m", restitution=restitution, friction=friction,
-                      rolling_friction=rolling)
+    b.set_interaction(
+        "m", "m", restitution=restitution, friction=friction, rolling_friction=rolling
+    )
     v = velocity if velocity is not None else (0.0, 0.0, -speed)
     if pair:
-        b.add_sphere(position=(0, 0, RADIUS * 1.0001), radius=RADIUS, material="m",
-                     velocity=(0, 0, -speed))
-        b.add_sphere(position=(0, 0, -RADIUS * 1.0001), radius=RADIUS, material="m",
-                     velocity=(0, 0, speed))
+        b.add_sphere(
+            position=(0, 0, RADIUS * 1.0001), radius=RADIUS, material="m", velocity=(0, 0, -speed)
+        )
+        b.add_sphere(
+            position=(0, 0, -RADIUS * 1.0001), radius=RADIUS, material="m", velocity=(0, 0, speed)
+        )
     else:
         b.add_sphere(position=(0, 0, RADIUS * 1.0001), radius=RADIUS, material="m", velocity=v)
         b.add_plane(point=(0, 0, 0), normal=(0, 0, 1), material="m")
@@ -90,8 +102,9 @@ def test_restitution_recovered(restitution: float) -> None:
         mat = ws.Material("m", youngs, 0.3, DENSITY)
         m = DENSITY * 4 / 3 * math.pi * RADIUS**3
         t_c = hertz_contact_time(RADIUS, m, effective_youngs(mat, mat), speed)
-        sim = ws.Simulation(one_sphere_scene(youngs=youngs, speed=speed,
-                                             restitution=restitution, dt=t_c / 800))
+        sim = ws.Simulation(
+            one_sphere_scene(youngs=youngs, speed=speed, restitution=restitution, dt=t_c / 800)
+        )
         *_, exit_speed = impact(sim, False)
         assert exit_speed / speed == pytest.approx(restitution, rel=0.01)
 
@@ -108,8 +121,7 @@ def test_sliding_to_rolling() -> None:
     b = ws.SceneBuilder(gravity=(0, 0, -g))
     b.add_material("m", youngs_modulus=youngs, poisson_ratio=0.3, density=DENSITY)
     b.set_interaction("m", "m", restitution=0.5, friction=mu)
-    b.add_sphere(position=(0, 0, RADIUS - delta), radius=RADIUS, material="m",
-                 velocity=(v0, 0, 0))
+    b.add_sphere(position=(0, 0, RADIUS - delta), radius=RADIUS, material="m", velocity=(v0, 0, 0))
     b.add_plane(point=(0, 0, 0), normal=(0, 0, 1), material="m")
     b.set_time_step(rayleigh_fraction=0.2)
     sim = ws.Simulation(b.build())
@@ -140,8 +152,9 @@ def test_energy_conserved_over_1000_elastic_collisions() -> None:
     b.add_box(lo=(0, 0, 0), hi=(side, side, side), material="m", top=True)
     grid = np.stack(np.meshgrid(*[np.linspace(0.002, side - 0.002, 3)] * 3), -1).reshape(-1, 3)
     for p in grid:
-        b.add_sphere(position=tuple(p), radius=RADIUS, material="m",
-                     velocity=tuple(rng.normal(0, 0.5, 3)))
+        b.add_sphere(
+            position=tuple(p), radius=RADIUS, material="m", velocity=tuple(rng.normal(0, 0.5, 3))
+        )
     # the Verlet energy error of a Hertz impact (onset between steps, float32 state) is a
     # random walk of ~1e-5 per 1000 collisions at 0.02 T_R and ~2e-4 at 0.1 T_R (measured)
     b.set_time_step(rayleigh_fraction=0.02, max_impact_speed=2.0)
@@ -189,8 +202,7 @@ def test_tangential_oscillation_traces_the_mindlin_line() -> None:
     b = ws.SceneBuilder(gravity=(0, 0, -g))
     b.add_material("m", youngs_modulus=youngs, poisson_ratio=0.3, density=DENSITY)
     b.set_interaction("m", "m", restitution=1.0, friction=mu)
-    b.add_sphere(position=(0, 0, RADIUS - delta), radius=RADIUS, material="m",
-                 velocity=(v0, 0, 0))
+    b.add_sphere(position=(0, 0, RADIUS - delta), radius=RADIUS, material="m", velocity=(v0, 0, 0))
     b.add_plane(point=(0, 0, 0), normal=(0, 0, 1), material="m")
     b.set_time_step(rayleigh_fraction=0.05)
     sim = ws.Simulation(b.build())

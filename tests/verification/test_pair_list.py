@@ -21,8 +21,7 @@ def packed_box(pair_list: str, n: int = 300, gravity=(0.0, 0.0, -9.81)) -> ws.Sc
     grid = np.stack([idx % k, (idx // k) % k, idx // (k * k)], 1) * 0.0026 + 0.002
     pos = grid + rng.uniform(-2e-4, 2e-4, size=grid.shape)
     vel = rng.normal(0.0, 0.2, size=grid.shape)
-    b.add_spheres(positions=pos, radii=rng.uniform(8e-4, 1.2e-3, n), velocities=vel,
-                  material="m")
+    b.add_spheres(positions=pos, radii=rng.uniform(8e-4, 1.2e-3, n), velocities=vel, material="m")
     b.add_box(lo=(0, 0, 0), hi=(side, side, 0.05), material="m")
     b.set_settings(pair_list=pair_list)
     return b.build()

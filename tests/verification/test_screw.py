@@ -15,12 +15,13 @@ from warpscrew.analytic.paper import paper_scene
 
 def no_load(fibre_length: float, fibre_diameter: float = 0.001, steps: int = 600):
     """A 50 mm screw section, alpha = 30 deg, no particles, 400 rpm from the start."""
-    scene = paper_scene(fibre_length=fibre_length, fibre_diameter=fibre_diameter,
-                        spiral_angle_deg=30.0, length=0.05)
+    scene = paper_scene(
+        fibre_length=fibre_length, fibre_diameter=fibre_diameter, spiral_angle_deg=30.0, length=0.05
+    )
     scene = scene.with_overrides({"time_step.dt": 1e-5, "output.every_steps": 50})
     sim = ws.Simulation(scene)
     sim.step(steps)
-    return sim, sim.results["drive_torque"][len(sim.results["drive_torque"]) // 2:]
+    return sim, sim.results["drive_torque"][len(sim.results["drive_torque"]) // 2 :]
 
 
 def test_no_load_torque_zero_when_fibres_shorter_than_clearance() -> None:
@@ -64,8 +65,11 @@ def test_drive_torque_balances_wall_moment() -> None:
         x = fs.node_position.numpy().astype(np.float64) - origin
         f = fs.node_wall_force.numpy().astype(np.float64)
         radial = x - (x @ axis)[:, None] * axis
-        contact = radial / np.maximum(np.linalg.norm(radial, axis=1), 1e-12)[:, None] \
+        contact = (
+            radial
+            / np.maximum(np.linalg.norm(radial, axis=1), 1e-12)[:, None]
             * sim.screw.tube_radius
+        )
         moments.append(np.sum(np.cross(contact, f) @ axis))
     sense = 1.0 if sim.screw.omega >= 0 else -1.0
     drive = np.mean(sim.results["drive_torque"][-10:])
