@@ -108,8 +108,9 @@ def run_tracked(scene, duration=None):
     sim = ws.Simulation(scene, device=DEVICE)
     axis = np.asarray(scene.screw.axis)
     origin = np.asarray(scene.screw.origin)
-    tube = next(w for w in sim.wall_geometry() if w["kind"] == "tube")
-    section = float(tube["length"])
+    # the periodic section's length (whole pitches): particles re-enter by exactly this; the
+    # tube wall itself extends past the section on both sides, so its length is not it
+    section = float(sim.screw.length)
     s_prev = (sim.positions() - origin) @ axis
     dist = np.zeros_like(s_prev)
     times, mean_dist = [0.0], [0.0]

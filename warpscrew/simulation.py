@@ -54,7 +54,9 @@ class Simulation:
             (warpscrew/parallel.py); default ``WARPSCREW_THREADS`` or every available core.
             CPU runs are bitwise repeatable for a given thread count. Ignored on CUDA.
 
-    Attributes: ``dt`` [s], ``time`` [s], ``step_count``, ``results``
+    Attributes: ``screw`` (the generated :class:`~warpscrew.screw.ScrewGeometry`, or None;
+    ``screw.length`` [m] is the periodic section, whole pitches, by which particles re-enter;
+    the tube and shaft walls extend past it), ``dt`` [s], ``time`` [s], ``step_count``, ``results``
     (:class:`~warpscrew.probes.Results`), ``time_step_report``.
     """
 
