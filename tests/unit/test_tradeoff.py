@@ -107,11 +107,13 @@ def test_unimplemented_knobs_are_reported_not_faked(study) -> None:
     res, _, _ = study
     by = {r["variant"]: r for r in res.rows}
     # quasi_static fibres are implemented (warpscrew/fibre.py): they run and differ from the
-    # sub-stepped reference; float64 is reported "not implemented" until the engine honours it
+    # sub-stepped reference; float64 positions are implemented (kernels/precision.py), so the
+    # reference runs in float64 and the float32 variant runs against it (an engine that did
+    # not honour a knob would report it "not implemented", never fake it)
     assert by["fibre_quasi_static"]["status"] == "ok"
     assert by["fibre_quasi_static"]["mean_torque_error"] > 0.0
-    honours = engine_honours("settings.precision", "float64")
-    assert (by["float32"]["status"] == "not implemented") == (not honours)
+    assert engine_honours("settings.precision", "float64")
+    assert by["float32"]["status"] == "ok"
 
 
 def test_outputs_written(study) -> None:
