@@ -200,8 +200,9 @@ _CANDIDATE_KERNELS = {}
 
 
 def fibre_candidate_kernels(periodic: bool, precision: str = "float32"):
-    """(candidate build, particle displacement test) for one variant, cached; see
-    :func:`_make_candidate_kernels`."""
+    """The candidate build for one variant, cached; see :func:`_make_candidate_kernels`. The
+    displacement tests that set its flag are the neighbour list's own
+    (kernels/neighbours.py ``displacement_kernel``)."""
     key = (bool(periodic), precision)
     if key not in _CANDIDATE_KERNELS:
         _CANDIDATE_KERNELS[key] = _make_candidate_kernels(*key)
@@ -269,37 +270,7 @@ def _make_candidate_kernels(periodic: bool, precision: str):
         if count > capacity:
             wp.atomic_max(overflow, 0, count)
 
-    @wp.kernel(module="unique", enable_backward=False)
-    def particle_moved(
-        particle_position: wp.array(dtype=position_vec),
-        position_at_build: wp.array(dtype=position_vec),
-        threshold: float,
-        rebuild: wp.array(dtype=int),
-        first: int,
-    ):
-        """rebuild[0] = 1 when particle i moved more than ``threshold`` (skin/2) since the
-        fibre candidate build (a plain store of 1: races are harmless)."""
-        i = wp.tid() + first
-        d = as_vec3(particle_position[i] - position_at_build[i])
-        if wp.dot(d, d) > threshold * threshold:
-            rebuild[0] = 1
-
-    return fibre_candidates, particle_moved
-
-
-@wp.kernel(enable_backward=False)
-def fibre_node_moved(
-    node_position: wp.array(dtype=wp.vec3),
-    node_at_build: wp.array(dtype=wp.vec3),
-    threshold: float,
-    rebuild: wp.array(dtype=int),
-):
-    """rebuild[0] = 1 when fibre node k moved more than ``threshold`` (skin/2) since the fibre
-    candidate build."""
-    k = wp.tid()
-    d = node_position[k] - node_at_build[k]
-    if wp.dot(d, d) > threshold * threshold:
-        rebuild[0] = 1
+    return fibre_candidates
 
 
 @wp.kernel(enable_backward=False)

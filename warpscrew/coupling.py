@@ -240,7 +240,12 @@ class FibreCoupling:
         from .kernels.fibre_coupling import fibre_candidate_kernels
 
         periodic = sim.screw is not None and sim.screw.periodic
-        self._k_candidates, self._k_particle_moved = fibre_candidate_kernels(periodic, s.precision)
+        self._k_candidates = fibre_candidate_kernels(periodic, s.precision)
+        # the rebuild flag is set by the neighbour list's own displacement tests
+        from .kernels.neighbours import displacement_kernel
+
+        self._k_particle_moved = displacement_kernel(s.precision)
+        self._k_node_moved = displacement_kernel("float32")
         if n:
             self._kernel = make_particle_fibre_kernel(
                 s.tangential_model, s.rolling_model != "none", periodic, precision=s.precision
@@ -358,7 +363,7 @@ class FibreCoupling:
         rebuilt every step (cheap: 800 points on the default screw). A list overflow grows the
         capacity and rebuilds: read at once where host reads are free (check_interval 1,
         the CPU), else at the next host check."""
-        from .kernels.fibre_coupling import fibre_node_moved, fibre_node_snapshot
+        from .kernels.fibre_coupling import fibre_node_snapshot
 
         fs, cl = self.system, self.candidates
         st, md = sim.state, sim.model
@@ -367,14 +372,15 @@ class FibreCoupling:
         self.grid.build(self.midpoint, self.cell)
         nodes = fs.node_position.shape[0]
         half_skin = 0.5 * self.skin
-        sim.launcher.launch(
+        wp.launch(
             self._k_particle_moved,
             n,
             inputs=[st.particle_position, cl.position_at_build, half_skin],
             outputs=[cl.rebuild],
+            device=sim.device,
         )
         wp.launch(
-            fibre_node_moved,
+            self._k_node_moved,
             nodes,
             inputs=[fs.node_position, cl.node_at_build, half_skin],
             outputs=[cl.rebuild],
