@@ -332,40 +332,39 @@ def node_wall_contact(
 
 
 @wp.func
-def fibre_integrate(
+def node_translate(model: FibreModel, state: FibreState, loads: FibreLoads, dt: float, i: int):
+    """Kick-drift of node i's translation: v += dt F/m; x += dt v (Kahan-compensated sum)."""
+    v = state.node_velocity[i] + loads.node_force[i] * (dt / model.node_mass[i])
+    state.node_velocity[i] = v
+    x = state.node_position[i]
+    y = v * dt - state.node_position_residual[i]
+    t = x + y
+    state.node_position_residual[i] = (t - x) - y
+    state.node_position[i] = t
+
+
+@wp.func
+def fibre_rotate(
     model: FibreModel,
     state: FibreState,
     loads: FibreLoads,
-    carrier: Carrier,
+    carrier_origin: wp.vec3,
+    carrier_axis: wp.vec3,
+    carrier_omega: float,
     dt: float,
     angle_end: float,
     fibre: int,
 ) -> wp.float64:
-    """One symplectic (kick-drift, leapfrog) step of fibre ``fibre``; returns the drive torque.
-
-    v += dt F/m; x += dt v. Rotation (isotropic node inertia I): the implicit rotational bond
-    damping gives the tridiagonal system (I/dt) w_k + sum_b c_b (w_k - w_nb) = (I/dt) w_k^old +
-    tau_k, solved by the Thomas algorithm; then q_k <- exp(w_k dt) q_k (exact map, normalised).
-    The clamped root is set to the carrier pose at ``angle_end``; the drive torque about the
-    carrier axis is T = -axis . ((x_0 - o) x F_0 + tau_0), with F_0, tau_0 all loads on the root
-    node (including its implicit bond damping torque) [N m], float64.
-    """
+    """The rotation half of :func:`fibre_integrate` for fibre ``fibre`` (its translations
+    already advanced): implicit-damping Thomas solve, orientation drift, drive torque and the
+    clamp pose at ``angle_end`` [rad]; returns the drive torque [N m] (float64)."""
     npf = model.nodes_per_fibre
     base = fibre * npf
     segments = npf - 1
     start = model.fibre_clamped[fibre]  # 1: node 0 is kinematic
     root_omega = wp.vec3(0.0)
     if model.fibre_carried[fibre] != 0:
-        root_omega = carrier.omega * carrier.axis
-    for k in range(start, npf):  # translation, Kahan-compensated position sum
-        i = base + k
-        v = state.node_velocity[i] + loads.node_force[i] * (dt / model.node_mass[i])
-        state.node_velocity[i] = v
-        x = state.node_position[i]
-        y = v * dt - state.node_position_residual[i]
-        t = x + y
-        state.node_position_residual[i] = (t - x) - y
-        state.node_position[i] = t
+        root_omega = carrier_omega * carrier_axis
     previous_c = float(0.0)  # rotation: Thomas forward sweep
     previous_d = wp.vec3(0.0)
     for k in range(start, npf):
@@ -406,18 +405,18 @@ def fibre_integrate(
         c_root = model.bond_damping_rotation[fibre * segments]
         w_rel = state.node_angular_velocity[base + 1] - root_omega
         tau = loads.node_torque[base] + c_root * w_rel
-        arm = state.node_position[base] - carrier.origin
-        torque = -wp.float64(wp.dot(carrier.axis, wp.cross(arm, loads.node_force[base]) + tau))
+        arm = state.node_position[base] - carrier_origin
+        torque = -wp.float64(wp.dot(carrier_axis, wp.cross(arm, loads.node_force[base]) + tau))
         if model.fibre_carried[fibre] != 0:  # clamp pose at the end of the step
-            rotation = wp.quat_from_axis_angle(carrier.axis, angle_end)
-            p = carrier_point(carrier.origin, rotation, model.node_rest_position[base])
+            rotation = wp.quat_from_axis_angle(carrier_axis, angle_end)
+            p = carrier_point(carrier_origin, rotation, model.node_rest_position[base])
             state.node_position[base] = p
             state.node_position_residual[base] = wp.vec3(0.0)
             state.node_rotation_residual[base] = wp.vec3(0.0)
             state.node_orientation[base] = wp.normalize(
                 rotation * model.node_rest_orientation[base]
             )
-            state.node_velocity[base] = wp.cross(root_omega, p - carrier.origin)
+            state.node_velocity[base] = wp.cross(root_omega, p - carrier_origin)
             state.node_angular_velocity[base] = root_omega
         else:
             state.node_position[base] = model.node_rest_position[base]
@@ -427,6 +426,36 @@ def fibre_integrate(
             state.node_velocity[base] = wp.vec3(0.0)
             state.node_angular_velocity[base] = wp.vec3(0.0)
     return torque
+
+
+@wp.func
+def fibre_integrate(
+    model: FibreModel,
+    state: FibreState,
+    loads: FibreLoads,
+    carrier: Carrier,
+    dt: float,
+    angle_end: float,
+    fibre: int,
+) -> wp.float64:
+    """One symplectic (kick-drift, leapfrog) step of fibre ``fibre``; returns the drive torque.
+
+    v += dt F/m; x += dt v. Rotation (isotropic node inertia I): the implicit rotational bond
+    damping gives the tridiagonal system (I/dt) w_k + sum_b c_b (w_k - w_nb) = (I/dt) w_k^old +
+    tau_k, solved by the Thomas algorithm; then q_k <- exp(w_k dt) q_k (exact map, normalised).
+    The clamped root is set to the carrier pose at ``angle_end``; the drive torque about the
+    carrier axis is T = -axis . ((x_0 - o) x F_0 + tau_0), with F_0, tau_0 all loads on the root
+    node (including its implicit bond damping torque) [N m], float64. Split into
+    :func:`node_translate` per node and :func:`fibre_rotate` so that the per-node GPU variant
+    (kernels/fibre_parallel.py) runs the same code.
+    """
+    npf = model.nodes_per_fibre
+    base = fibre * npf
+    for k in range(model.fibre_clamped[fibre], npf):  # translation
+        node_translate(model, state, loads, dt, base + k)
+    return fibre_rotate(
+        model, state, loads, carrier.origin, carrier.axis, carrier.omega, dt, angle_end, fibre
+    )
 
 
 @wp.func

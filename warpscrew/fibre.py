@@ -698,12 +698,106 @@ class FibreSystem:
         sl.torque_b = self.segment_contact_torque_b
         self._segment_loads = sl
         self._model, self._state, self._loads, self._carrier, self._wall = m, st, ld, c, w
+        self._build_per_node()
         if self._qs is not None:
             self._kernel = kf.static_kernel(self.tube is not None)
         else:
             self._kernel = kf.advance_kernel(
                 self.tube is not None, self.treatment == "rigid", self._contact is not None
             )
+
+    def _build_per_node(self) -> None:
+        """The per-node GPU variant (kernels/fibre_parallel.py) when ``settings.fibre_kernel``
+        asks for it ("auto": on CUDA, for the substep and axial_scaled treatments without
+        fibre-fibre contact; the per-fibre kernel otherwise). Its inner steps are captured in
+        a CUDA graph (``settings.cuda_graphs``), replayed every outer step; a graph bakes in
+        the struct arguments, so every rebuild of the structs drops the captured graphs."""
+        from .kernels import fibre_parallel as kp
+
+        choice = self.settings.fibre_kernel
+        supported = (
+            self.treatment in ("substep", "axial_scaled")
+            and self._contact is None
+            and self._qs is None
+        )
+        if choice == "per_node" and not supported:
+            raise SceneError(
+                "settings",
+                "fibre_kernel",
+                choice,
+                f"'auto' or 'per_fibre' with fibre_treatment {self.treatment!r}"
+                + (" and fibre_fibre_contact on" if self._contact is not None else "")
+                + " (the per-node kernel implements 'substep' and 'axial_scaled' without "
+                "fibre-fibre contact)",
+            )
+        self.per_node = supported and (
+            choice == "per_node" or (choice == "auto" and self.device.is_cuda)
+        )
+        self._graphs: dict = {}
+        self._graphs_seen: set = set()
+        if not self.per_node:
+            return
+        nbonds = self.fibre_count * self.segments
+        bl = kp.BondLoads()
+        bl.force = wp.zeros(nbonds, dtype=wp.vec3, device=self.device)
+        bl.torque_a = wp.zeros(nbonds, dtype=wp.vec3, device=self.device)
+        bl.torque_b = wp.zeros(nbonds, dtype=wp.vec3, device=self.device)
+        self._bond_loads = bl
+        self._carrier_motion = wp.zeros(1, dtype=wp.vec2, device=self.device)
+        self._node_kernel = kp.node_kernel(self.tube is not None)
+        self.use_graphs = bool(self.settings.cuda_graphs) and self.device.is_cuda
+
+    def _launch_per_node(self, h: float, steps: int) -> None:
+        """The ``steps`` inner steps of length h [s] as 3 launches each (per bond, per node,
+        per fibre); the carrier motion is read from ``_carrier_motion``."""
+        from .kernels import fibre_parallel as kp
+
+        nbonds = self.fibre_count * self.segments
+        nodes = self.fibre_count * self.nodes_per_fibre
+        m, st, ld = self._model, self._state, self._loads
+        for s in range(steps):
+            wp.launch(
+                kp.fibre_bond_kernel, nbonds, inputs=[m, st, self._bond_loads], device=self.device
+            )
+            wp.launch(
+                self._node_kernel,
+                nodes,
+                inputs=[m, st, ld, self._carrier, self._wall, self._bond_loads, float(h)],
+                device=self.device,
+            )
+            wp.launch(
+                kp.fibre_rotation_kernel,
+                self.fibre_count,
+                inputs=[m, st, ld, self._carrier, self._carrier_motion, float(h), s],
+                outputs=[self.fibre_root_torque],
+                device=self.device,
+            )
+
+    def _advance_per_node(self, h: float, steps: int, angle: float, omega: float) -> None:
+        """Per-node advance; on CUDA the launches of one (h, steps) are captured in a graph the
+        second time they are met (the first run loads the modules) and replayed after."""
+        self._carrier_motion.fill_(wp.vec2(float(angle), float(omega)))
+        key = (float(h), int(steps))
+        graph = self._graphs.get(key)
+        if graph is None and self.use_graphs and key in self._graphs_seen:
+            try:
+                with wp.ScopedCapture(device=self.device, force_module_load=False) as capture:
+                    self._launch_per_node(h, steps)
+                graph = self._graphs[key] = capture.graph
+            except Exception as err:  # noqa: BLE001 - any capture failure: run uncaptured
+                import warnings
+
+                warnings.warn(
+                    f"CUDA graph capture of the fibre inner steps failed ({err}); running "
+                    f"them as plain launches (settings.cuda_graphs = false silences this)",
+                    stacklevel=3,
+                )
+                self.use_graphs = False
+        if graph is not None:
+            wp.capture_launch(graph)
+            return
+        self._graphs_seen.add(key)
+        self._launch_per_node(h, steps)
 
     def set_wall_radius(self, radius: float) -> None:
         """Move the tube wall to ``radius`` [m] (e.g. to insert straight fibres that are longer
@@ -712,6 +806,7 @@ class FibreSystem:
             raise SceneError("fibres", "tube", None, "a tube to move")
         self.wall_radius = float(radius)
         self._wall.radius = self.wall_radius
+        self._graphs.clear()  # the wall struct is baked into a captured graph
 
     def _advance(self, h: float, steps: int, angle: float, omega: float) -> None:
         self._carrier.angle = float(angle)
@@ -732,6 +827,9 @@ class FibreSystem:
                     self.fibre_root_torque,
                 ],
             )
+            return
+        if self.per_node:  # the GPU variant (kernels/fibre_parallel.py)
+            self._advance_per_node(h, steps, angle, omega)
             return
         if self._contact is None:  # all inner steps in one launch
             self._launch_advance(h, steps, 0)

@@ -440,6 +440,10 @@ class TimeStep:
             )
 
 
+# settings that choose how, not what, is computed (bitwise-equal results): not in the hash
+EXECUTION_SETTINGS = ("fibre_kernel", "cuda_graphs")
+
+
 @dataclass(frozen=True)
 class Settings:
     """The speed/accuracy knobs (each measured by ``warpscrew tradeoff``).
@@ -459,7 +463,13 @@ class Settings:
     the CPU, full on CUDA). ``youngs_softening``: particle E is divided by this. Fibres:
     ``fibre_treatment`` ``"substep"``, ``"axial_scaled"``, ``"quasi_static"`` or ``"rigid"``;
     ``fibre_substeps`` (0: chosen from the bond time step); ``fibre_axial_stiffness_scale``;
-    ``fibre_fibre_contact``. ``coarse_graining`` factor >= 1.
+    ``fibre_fibre_contact``; ``fibre_kernel``: ``"per_fibre"`` (one thread walks a fibre
+    through all inner steps in one launch: the CPU's), ``"per_node"`` (three launches per inner
+    step, one thread per bond / node / fibre, captured in a CUDA graph: the GPU's; bitwise the
+    same result) or ``"auto"`` (per_node on CUDA where it applies: substep and axial_scaled
+    without fibre-fibre contact). ``cuda_graphs``: capture repeated launch sequences in CUDA
+    graphs (no effect on the CPU; off only to measure what they save).
+    ``coarse_graining`` factor >= 1.
     """
 
     tangential_model: str = "mindlin"
@@ -474,6 +484,8 @@ class Settings:
     fibre_substeps: int = 0
     fibre_axial_stiffness_scale: float = 1.0
     fibre_fibre_contact: bool = False
+    fibre_kernel: str = "auto"
+    cuda_graphs: bool = True
     coarse_graining: float = 1.0
 
     def validate(self) -> None:
@@ -508,6 +520,9 @@ class Settings:
         )
         if not isinstance(self.fibre_fibre_contact, bool):
             raise SceneError(ent, "fibre_fibre_contact", self.fibre_fibre_contact, "true or false")
+        _choice(ent, "fibre_kernel", self.fibre_kernel, ("auto", "per_fibre", "per_node"))
+        if not isinstance(self.cuda_graphs, bool):
+            raise SceneError(ent, "cuda_graphs", self.cuda_graphs, "true or false")
         _in_range(
             ent, "coarse_graining", self.coarse_graining, 1.0, 100.0, lo_open=False, hi_open=False
         )
@@ -773,8 +788,15 @@ class Scene:
         return conv(self)
 
     def content_hash(self) -> str:
-        """SHA-256 of the scene's content (stable across save/load)."""
-        blob = json.dumps(self.to_dict(), sort_keys=True, separators=(",", ":"), default=repr)
+        """SHA-256 of the scene's content (stable across save/load). The execution-only
+        settings (``EXECUTION_SETTINGS``: which kernel variant, CUDA graphs), whose results are
+        bitwise the same, are left out, so a checkpoint resumes under either."""
+        content = self.to_dict()
+        settings = dict(content.get("settings", {}))
+        for key in EXECUTION_SETTINGS:
+            settings.pop(key, None)
+        content["settings"] = settings
+        blob = json.dumps(content, sort_keys=True, separators=(",", ":"), default=repr)
         return hashlib.sha256(blob.encode()).hexdigest()
 
     def with_overrides(self, overrides: dict[str, Any]) -> Scene:

@@ -145,6 +145,8 @@ _SETTINGS_FIELDS: tuple[_FieldSpec, ...] = (
     ("fibre_substeps", "settings:fibreSubsteps", "int", _ONE),
     ("fibre_axial_stiffness_scale", "settings:fibreAxialStiffnessScale", "double", _ONE),
     ("fibre_fibre_contact", "settings:fibreFibreContact", "bool", _ONE),
+    ("fibre_kernel", "settings:fibreKernel", "token", _ONE),
+    ("cuda_graphs", "settings:cudaGraphs", "bool", _ONE),
     ("coarse_graining", "settings:coarseGraining", "double", _ONE),
 )
 _OUTPUT_FIELDS: tuple[_FieldSpec, ...] = (
