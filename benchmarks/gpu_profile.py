@@ -1,6 +1,7 @@
 """Where a default-screw step goes on the GPU: step time at two host-check intervals, then a
 per-kernel breakdown (each launch synchronised and timed, so the sum exceeds the free-running
-step: it shows each kernel's latency, launch included).
+step: it shows each kernel's latency, launch included; measured with CUDA graphs off, since a
+graph replay bypasses wp.launch).
 
     python -m benchmarks.gpu_profile --device cuda:0 --out profile.json
 """
@@ -37,7 +38,17 @@ def main() -> None:
         rows[f"step_ms_check_interval_{k}"] = 1e3 * (time.perf_counter() - t0) / a.steps
         sims[k] = sim
         print(f"check_interval {k}: {rows[f'step_ms_check_interval_{k}']:.3f} ms/step", flush=True)
-    sim = sims[16]
+    # the breakdown needs plain launches (a graph replay does not pass through wp.launch)
+    sim = ws.Simulation(
+        scene.with_overrides({"settings.cuda_graphs": False}), device=a.device, check_interval=16
+    )
+    sim.step(a.warmup)
+    sim.synchronize()
+    t0 = time.perf_counter()
+    sim.step(a.steps)
+    sim.synchronize()
+    rows["step_ms_check_interval_16_no_graphs"] = 1e3 * (time.perf_counter() - t0) / a.steps
+    print(f"no graphs: {rows['step_ms_check_interval_16_no_graphs']:.3f} ms/step", flush=True)
     acc = collections.defaultdict(float)
     cnt = collections.Counter()
     launch = wp.launch

@@ -32,16 +32,23 @@ def bytes_per_sphere_step(entries: float, touching: float, wall_slots: int) -> f
     return 112 + 24 + (80 + 24 * wall_slots) + 48 + 44 * entries + 32 * touching + 84
 
 
-def settling_bed(n: int, device: str, steps: int, warmup: int = 0, pair_list: str = "auto") -> dict:
+def settling_bed(
+    n: int, device: str, steps: int, warmup: int = 0, pair_list: str = "auto", graphs: str = "on"
+) -> dict:
     """The peer benchmark's dense bed (benchmarks/peers/bed.py, same scene and dt as the
-    LIGGGHTS deck): ``warmup`` untimed steps (settling), then ``steps`` timed ones."""
+    LIGGGHTS deck): ``warmup`` untimed steps (settling), then ``steps`` timed ones; ``graphs``
+    "on"/"off": steps between host checks replayed from CUDA graphs or launched one by one."""
     import warpscrew as ws
     from benchmarks import settling_bed as sb
     from benchmarks.peers import bed as bedmod
 
     bed = bedmod.make_bed(n)
     scene = sb.build_scene(bed).with_overrides(
-        {"settings.pair_list": pair_list, "output.every_steps": 10**9}
+        {
+            "settings.pair_list": pair_list,
+            "output.every_steps": 10**9,
+            "settings.cuda_graphs": graphs == "on",
+        }
     )
     t_init = time.perf_counter()
     sim = ws.Simulation(scene, device=device)
@@ -59,7 +66,7 @@ def settling_bed(n: int, device: str, steps: int, warmup: int = 0, pair_list: st
     nbytes = bytes_per_sphere_step(entries, touching, 5)
     rate = bed.n * steps / wall
     return {
-        "case": f"bed_{pair_list}",
+        "case": f"bed_{pair_list}_g{graphs}",
         "n": bed.n,
         "steps": steps,
         "warmup": warmup,
@@ -78,20 +85,41 @@ def settling_bed(n: int, device: str, steps: int, warmup: int = 0, pair_list: st
     }
 
 
-def screw(device: str, steps: int) -> dict:
+# default-screw variants "fibre_kernel:graphs[:softening]": the session-3 path (one thread
+# per fibre, plain launches), the per-node fibre kernel without and with CUDA graphs, and the
+# last with 10x particle softening (below the noise in docs/tradeoff.md)
+SCREW_VARIANTS = "per_fibre:off,per_node:off,per_node:on,per_node:on:10"
+
+
+def screw(device: str, steps: int, variant: str = "per_fibre:off", warmup: int = 300) -> dict:
+    """The default screw from rest: ``warmup`` untimed steps, then ``steps`` timed ones."""
     import warpscrew as ws
 
-    scene = ws.load_scene("flexible_screw").with_overrides({"output.every_steps": 100})
+    parts = variant.split(":")
+    over = {
+        "output.every_steps": 100,
+        "settings.fibre_kernel": parts[0],
+        "settings.cuda_graphs": parts[1] == "on",
+    }
+    if len(parts) > 2:
+        over["settings.youngs_softening"] = float(parts[2])
+    scene = ws.load_scene("flexible_screw").with_overrides(over)
     sim = ws.Simulation(scene, device=device)
-    sim.step(20)
+    sim.step(warmup)
     sim.synchronize()
+    frames0 = len(sim.results.series.get("drive_torque", []))
     t0 = time.perf_counter()
     sim.step(steps)
     sim.synchronize()
     wall = time.perf_counter() - t0
     per_step = wall / steps
+    torque = sim.results.series.get("drive_torque", [])[frames0:]
     return {
-        "case": "flexible_screw",
+        "case": f"screw_{variant}",
+        "variant": variant,
+        "step_graphs": len(sim._step_graphs),
+        "rebuilds": sim.rebuild_count,
+        "mean_speed": float(np.linalg.norm(sim.velocities(), axis=1).mean()),
         "n": sim.model.particle_count,
         "steps": steps,
         "dt": sim.dt,
@@ -100,9 +128,7 @@ def screw(device: str, steps: int) -> dict:
         "wall_s_per_simulated_s": per_step / sim.dt,
         "fibre_substeps": sim.fibres.system.substep_count(sim.dt),
         "device": sim.device,
-        "mean_torque": float(np.mean(sim.results["drive_torque"]))
-        if sim.results.series.get("drive_torque")
-        else None,
+        "mean_torque": float(np.mean(torque)) if torque else None,
     }
 
 
@@ -169,6 +195,8 @@ def main() -> None:
     p.add_argument("--bandwidth", action="store_true")
     p.add_argument("--warmup", type=int, default=2000, help="bed settling steps before timing")
     p.add_argument("--pair-lists", default="auto", help="e.g. full,half")
+    p.add_argument("--graphs", default="on", help="bed: on,off (CUDA graphs of the steps)")
+    p.add_argument("--screw-variants", default=SCREW_VARIANTS)
     a = p.parse_args()
     import warp as wp
 
@@ -176,11 +204,24 @@ def main() -> None:
     rows = []
     for n in [int(s) for s in a.sizes.split(",") if s]:
         for pl in a.pair_lists.split(","):
-            rows.append(settling_bed(n, a.device, a.steps, a.warmup, pl))
-            print(rows[-1], flush=True)
+            for g in a.graphs.split(","):
+                rows.append(settling_bed(n, a.device, a.steps, a.warmup, pl, g))
+                print(rows[-1], flush=True)
     if a.screw_steps:
-        rows.append(screw(a.device, a.screw_steps))
-        print(rows[-1], flush=True)
+        first = None
+        for v in a.screw_variants.split(","):
+            rows.append(screw(a.device, a.screw_steps, v))
+            r = rows[-1]
+            # physics check before the speed is quoted: the same mean drive torque over the
+            # same steps (2 %, benchmarks/run.py's tolerance) as the first variant at the
+            # same stiffness; different atomics orders make the GPU runs differ in round-off
+            if first is None:
+                first = r
+            if len(v.split(":")) == 2 and first["mean_torque"]:
+                rel = abs(r["mean_torque"] - first["mean_torque"]) / abs(first["mean_torque"])
+                r["torque_rel_diff"] = rel
+                r["physics_agrees"] = bool(rel < 0.02)
+            print(r, flush=True)
     for f in [float(x) for x in a.fractions.split(",") if x]:
         rows.append(screw_stability(a.device, f, a.stability_duration))
         print(rows[-1], flush=True)
@@ -198,6 +239,15 @@ def main() -> None:
     }
     with open(a.out, "w") as f:
         json.dump({"meta": meta, "rows": rows}, f, indent=2)
+    for r in rows:
+        if "variant" in r:
+            print(
+                f"{r['case']:28s} {1e3 * r['wall_s'] / r['steps']:8.3f} ms/step "
+                f"{r['wall_s_per_simulated_s']:7.1f} s/sim-s  torque "
+                f"{r['mean_torque'] or float('nan'):.4f} N m "
+                f"(rel diff {r.get('torque_rel_diff', float('nan')):.2e}, agrees "
+                f"{r.get('physics_agrees')}), dt {r['dt']:.3e}, graphs {r['step_graphs']}"
+            )
     print(
         f"\n{'case':16s} {'N':>9s} {'steps':>6s} {'sphere-steps/s':>15s} {'s/sim-s':>9s} "
         f"{'B/sphere-step':>13s} {'bw frac':>8s} {'mean z':>10s}"
@@ -206,7 +256,7 @@ def main() -> None:
         if "n" not in r:
             continue
         print(
-            f"{r['case']:16s} {r['n']:9d} {r['steps']:6d} {r['sphere_steps_per_s']:15.3e} "
+            f"{r['case']:22s} {r['n']:9d} {r['steps']:6d} {r['sphere_steps_per_s']:15.3e} "
             f"{r.get('wall_s_per_simulated_s', float('nan')):9.1f} "
             f"{r.get('bytes_per_sphere_step', float('nan')):13.0f} "
             f"{r.get('bandwidth_fraction', float('nan')):8.3f} "

@@ -215,6 +215,15 @@ def save(sim: Simulation, path: str | os.PathLike[str]) -> None:
         "dt": sim.dt,
         "capacity": sim.state.capacity,
         "particle_count": sim.model.particle_count,
+        # the host-check schedule (Simulation._deferred_check): a resume with the same
+        # check_interval continues it, so CPU resumes stay bitwise for K > 1 too
+        "host_checks": {
+            "check_interval": sim.check_interval,
+            "steps_to_check": sim._steps_to_check,
+            "last_check_step": sim._last_check_step,
+            "host_check_due": sim._host_check_due,
+            "stale_list_steps": sim.stale_list_steps,
+        },
     }
     if sim.fibres is not None:
         cp, fs = sim.fibres, sim.fibres.system
@@ -329,9 +338,14 @@ def _restore_array(target: Any, data: np.ndarray, where: str, p: str) -> None:
 
 
 def load(
-    path: str | os.PathLike[str], device: str | None = None, scene: Scene | None = None
+    path: str | os.PathLike[str],
+    device: str | None = None,
+    scene: Scene | None = None,
+    check_interval: int | None = None,
 ) -> Simulation:
-    """Rebuild the simulation a checkpoint was written from (see :meth:`Simulation.resume`)."""
+    """Rebuild the simulation a checkpoint was written from (see :meth:`Simulation.resume`).
+    ``check_interval`` None: the saved one when resumed on the saved device, else that
+    device's default."""
     import warp as wp
 
     from .simulation import Simulation
@@ -350,8 +364,12 @@ def load(
             f"scene {scene.name!r} ({scene.content_hash()[:12]}...): the checkpoint is of "
             f"another scene (or the scene file was edited since)"
         )
+    checks = header.get("host_checks")  # absent in checkpoints of earlier versions
+    target = device or header.get("device", "cpu")
+    if check_interval is None and checks and target == header.get("device", "cpu"):
+        check_interval = int(checks["check_interval"])
     try:
-        sim = Simulation(embedded, device=device or header.get("device", "cpu"))
+        sim = Simulation(embedded, device=target, check_interval=check_interval)
     except SceneError as err:
         raise CheckpointError(f"checkpoint {p}: cannot rebuild the simulation: {err}") from None
     if sim.feed is not None:  # open feed: resize to the saved active count first (feed.py)
@@ -422,6 +440,11 @@ def load(
     sim.time = float(header["time"])
     sim.step_count = int(header["step_count"])
     sim.rebuild_count = int(header["rebuild_count"])
+    if checks and int(checks["check_interval"]) == sim.check_interval:
+        sim._steps_to_check = int(checks["steps_to_check"])
+        sim._last_check_step = int(checks["last_check_step"])
+        sim._host_check_due = bool(checks["host_check_due"])
+        sim.stale_list_steps = int(checks["stale_list_steps"])
     pr, res = sim.probes, sim.results
     pm = header["probes"]
     pr.frame = int(pm["frame"])

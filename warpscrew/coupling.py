@@ -430,14 +430,30 @@ class FibreCoupling:
         cl.rebuild.zero_()
         return cl
 
-    def advance(self, sim: Simulation) -> None:
-        """Advance the fibres over the particle step that just started at sim.time."""
+    def _carrier_motion(self, sim: Simulation) -> tuple[float, float]:
+        """Carrier angle at the start of the particle step [rad] and its rate at mid-step
+        [rad/s]."""
         t0 = sim.step_count * sim.dt
         angle = self._angle_fn(t0) if self._angle_fn else 0.0
         omega = self._omega_fn(t0 + 0.5 * sim.dt) if self._omega_fn else 0.0
+        return angle, omega
+
+    def advance(self, sim: Simulation) -> None:
+        """Advance the fibres over the particle step that just started at sim.time."""
+        angle, omega = self._carrier_motion(sim)
         self.system.substep(sim.dt, angle, omega)
         self.system.accumulate_root_torque(self._torque_device)
         self._torque_steps += 1
+
+    def set_carrier_motion(self, sim: Simulation) -> None:
+        """Write this step's carrier motion to the device (per-node kernel), before a step
+        graph is captured or replayed (a graph cannot take it as an argument)."""
+        self.system.set_carrier_motion(*self._carrier_motion(sim))
+
+    def after_captured_step(self) -> None:
+        """The host bookkeeping of :meth:`advance` and :meth:`couple` for a replayed step."""
+        self._torque_steps += 1
+        self.current = 1 - self.current
 
     @property
     def _torque_sum(self) -> float:

@@ -735,6 +735,8 @@ class FibreSystem:
         )
         self._graphs: dict = {}
         self._graphs_seen: set = set()
+        self.capturing = False  # inside a step graph's capture (Simulation._step_graphed)
+        self.graph_version = getattr(self, "graph_version", 0) + 1
         if not self.per_node:
             return
         nbonds = self.fibre_count * self.segments
@@ -745,7 +747,9 @@ class FibreSystem:
         self._bond_loads = bl
         self._carrier_motion = wp.zeros(1, dtype=wp.vec2, device=self.device)
         self._node_kernel = kp.node_kernel(self.tube is not None)
-        self.use_graphs = bool(self.settings.cuda_graphs) and self.device.is_cuda
+        from .parallel import graphs_supported
+
+        self.use_graphs = bool(self.settings.cuda_graphs) and graphs_supported(self.device)
 
     def _launch_per_node(self, h: float, steps: int) -> None:
         """The ``steps`` inner steps of length h [s] as 3 launches each (per bond, per node,
@@ -773,10 +777,19 @@ class FibreSystem:
                 device=self.device,
             )
 
+    def set_carrier_motion(self, angle: float, omega: float) -> None:
+        """Carrier angle [rad] at the start of the next outer step and rate [rad/s], on the
+        device, for the per-node kernel (a no-op for the per-fibre one)."""
+        if self.per_node:
+            self._carrier_motion.fill_(wp.vec2(float(angle), float(omega)))
+
     def _advance_per_node(self, h: float, steps: int, angle: float, omega: float) -> None:
         """Per-node advance; on CUDA the launches of one (h, steps) are captured in a graph the
         second time they are met (the first run loads the modules) and replayed after."""
-        self._carrier_motion.fill_(wp.vec2(float(angle), float(omega)))
+        if self.capturing:  # the step graph holds these launches; the motion is set outside
+            self._launch_per_node(h, steps)
+            return
+        self.set_carrier_motion(angle, omega)
         key = (float(h), int(steps))
         graph = self._graphs.get(key)
         if graph is None and self.use_graphs and key in self._graphs_seen:
@@ -807,6 +820,7 @@ class FibreSystem:
         self.wall_radius = float(radius)
         self._wall.radius = self.wall_radius
         self._graphs.clear()  # the wall struct is baked into a captured graph
+        self.graph_version += 1
 
     def _advance(self, h: float, steps: int, angle: float, omega: float) -> None:
         self._carrier.angle = float(angle)

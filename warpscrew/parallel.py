@@ -132,3 +132,11 @@ class Launcher:
         if self._pool is not None:
             self._pool.shutdown(wait=True)
             self._pool = None
+
+
+def graphs_supported(device: Any) -> bool:
+    """Whether warpscrew captures launch sequences in graphs on ``device``: CUDA always
+    (with ``settings.cuda_graphs``); the CPU only when WARPSCREW_CPU_GRAPHS=1, which the tests
+    set to run the capture and replay logic on CI machines (Warp captures CPU launches too;
+    unmeasured as a speed-up there, so off by default)."""
+    return wp.get_device(device).is_cuda or os.environ.get("WARPSCREW_CPU_GRAPHS") == "1"

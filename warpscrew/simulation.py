@@ -124,6 +124,20 @@ class Simulation:
         from .feed import attach_feed  # open feed: capacity-sized arrays, inlet/outlet events
 
         self.feed = attach_feed(self)
+        # CUDA graphs of whole steps (_step_graph_key)
+        self._step_graphs: dict[tuple, Any] = {}
+        self._step_graphs_seen: set[tuple] = set()
+        from .parallel import graphs_supported
+
+        self._step_graphs_on = (
+            graphs_supported(self.device)
+            and scene.settings.cuda_graphs
+            and self.check_interval > 1
+            and not scene.settings.rebuild_interval
+            and self.feed is None
+            and n > 0
+            and (self.fibres is None or self.fibres.system.per_node)
+        )
         if n:
             self._rebuild_neighbours()
             self._compute_forces(history_dt=0.0)
@@ -282,8 +296,7 @@ class Simulation:
         )
         cap = st.capacity
         while True:
-            new_index = wp.zeros(n * cap, dtype=int, device=self.device)
-            new_count = wp.zeros(n, dtype=int, device=self.device)
+            new_index, new_count, new_spring = self._list_buffers(n, cap)
             st.overflow.zero_()
             self.launcher.launch(
                 self._k_build,
@@ -316,7 +329,6 @@ class Simulation:
                     f"({self.scene.settings.neighbour_skin}) is too large"
                 )
             cap = min(MAX_CAPACITY, max(need, 2 * cap))  # grow, never drop contacts
-        new_spring = wp.zeros(n * cap, dtype=wp.vec3, device=self.device)
         wp.launch(
             neighbour_carry_history,
             n,
@@ -330,8 +342,26 @@ class Simulation:
             new_spring,
         )
         st.capacity = cap
+        # the previous list becomes the spare for the next build: two sets of list arrays
+        # alternate, so captured step graphs (which hold array addresses) stay few and valid
+        self._list_spare = (old_index, old_count, old_spring, old_cap, n)
         wp.copy(st.position_at_build, st.particle_position)
         self.rebuild_count += 1
+
+    def _list_buffers(self, n: int, cap: int) -> tuple[wp.array, wp.array, wp.array]:
+        """Zeroed (index, count, spring) arrays for a list of ``n`` particles x ``cap``
+        entries: the spare set of the previous build when it fits, else fresh ones."""
+        spare = getattr(self, "_list_spare", None)
+        self._list_spare = None
+        if spare is not None and spare[3] == cap and spare[4] == n:
+            for a in spare[:3]:
+                a.zero_()
+            return spare[0], spare[1], spare[2]
+        return (
+            wp.zeros(n * cap, dtype=int, device=self.device),
+            wp.zeros(n, dtype=int, device=self.device),
+            wp.zeros(n * cap, dtype=wp.vec3, device=self.device),
+        )
 
     def _compute_forces(self, history_dt: float | None = None) -> None:
         """Contact forces at the current positions. ``history_dt`` [s] is the time over which
@@ -417,7 +447,102 @@ class Simulation:
         for buffers in self._scatter:  # in range order: deterministic for a thread count
             self.launcher.launch(add_particle_loads, n, inputs=buffers, outputs=main)
 
+    def _step_graph_key(self) -> tuple | None:
+        """The key of this step's CUDA graph, or None when the step must run its launches one
+        by one: graphs on CUDA only (``settings.cuda_graphs``), with deferred host checks, and
+        not on a step that reads the device flags (a check, a rebuild), nor with an open feed,
+        a fixed rebuild interval or fibres other than the per-node kernel (host logic between
+        their launches). The key holds what a graph bakes in and may change: the addresses of
+        the reallocatable list arrays, the fibre coupling's spring buffer parity and the fibre
+        structs' version."""
+        if not self._step_graphs_on or self._steps_to_check <= 1:
+            return None
+        st = self.state
+        key: tuple = (st.neighbour_index.ptr, st.neighbour_count.ptr, st.neighbour_spring.ptr)
+        fib = self.fibres
+        if fib is not None:
+            cl = fib.candidates
+            key += (
+                fib.current,
+                cl.candidate.ptr,
+                cl.candidate_count.ptr,
+                cl.position_at_build.ptr,
+                fib.spring[0].ptr,
+                fib.spring[1].ptr,
+                fib.system.graph_version,
+            )
+        return key
+
+    def _step_graphed(self, key: tuple) -> bool:
+        """Run this step from its CUDA graph; False when it must run uncaptured (the first
+        time a key is met, so that every module is loaded before a capture). A step's host
+        bookkeeping (counters, the fibre spring parity) runs in Python during the capture
+        and is repeated here on every replay."""
+        fib = self.fibres
+        graph = self._step_graphs.get(key)
+        if graph is None:
+            if key not in self._step_graphs_seen:
+                self._step_graphs_seen.add(key)
+                return False
+            if len(self._step_graphs) >= 8:  # list arrays moved more often than expected
+                self._step_graphs.clear()
+            if fib is not None:
+                fib.set_carrier_motion(self)
+                fib.system.capturing = True
+            # a failed capture recorded launches that never ran: put the host bookkeeping
+            # back and run the step uncaptured
+            saved = self._bookkeeping()
+            try:
+                with wp.ScopedCapture(device=self.device, force_module_load=False) as capture:
+                    self._step_launches()  # its host bookkeeping runs here, once
+            except Exception as err:  # noqa: BLE001 - any capture failure
+                import warnings
+
+                self._restore_bookkeeping(saved)
+                self._step_graphs_on = False
+                warnings.warn(
+                    f"graph capture of step {self.step_count} failed ({err}); the run goes "
+                    f"on with plain launches (settings.cuda_graphs = false silences this)",
+                    stacklevel=4,
+                )
+                return False
+            finally:
+                if fib is not None:
+                    fib.system.capturing = False
+            self._step_graphs[key] = capture.graph
+            wp.capture_launch(capture.graph)
+            return True
+        if fib is not None:
+            fib.set_carrier_motion(self)
+        wp.capture_launch(graph)
+        # the host side of _step_launches on a step without a check or rebuild
+        self._steps_to_check -= 1
+        self._host_check_due = False
+        if fib is not None:
+            fib.after_captured_step()
+        self.step_count += 1
+        self.time = self.step_count * self.dt
+        return True
+
+    def _bookkeeping(self) -> tuple:
+        """The host-side state one step changes (see _step_graphed)."""
+        fib = self.fibres
+        extra = () if fib is None else (fib.current, fib._torque_steps, fib.system._substeps_done)
+        return (self._steps_to_check, self._host_check_due, self.step_count, self.time) + extra
+
+    def _restore_bookkeeping(self, saved: tuple) -> None:
+        self._steps_to_check, self._host_check_due, self.step_count, self.time = saved[:4]
+        if self.fibres is not None:
+            fib = self.fibres
+            fib.current, fib._torque_steps, fib.system._substeps_done = saved[4:]
+
     def _step_once(self) -> None:
+        key = self._step_graph_key()
+        if key is not None and self._step_graphed(key):
+            return
+        self._step_launches()
+
+    def _step_launches(self) -> None:
         from .kernels.integrate import advance_time, particle_kick
 
         st, md = self.state, self.model
@@ -816,15 +941,18 @@ class Simulation:
         *,
         scene: Scene | None = None,
         threads: int | None = None,
+        check_interval: int | None = None,
     ) -> Simulation:
         """The simulation a checkpoint was written from, ready to continue (bitwise on CPU).
 
-        ``device`` defaults to the one it was written on. With ``scene``, a checkpoint of
-        another scene is refused. Raises :class:`~warpscrew.CheckpointError` for another
-        warpscrew version, another scene or a corrupt file."""
+        ``device`` defaults to the one it was written on, ``check_interval`` to the saved one
+        on that device (its host-check schedule continues) and to the device's default on
+        another. With ``scene``, a checkpoint of another scene is refused. Raises
+        :class:`~warpscrew.CheckpointError` for another warpscrew version, another scene or a
+        corrupt file."""
         from .checkpoint import load
 
-        sim = load(path, device=device, scene=scene)
+        sim = load(path, device=device, scene=scene, check_interval=check_interval)
         if threads is not None:
             sim.set_threads(threads)
         return sim

@@ -1,0 +1,128 @@
+"""Correctness of the GPU-only paths on the GPU itself (the CPU tests cover their logic with
+WARPSCREW_CPU_GRAPHS=1; this runs them on CUDA, where graphs are captured for real):
+
+* fibres alone (no particles, so no atomics anywhere): the per-node kernel replayed from CUDA
+  graphs against the per-fibre kernel, which must be bitwise equal (the same functions in the
+  same order of additions, kernels/fibre_parallel.py);
+* a dense packed box (full list: gathers, no atomics): steps replayed from graphs against
+  plain launches, bitwise;
+* a small screw section (particle-fibre loads are scattered with atomics, so only close):
+  per_fibre/plain against per_node/graphs, largest node and particle differences.
+
+    python -m benchmarks.gpu_check --device cuda:0
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+
+import numpy as np
+
+
+def fibres_alone(device: str) -> dict:
+    import warpscrew as ws
+
+    base = ws.load_scene("flexible_screw").with_overrides({"fills.0.count": 0})
+    out = {}
+    for kernel, graphs in (("per_fibre", False), ("per_node", True)):
+        scene = base.with_overrides(
+            {"settings.fibre_kernel": kernel, "settings.cuda_graphs": graphs}
+        )
+        sim = ws.Simulation(scene, device=device)
+        sim.step(400)
+        fs = sim.fibres.system
+        out[kernel] = (
+            fs.node_position.numpy(),
+            fs.node_orientation.numpy(),
+            fs.fibre_root_torque.numpy(),
+            len(fs._graphs),
+        )
+    a, b = out["per_fibre"], out["per_node"]
+    return {
+        "case": "fibres alone, per_fibre vs per_node+graphs",
+        "bitwise": all(np.array_equal(x, y) for x, y in zip(a[:3], b[:3], strict=True)),
+        "max_node_diff_m": float(np.abs(a[0] - b[0]).max()),
+        "fibre_graphs": b[3],
+    }
+
+
+def packed_bed(device: str) -> dict:
+    sys.path.insert(0, "tests/verification")
+    from test_pair_list import packed_box
+
+    import warpscrew as ws
+
+    runs = {}
+    for graphs in (False, True):
+        scene = packed_box("full").with_overrides({"settings.cuda_graphs": graphs})
+        sim = ws.Simulation(scene, device=device, check_interval=16)
+        sim.step(400)
+        runs[graphs] = (sim.positions(), sim.velocities(), len(sim._step_graphs))
+    a, b = runs[False], runs[True]
+    return {
+        "case": "packed box, plain vs step graphs",
+        "bitwise": bool(np.array_equal(a[0], b[0]) and np.array_equal(a[1], b[1])),
+        "max_position_diff_m": float(np.abs(a[0] - b[0]).max()),
+        "step_graphs": b[2],
+    }
+
+
+def small_screw(device: str) -> dict:
+    import warpscrew as ws
+
+    base = ws.load_scene("flexible_screw")
+    pitch = math.pi * base.screw.tube_diameter * math.tan(math.radians(20.0))
+    runs = {}
+    for kernel, graphs in (("per_fibre", False), ("per_node", True)):
+        scene = base.with_overrides(
+            {
+                "screw.length": pitch,
+                "screw.fibre_segments": 4,
+                "fills.0.count": 300,
+                "output.every_steps": 50,
+                "settings.fibre_kernel": kernel,
+                "settings.cuda_graphs": graphs,
+            }
+        )
+        sim = ws.Simulation(scene, device=device)
+        sim.step(1500)
+        runs[kernel] = (
+            sim.positions(),
+            sim.fibre_nodes(),
+            np.asarray(sim.results.series["drive_torque"]),
+            len(sim._step_graphs),
+        )
+    a, b = runs["per_fibre"], runs["per_node"]
+    return {
+        "case": "screw pitch, per_fibre/plain vs per_node/graphs",
+        "max_particle_diff_m": float(np.abs(a[0] - b[0]).max()),
+        "max_node_diff_m": float(np.abs(a[1] - b[1]).max()),
+        "torque_rel_diff": float(np.abs(a[2] - b[2]).max() / np.abs(a[2]).max()),
+        "step_graphs": b[3],
+    }
+
+
+def main() -> None:
+    p = argparse.ArgumentParser()
+    p.add_argument("--device", default="cuda:0")
+    p.add_argument("--out", default="gpu_check.json")
+    a = p.parse_args()
+    rows = []
+    for fn in (fibres_alone, packed_bed, small_screw):
+        try:
+            rows.append(fn(a.device))
+        except Exception as err:  # noqa: BLE001 - report every check, keep going
+            rows.append({"case": fn.__name__, "error": repr(err)[:400]})
+        print(rows[-1], flush=True)
+    with open(a.out, "w") as f:
+        json.dump(rows, f, indent=2)
+    print("\ncheck table")
+    for r in rows:
+        print("  " + "; ".join(f"{k}={v}" for k, v in r.items()))
+
+
+if __name__ == "__main__":
+    main()

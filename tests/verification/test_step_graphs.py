@@ -1,0 +1,129 @@
+"""Whole steps replayed from captured graphs (``Simulation._step_graphed``, cuda_graphs).
+
+On CUDA, steps between host checks are captured once and replayed; the host bookkeeping of a
+step (check countdown, step counter, the fibre coupling's spring-buffer parity, the fibre
+torque counter) is repeated by hand on every replay. Warp captures CPU launches too, so with
+WARPSCREW_CPU_GRAPHS=1 the same capture and replay logic runs here. A replayed graph runs the
+very launches of the step it was captured from, so the reference is exact: positions,
+velocities, fibre nodes and every probe series must be bitwise those of the uncaptured run
+with the same check interval, through neighbour rebuilds (list arrays alternate between two
+sets), a checkpoint and resume.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from test_pair_list import packed_box
+
+import warpscrew as ws
+
+
+@pytest.fixture
+def cpu_graphs(monkeypatch):
+    monkeypatch.setenv("WARPSCREW_CPU_GRAPHS", "1")
+
+
+def small_screw(graphs: bool) -> ws.Scene:
+    """One periodic 20-degree pitch of the default screw, 4 segments, 150 particles."""
+    base = ws.load_scene("flexible_screw")
+    pitch = math.pi * base.screw.tube_diameter * math.tan(math.radians(20.0))
+    return base.with_overrides(
+        {
+            "screw.length": pitch,
+            "screw.fibre_segments": 4,
+            "fills.0.count": 150,
+            "output.every_steps": 40,
+            "settings.fibre_kernel": "per_node",
+            "settings.cuda_graphs": graphs,
+        }
+    )
+
+
+def snapshot(sim: ws.Simulation) -> list[np.ndarray]:
+    out = [sim.positions(), sim.velocities(), sim.angular_velocities()]
+    if sim.fibres is not None:
+        fs = sim.fibres.system
+        out += [fs.node_position.numpy(), fs.node_orientation.numpy(), fs.node_velocity.numpy()]
+    out += [np.asarray(sim.results.series[k]) for k in sorted(sim.results.series)]
+    return out
+
+
+def assert_bitwise(a: list[np.ndarray], b: list[np.ndarray]) -> None:
+    assert len(a) == len(b)
+    for x, y in zip(a, b, strict=True):
+        assert np.array_equal(x, y)  # exact: the replay runs the captured launches
+
+
+def test_screw_steps_from_graphs_are_bitwise_the_plain_steps(cpu_graphs):
+    plain = ws.Simulation(small_screw(False), check_interval=16)
+    graphed = ws.Simulation(small_screw(True), check_interval=16)
+    assert not plain._step_graphs_on and graphed._step_graphs_on
+    plain.step(1500)
+    graphed.step(1500)
+    # graphs were replayed through rebuilds: two list-array sets x two spring parities
+    assert graphed.rebuild_count == plain.rebuild_count > 20
+    assert 2 <= len(graphed._step_graphs) <= 4
+    assert graphed.step_count == 1500 and graphed.time == plain.time
+    assert_bitwise(snapshot(plain), snapshot(graphed))
+    assert np.abs(plain.results.series["drive_torque"]).max() > 0.0  # fibres on the wall
+
+
+def test_bed_steps_from_graphs_are_bitwise_the_plain_steps(cpu_graphs):
+    scene = packed_box("full")
+    plain = ws.Simulation(scene.with_overrides({"settings.cuda_graphs": False}), check_interval=8)
+    graphed = ws.Simulation(scene, check_interval=8)
+    assert graphed._step_graphs_on and graphed.fibres is None
+    plain.step(400)
+    graphed.step(400)
+    assert graphed._step_graphs and graphed.rebuild_count == plain.rebuild_count
+    assert plain.contact_count() == graphed.contact_count() > 0
+    assert_bitwise(snapshot(plain), snapshot(graphed))
+
+
+def test_graphed_run_resumes_bitwise(cpu_graphs, tmp_path):
+    whole = ws.Simulation(small_screw(True), check_interval=16)
+    whole.step(600)
+    first = ws.Simulation(small_screw(True), check_interval=16)
+    first.step(300)
+    path = str(tmp_path / "half.ckpt")
+    first.save_checkpoint(path)
+    second = ws.Simulation.resume(path, check_interval=16)
+    assert second._step_graphs_on
+    second.step(300)
+    assert second.step_count == 600
+    for x, y in zip(snapshot(whole)[:6], snapshot(second)[:6], strict=True):
+        assert np.array_equal(x, y)  # exact: CPU resume is bitwise, and so are the replays
+
+
+def test_graphs_stay_off_where_host_logic_runs_between_launches(cpu_graphs):
+    # every-step checks, a fixed rebuild interval, the per-fibre kernel: no step graphs
+    assert not ws.Simulation(small_screw(True), check_interval=1)._step_graphs_on
+    fixed = small_screw(True).with_overrides({"settings.rebuild_interval": 10})
+    assert not ws.Simulation(fixed, check_interval=16)._step_graphs_on
+    per_fibre = small_screw(True).with_overrides({"settings.fibre_kernel": "per_fibre"})
+    assert not ws.Simulation(per_fibre, check_interval=16)._step_graphs_on
+
+
+def test_a_failed_capture_falls_back_to_plain_steps(cpu_graphs, monkeypatch):
+    plain = ws.Simulation(small_screw(False), check_interval=16)
+    graphed = ws.Simulation(small_screw(True), check_interval=16)
+
+    class Refused:
+        def __init__(self, **kwargs):
+            pass
+
+        def __enter__(self):
+            raise RuntimeError("capture refused (test)")
+
+        def __exit__(self, *exc):
+            return False
+
+    monkeypatch.setattr(ws.simulation.wp, "ScopedCapture", Refused)
+    plain.step(200)
+    with pytest.warns(UserWarning, match="capture refused"):
+        graphed.step(200)
+    assert not graphed._step_graphs_on and not graphed._step_graphs
+    assert_bitwise(snapshot(plain), snapshot(graphed))  # exact: the same plain launches
