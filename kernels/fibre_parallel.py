@@ -22,6 +22,8 @@ device array (``carrier_motion``: (1,) vec2 [rad, rad/s] at the start of the out
 written before each replay, instead of kernel arguments frozen into the graph.
 """
 
+import functools
+
 import warp as wp
 from warpscrew.kernels.fibre import (
     Carrier,
@@ -74,18 +76,10 @@ def fibre_bond_kernel(model: FibreModel, state: FibreState, bond_loads: BondLoad
     bond_loads.torque_b[bond] = load.torque_b
 
 
-_NODE_KERNELS = {}
-
-
+@functools.cache
 def node_kernel(with_wall: bool):
-    """The node kernel variant (cached): tube-wall contact compiled in or out."""
-    key = bool(with_wall)
-    if key not in _NODE_KERNELS:
-        _NODE_KERNELS[key] = _make_node_kernel(key)
-    return _NODE_KERNELS[key]
+    """The node kernel variant (one per value, cached): tube-wall contact compiled in or out."""
 
-
-def _make_node_kernel(with_wall: bool):
     @wp.kernel(module="unique")
     def fibre_node_kernel(
         model: FibreModel,

@@ -746,7 +746,7 @@ class FibreSystem:
         bl.torque_b = wp.zeros(nbonds, dtype=wp.vec3, device=self.device)
         self._bond_loads = bl
         self._carrier_motion = wp.zeros(1, dtype=wp.vec2, device=self.device)
-        self._node_kernel = kp.node_kernel(self.tube is not None)
+        self._node_kernel = kp.node_kernel(bool(self.tube is not None))
         from .parallel import graphs_supported
 
         self.use_graphs = bool(self.settings.cuda_graphs) and graphs_supported(self.device)
