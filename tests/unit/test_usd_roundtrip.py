@@ -147,6 +147,8 @@ def full_scene() -> ws.Scene:
         fibre_substeps=4,
         fibre_axial_stiffness_scale=0.01,
         fibre_fibre_contact=True,
+        fibre_kernel="per_fibre",
+        cuda_graphs=False,
         coarse_graining=2.5,
     )
     b.set_output(every_time=0.001, every_steps=50, flow_plane=0.75, speed_bins=40, speed_max=2.0)
@@ -327,6 +329,8 @@ def random_scene(draw) -> ws.Scene:
         contacts_per_particle=draw(st.integers(1, 64)),
         fibre_axial_stiffness_scale=draw(st.floats(1e-3, 1.0)),
         fibre_fibre_contact=draw(st.booleans()),
+        fibre_kernel=draw(st.sampled_from(["auto", "per_fibre", "per_node"])),
+        cuda_graphs=draw(st.booleans()),
         coarse_graining=draw(st.floats(1.0, 100.0)),
     )
     b.set_output(
