@@ -244,6 +244,35 @@ def node_quat(state: FibreState, i: int) -> wp.quat:
 
 
 @wp.func
+def bond_node_a(model: FibreModel, bond: int) -> int:
+    """Node index of end a of ``bond`` (fibre * segments + k joins nodes k, k + 1)."""
+    segments = model.nodes_per_fibre - 1
+    return (bond / segments) * model.nodes_per_fibre + bond % segments
+
+
+@wp.func
+def bond_load_of(
+    model: FibreModel, state: FibreState, bond: int, a: int, q_a: wp.quat, q_b: wp.quat
+) -> BondLoad:
+    """:func:`bond_load` of ``bond`` between nodes a and a + 1, whose true orientations
+    (:func:`node_quat`) the caller passes (the per-fibre walk computes each once)."""
+    return bond_load(
+        state.node_position[a],
+        q_a,
+        state.node_velocity[a],
+        state.node_angular_velocity[a],
+        state.node_position[a + 1],
+        q_b,
+        state.node_velocity[a + 1],
+        state.node_angular_velocity[a + 1],
+        model.bond_rest_length[bond],
+        model.bond_stiffness_translation[bond],
+        model.bond_damping_translation[bond],
+        model.bond_stiffness_rotation[bond],
+    )
+
+
+@wp.func
 def fibre_bond_loads(model: FibreModel, state: FibreState, loads: FibreLoads, fibre: int):
     """All nodes of fibre ``fibre``: external loads + the loads of their (up to two) bonds
     [N, N m] (gravity and contacts are added by the caller).
@@ -265,20 +294,7 @@ def fibre_bond_loads(model: FibreModel, state: FibreState, loads: FibreLoads, fi
         i = base + k
         b = fibre * segments + k
         q_b = node_quat(state, i + 1)
-        load = bond_load(
-            state.node_position[i],
-            q_a,
-            state.node_velocity[i],
-            state.node_angular_velocity[i],
-            state.node_position[i + 1],
-            q_b,
-            state.node_velocity[i + 1],
-            state.node_angular_velocity[i + 1],
-            model.bond_rest_length[b],
-            model.bond_stiffness_translation[b],
-            model.bond_damping_translation[b],
-            model.bond_stiffness_rotation[b],
-        )
+        load = bond_load_of(model, state, b, i, q_a, q_b)
         loads.node_force[i] = loads.node_force[i] + load.force
         loads.node_torque[i] = loads.node_torque[i] + load.torque_a
         loads.node_force[i + 1] = loads.node_force[i + 1] - load.force
@@ -586,8 +602,7 @@ def fibre_bond_energy(
 ):
     """Per bond strain energy [J] (float64 output; summed on the host in a fixed order)."""
     bond = wp.tid()
-    segments = model.nodes_per_fibre - 1
-    a = (bond / segments) * model.nodes_per_fibre + bond % segments
+    a = bond_node_a(model, bond)
     e = bond_energy(
         state.node_position[a],
         node_quat(state, a),

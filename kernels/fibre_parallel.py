@@ -31,7 +31,8 @@ from warpscrew.kernels.fibre import (
     FibreModel,
     FibreState,
     Wall,
-    bond_load,
+    bond_load_of,
+    bond_node_a,
     fibre_rotate,
     node_quat,
     node_translate,
@@ -55,22 +56,8 @@ class BondLoads:
 def fibre_bond_kernel(model: FibreModel, state: FibreState, bond_loads: BondLoads):
     """bond_loads <- the elastic + damping loads of every bond (one thread per bond)."""
     bond = wp.tid()
-    segments = model.nodes_per_fibre - 1
-    a = (bond / segments) * model.nodes_per_fibre + bond % segments
-    load = bond_load(
-        state.node_position[a],
-        node_quat(state, a),
-        state.node_velocity[a],
-        state.node_angular_velocity[a],
-        state.node_position[a + 1],
-        node_quat(state, a + 1),
-        state.node_velocity[a + 1],
-        state.node_angular_velocity[a + 1],
-        model.bond_rest_length[bond],
-        model.bond_stiffness_translation[bond],
-        model.bond_damping_translation[bond],
-        model.bond_stiffness_rotation[bond],
-    )
+    a = bond_node_a(model, bond)
+    load = bond_load_of(model, state, bond, a, node_quat(state, a), node_quat(state, a + 1))
     bond_loads.force[bond] = load.force
     bond_loads.torque_a[bond] = load.torque_a
     bond_loads.torque_b[bond] = load.torque_b
