@@ -68,6 +68,16 @@ def _quat_axis_angle(axis: np.ndarray, angle: float) -> np.ndarray:
     return np.array([axis[0] * s, axis[1] * s, axis[2] * s, math.cos(0.5 * angle)])
 
 
+def _pair_props(pt, a: int, b: int) -> FibreWallProps:
+    """The contact properties of material pair (a, b) of the interaction table ``pt``."""
+    return FibreWallProps(
+        float(pt.youngs[a, b]),
+        float(pt.shear[a, b]),
+        float(pt.damping[a, b]),
+        float(pt.friction[a, b]),
+    )
+
+
 class FibreCoupling:
     """Owns the FibreSystem of a simulation and its contact with particles."""
 
@@ -115,12 +125,7 @@ class FibreCoupling:
                     message=f"no interaction defined between the fibre material "
                     f"{fibre_material!r} and the tube material {tube.material!r}",
                 )
-            tube_props = FibreWallProps(
-                float(pt.youngs[a, b]),
-                float(pt.shear[a, b]),
-                float(pt.damping[a, b]),
-                float(pt.friction[a, b]),
-            )
+            tube_props = _pair_props(pt, a, b)
         fibre_props = None
         if scene.settings.fibre_fibre_contact:  # fibre-fibre pair from the interaction table
             a = self.fibre_material_index
@@ -133,12 +138,7 @@ class FibreCoupling:
                     f"material {fibre_material!r} and itself "
                     f"(settings.fibre_fibre_contact is on)",
                 )
-            fibre_props = FibreWallProps(
-                float(pt.youngs[a, a]),
-                float(pt.shear[a, a]),
-                float(pt.damping[a, a]),
-                float(pt.friction[a, a]),
-            )
+            fibre_props = _pair_props(pt, a, a)
         self.system = FibreSystem.from_fibres(
             fibres,
             materials,
