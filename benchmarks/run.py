@@ -26,6 +26,7 @@ from __future__ import annotations
 import argparse
 import sys
 import time
+from collections.abc import Callable
 
 import numpy as np
 
@@ -41,40 +42,55 @@ def variants_for(device: str, all_variants: bool) -> list[str]:
     return ["half", "full"]
 
 
-def bed_run(n: int, pair_list: str, device: str, warmup: int, steps: int) -> dict:
-    """Warm up, then time ``steps`` steps of the N-sphere bed with ``pair_list``."""
+def timed_record(
+    sim, variant: str, warmup: int, steps: int, after_warmup: Callable | None = None
+) -> dict:
+    """Warm ``sim`` up, call ``after_warmup(sim)`` (untimed), time ``steps`` steps; the record
+    fields every run shares."""
     import warpscrew as ws
 
-    bed = bedmod.make_bed(n)
-    scene = build_scene(bed).with_overrides({"settings.pair_list": pair_list})
-    sim = ws.Simulation(scene, device=device)
     sim.step(warmup)
     sim.synchronize()
-    z_warm = bedmod.bed_stats(np.asarray(sim.positions()))["mean_z_m"]
+    if after_warmup is not None:
+        after_warmup(sim)
     t0 = time.perf_counter()
     sim.step(steps)
     sim.synchronize()
     loop = time.perf_counter() - t0
-    stats = bedmod.bed_stats(np.asarray(sim.positions()))
+    n = sim.model.particle_count
     return {
         "code": "warpscrew",
         "code_version": ws.__version__,
-        "device": device,
+        "device": sim.device,
         "processes": 1,
-        "variant": pair_list,
-        "n_spheres": bed.n,
+        "variant": variant,
+        "n_spheres": n,
         "dt_s": float(sim.dt),
         "warmup_steps": warmup,
         "steps": steps,
         "loop_time_s": loop,
-        "sphere_steps_per_s": bed.n * steps / loop,
-        "mean_z_warmup_end_m": z_warm,
-        "mean_z_m": stats["mean_z_m"],
+        "sphere_steps_per_s": n * steps / loop,
     }
 
 
+def bed_run(n: int, pair_list: str, device: str, warmup: int, steps: int) -> dict:
+    """Warm up, then time ``steps`` steps of the N-sphere bed with ``pair_list``; the mean
+    sphere height after the warm-up and at the end go into the record."""
+    import warpscrew as ws
+
+    def mean_z(sim) -> float:
+        return bedmod.bed_stats(np.asarray(sim.positions()))["mean_z_m"]
+
+    scene = build_scene(bedmod.make_bed(n)).with_overrides({"settings.pair_list": pair_list})
+    sim = ws.Simulation(scene, device=device)
+    z_warm: list[float] = []
+    rec = timed_record(sim, pair_list, warmup, steps, lambda s: z_warm.append(mean_z(s)))
+    return {**rec, "mean_z_warmup_end_m": z_warm[0], "mean_z_m": mean_z(sim)}
+
+
 def screw_run(pair_list: str, device: str, warmup: int, steps: int) -> dict:
-    """The packaged default screw: warm up, then time ``steps`` steps."""
+    """The packaged default screw: warm up, then time ``steps`` steps; the mean drive torque
+    over the frames of the timed steps goes into the record."""
     import warpscrew as ws
 
     # probe frames every 10 steps so a short timed block has a torque series
@@ -82,28 +98,16 @@ def screw_run(pair_list: str, device: str, warmup: int, steps: int) -> dict:
         {"settings.pair_list": pair_list, "output.every_steps": 10}
     )
     sim = ws.Simulation(scene, device=device)
-    sim.step(warmup)
-    sim.synchronize()
-    frames = len(sim.results["drive_torque"]) if "drive_torque" in sim.results.keys() else 0
-    t0 = time.perf_counter()
-    sim.step(steps)
-    sim.synchronize()
-    loop = time.perf_counter() - t0
-    torque = np.asarray(sim.results["drive_torque"], dtype=np.float64)[frames:]
-    n = sim.model.particle_count
+    frames: list[int] = []
+
+    def count_frames(s) -> None:
+        frames.append(len(s.results["drive_torque"]) if "drive_torque" in s.results.keys() else 0)
+
+    rec = timed_record(sim, pair_list, warmup, steps, count_frames)
+    torque = np.asarray(sim.results["drive_torque"], dtype=np.float64)[frames[0] :]
     return {
-        "code": "warpscrew",
-        "code_version": ws.__version__,
-        "device": device,
-        "processes": 1,
-        "variant": pair_list,
-        "n_spheres": n,
-        "dt_s": float(sim.dt),
-        "warmup_steps": warmup,
-        "steps": steps,
-        "loop_time_s": loop,
-        "sphere_steps_per_s": n * steps / loop,
-        "wall_s_per_simulated_s": loop / (steps * sim.dt),
+        **rec,
+        "wall_s_per_simulated_s": rec["loop_time_s"] / (steps * sim.dt),
         "mean_torque_Nm": float(torque.mean()) if len(torque) else float("nan"),
         "torque_frames": int(len(torque)),
     }

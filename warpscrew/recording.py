@@ -34,6 +34,7 @@ __all__ = [
     "RerunRecorder",
     "speed_colors",
     "pack_rgba",
+    "wall_dicts",
     "walls_from_scene",
     "read_entity",
     "read_series",
@@ -226,43 +227,34 @@ def cylinder_wireframe(
     return strips
 
 
+def wall_dicts(planes, tubes, shafts, *, plane_size: float = 0.2) -> list[dict]:
+    """Plain dicts for :meth:`RerunRecorder.log_geometry` from plane, tube and shaft records
+    (anything with the scene's attribute names: ``name``, ``point``/``normal`` for planes,
+    ``origin``/``axis``/``radius``/``length`` for tubes and shafts; lengths in m). Planes are
+    drawn as squares of side ``plane_size`` [m]."""
+    walls: list[dict] = [
+        {"kind": "plane", "name": p.name, "point": p.point, "normal": p.normal, "size": plane_size}
+        for p in planes
+    ]
+    for kind, cylinders in (("tube", tubes), ("shaft", shafts)):
+        walls.extend(
+            {
+                "kind": kind,
+                "name": c.name,
+                "origin": c.origin,
+                "axis": c.axis,
+                "radius": c.radius,
+                "length": c.length,
+            }
+            for c in cylinders
+        )
+    return walls
+
+
 def walls_from_scene(scene: Scene, *, plane_size: float = 0.2) -> list[dict]:
     """The ``walls`` list for :meth:`RerunRecorder.log_geometry` from a scene's explicit
     planes, tubes and shafts (the screw's generated walls are the engine's to pass)."""
-    walls: list[dict] = []
-    for p in scene.planes:
-        walls.append(
-            {
-                "kind": "plane",
-                "name": p.name,
-                "point": p.point,
-                "normal": p.normal,
-                "size": plane_size,
-            }
-        )
-    for t in scene.tubes:
-        walls.append(
-            {
-                "kind": "tube",
-                "name": t.name,
-                "origin": t.origin,
-                "axis": t.axis,
-                "radius": t.radius,
-                "length": t.length,
-            }
-        )
-    for s in scene.shafts:
-        walls.append(
-            {
-                "kind": "shaft",
-                "name": s.name,
-                "origin": s.origin,
-                "axis": s.axis,
-                "radius": s.radius,
-                "length": s.length,
-            }
-        )
-    return walls
+    return wall_dicts(scene.planes, scene.tubes, scene.shafts, plane_size=plane_size)
 
 
 # --------------------------------------------------------------------------------------------

@@ -12,6 +12,7 @@ import warp as wp
 from .errors import CapacityError, SceneError, StabilityError
 from .model import Model
 from .probes import Probes, Results
+from .recording import wall_dicts
 from .scene import Scene
 from .state import State
 from .timestep import TimeStepReport, choose_time_step
@@ -878,39 +879,7 @@ class Simulation:
         ws = self.model.wall_set
         x = self.model.init.position
         size = float(np.ptp(x, axis=0).max() * 1.5) if len(x) > 1 else 0.2
-        out: list[dict[str, Any]] = []
-        for p in ws.planes:
-            out.append(
-                {
-                    "kind": "plane",
-                    "name": p.name,
-                    "point": p.point,
-                    "normal": p.normal,
-                    "size": size,
-                }
-            )
-        for t in ws.tubes:
-            out.append(
-                {
-                    "kind": "tube",
-                    "name": t.name,
-                    "origin": t.origin,
-                    "axis": t.axis,
-                    "radius": t.radius,
-                    "length": t.length,
-                }
-            )
-        for sh in ws.shafts:
-            out.append(
-                {
-                    "kind": "shaft",
-                    "name": sh.name,
-                    "origin": sh.origin,
-                    "axis": sh.axis,
-                    "radius": sh.radius,
-                    "length": sh.length,
-                }
-            )
+        out = wall_dicts(ws.planes, ws.tubes, ws.shafts, plane_size=size)
         if self.screw is not None:
             out.extend(self.screw.extra_geometry())
         return out
