@@ -6,6 +6,8 @@ WARPSCREW_CPU_GRAPHS=1; this runs them on CUDA, where graphs are captured for re
   same order of additions, kernels/fibre_parallel.py);
 * a dense packed box (full list: gathers, no atomics): steps replayed from graphs against
   plain launches, bitwise;
+* the same box with the slot-major contact list (settings.neighbour_layout) against the
+  particle-major one, both replayed from graphs: bitwise (only the addresses differ);
 * a small screw section (particle-fibre loads are scattered with atomics, so only close):
   per_fibre/plain against per_node/graphs, largest node and particle differences.
 
@@ -70,6 +72,27 @@ def packed_bed(device: str) -> dict:
     }
 
 
+def list_layouts(device: str) -> dict:
+    sys.path.insert(0, "tests/verification")
+    from test_pair_list import packed_box
+
+    import warpscrew as ws
+
+    runs = {}
+    for layout in ("particle_major", "slot_major"):
+        scene = packed_box("full").with_overrides({"settings.neighbour_layout": layout})
+        sim = ws.Simulation(scene, device=device, check_interval=16)
+        sim.step(400)
+        runs[layout] = (sim.positions(), sim.velocities(), sim.rebuild_count)
+    a, b = runs["particle_major"], runs["slot_major"]
+    return {
+        "case": "packed box, particle-major vs slot-major list",
+        "bitwise": bool(np.array_equal(a[0], b[0]) and np.array_equal(a[1], b[1])),
+        "max_position_diff_m": float(np.abs(a[0] - b[0]).max()),
+        "rebuilds": a[2],
+    }
+
+
 def small_screw(device: str) -> dict:
     import warpscrew as ws
 
@@ -111,7 +134,7 @@ def main() -> None:
     p.add_argument("--out", default="gpu_check.json")
     a = p.parse_args()
     rows = []
-    for fn in (fibres_alone, packed_bed, small_screw):
+    for fn in (fibres_alone, packed_bed, list_layouts, small_screw):
         try:
             rows.append(fn(a.device))
         except Exception as err:  # noqa: BLE001 - report every check, keep going

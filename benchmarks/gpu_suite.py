@@ -33,11 +33,18 @@ def bytes_per_sphere_step(entries: float, touching: float, wall_slots: int) -> f
 
 
 def settling_bed(
-    n: int, device: str, steps: int, warmup: int = 0, pair_list: str = "auto", graphs: str = "on"
+    n: int,
+    device: str,
+    steps: int,
+    warmup: int = 0,
+    pair_list: str = "auto",
+    graphs: str = "on",
+    layout: str = "particle_major",
 ) -> dict:
     """The peer benchmark's dense bed (benchmarks/peers/bed.py, same scene and dt as the
     LIGGGHTS deck): ``warmup`` untimed steps (settling), then ``steps`` timed ones; ``graphs``
-    "on"/"off": steps between host checks replayed from CUDA graphs or launched one by one."""
+    "on"/"off": steps between host checks replayed from CUDA graphs or launched one by one;
+    ``layout``: the contact list's ``settings.neighbour_layout``."""
     import warpscrew as ws
     from benchmarks import settling_bed as sb
     from benchmarks.peers import bed as bedmod
@@ -48,6 +55,7 @@ def settling_bed(
             "settings.pair_list": pair_list,
             "output.every_steps": 10**9,
             "settings.cuda_graphs": graphs == "on",
+            "settings.neighbour_layout": layout,
         }
     )
     t_init = time.perf_counter()
@@ -66,7 +74,8 @@ def settling_bed(
     nbytes = bytes_per_sphere_step(entries, touching, 5)
     rate = bed.n * steps / wall
     return {
-        "case": f"bed_{pair_list}_g{graphs}",
+        "case": f"bed_{pair_list}_g{graphs}_{layout[:4]}",
+        "layout": layout,
         "n": bed.n,
         "steps": steps,
         "warmup": warmup,
@@ -91,8 +100,15 @@ def settling_bed(
 SCREW_VARIANTS = "per_fibre:off,per_node:off,per_node:on,per_node:on:10"
 
 
-def screw(device: str, steps: int, variant: str = "per_fibre:off", warmup: int = 300) -> dict:
-    """The default screw from rest: ``warmup`` untimed steps, then ``steps`` timed ones."""
+def screw(
+    device: str,
+    steps: int,
+    variant: str = "per_fibre:off",
+    warmup: int = 300,
+    layout: str = "particle_major",
+) -> dict:
+    """The default screw from rest: ``warmup`` untimed steps, then ``steps`` timed ones;
+    ``layout``: the contact list's ``settings.neighbour_layout``."""
     import warpscrew as ws
 
     parts = variant.split(":")
@@ -100,6 +116,7 @@ def screw(device: str, steps: int, variant: str = "per_fibre:off", warmup: int =
         "output.every_steps": 100,
         "settings.fibre_kernel": parts[0],
         "settings.cuda_graphs": parts[1] == "on",
+        "settings.neighbour_layout": layout,
     }
     if len(parts) > 2:
         over["settings.youngs_softening"] = float(parts[2])
@@ -115,8 +132,9 @@ def screw(device: str, steps: int, variant: str = "per_fibre:off", warmup: int =
     per_step = wall / steps
     torque = sim.results.series.get("drive_torque", [])[frames0:]
     return {
-        "case": f"screw_{variant}",
+        "case": f"screw_{variant}_{layout[:4]}",
         "variant": variant,
+        "layout": layout,
         "step_graphs": len(sim._step_graphs),
         "rebuilds": sim.rebuild_count,
         "mean_speed": float(np.linalg.norm(sim.velocities(), axis=1).mean()),
@@ -197,6 +215,11 @@ def main() -> None:
     p.add_argument("--pair-lists", default="auto", help="e.g. full,half")
     p.add_argument("--graphs", default="on", help="bed: on,off (CUDA graphs of the steps)")
     p.add_argument("--screw-variants", default=SCREW_VARIANTS)
+    p.add_argument(
+        "--layouts",
+        default="particle_major,slot_major",
+        help="settings.neighbour_layout values, bed and screw (bitwise the same physics)",
+    )
     a = p.parse_args()
     import warp as wp
 
@@ -205,12 +228,14 @@ def main() -> None:
     for n in [int(s) for s in a.sizes.split(",") if s]:
         for pl in a.pair_lists.split(","):
             for g in a.graphs.split(","):
-                rows.append(settling_bed(n, a.device, a.steps, a.warmup, pl, g))
-                print(rows[-1], flush=True)
+                for lay in a.layouts.split(","):
+                    rows.append(settling_bed(n, a.device, a.steps, a.warmup, pl, g, lay))
+                    print(rows[-1], flush=True)
     if a.screw_steps:
         first = None
-        for v in a.screw_variants.split(","):
-            rows.append(screw(a.device, a.screw_steps, v))
+        layouts = a.layouts.split(",")
+        for v, lay in [(v, lay) for v in a.screw_variants.split(",") for lay in layouts]:
+            rows.append(screw(a.device, a.screw_steps, v, layout=lay))
             r = rows[-1]
             # physics check before the speed is quoted: the same mean drive torque over the
             # same steps (2 %, benchmarks/run.py's tolerance) as the first variant at the

@@ -1,12 +1,17 @@
 """Verlet neighbour list on Warp's hash grid, with per-contact history carried across rebuilds.
 
-Layout (fixed capacity K per particle, GPU-friendly, no atomics in the force loop):
-``neighbour_index[i * K + k]`` is the k-th neighbour of particle i, ``neighbour_count[i]`` how
-many. A *full* list stores both i<j and j<i, so the force kernel gathers on i alone (no atomics,
+Layout (fixed capacity K per particle, no atomics in the force loop): the k-th neighbour of
+particle i is ``neighbour_index[list_slot(i, k, slot_stride)]`` = ``[i * s0 + k * s1]``,
+``neighbour_count[i]`` how many. *Particle-major* (``slot_stride = (K, 1)``: a particle's K
+entries are adjacent, the CPU's cache-friendly order) or *slot-major* (``(1, N)``: the k-th
+entries of consecutive particles are adjacent, so the threads of a GPU warp read one coalesced
+line per k); ``settings.neighbour_layout``. The entries of one particle are visited in the
+same order in both, so the results are bitwise the same.
+A *full* list stores both i<j and j<i, so the force kernel gathers on i alone (no atomics,
 deterministic on the GPU); a *half* list stores each pair once, in the list of its lower index
 (Newton's third law: one evaluation per pair, the reaction scattered to j -- half the work, the
 better layout for the single-threaded CPU backend, where the scatter is a plain add).
-The tangential spring of the contact (i, k) is ``neighbour_spring[i * K + k]``.
+The tangential spring of the contact (i, k) sits in the same slot of ``neighbour_spring``.
 When a particle has more candidates than K, ``overflow[0]`` receives the largest count seen and
 the list is rebuilt with a larger K by the host -- contacts are never dropped silently.
 
@@ -17,6 +22,13 @@ candidate is a float64 difference; the grid still only returns candidates.
 
 import warp as wp
 from warpscrew.kernels.precision import as_vec3, image_shift, position_vector
+
+
+@wp.func
+def list_slot(i: int, k: int, slot_stride: wp.vec2i) -> int:
+    """Slot of entry k of particle i in a contact list: i * slot_stride[0] + k *
+    slot_stride[1] ((K, 1) particle-major, (1, N) slot-major; see the module docstring)."""
+    return i * slot_stride[0] + k * slot_stride[1]
 
 
 @wp.func
@@ -72,6 +84,7 @@ def make_neighbour_build_kernel(periodic: bool, half: bool = False, precision: s
         search_radius_extra: float,
         skin: float,
         capacity: int,
+        slot_stride: wp.vec2i,
         period: position_vec,
         period_origin: position_vec,
         # outputs
@@ -109,7 +122,7 @@ def make_neighbour_build_kernel(periodic: bool, half: bool = False, precision: s
                     d = as_vec3(xi - shift - particle_position[j])
                     if wp.dot(d, d) < pair_reach * pair_reach:
                         if count < capacity:
-                            neighbour_index[i * capacity + count] = 3 * j + image + 1
+                            neighbour_index[list_slot(i, count, slot_stride)] = 3 * j + image + 1
                         count += 1
         neighbour_count[i] = wp.min(count, capacity)
         if count > capacity:
@@ -127,11 +140,11 @@ def neighbour_carry_history(
     old_index: wp.array(dtype=int),
     old_count: wp.array(dtype=int),
     old_spring: wp.array(dtype=wp.vec3),
-    old_capacity: int,
+    old_stride: wp.vec2i,
     # the new list
     new_index: wp.array(dtype=int),
     new_count: wp.array(dtype=int),
-    new_capacity: int,
+    new_stride: wp.vec2i,
     # outputs
     new_spring: wp.array(dtype=wp.vec3),
 ):
@@ -139,16 +152,19 @@ def neighbour_carry_history(
     (O(K^2) per particle, K small); new contacts start with a zero spring. Entries match by
     partner j alone, not by periodic image: the section is longer than twice the reach (the
     simulation checks), so j appears at most once in i's list, and a partner wrapped across
-    a seam at this rebuild keeps its spring."""
+    a seam at this rebuild keeps its spring. The two lists may differ in capacity (the new one
+    grew) and so in ``slot_stride``."""
     i = wp.tid()
     n_old = old_count[i]
     for k in range(new_count[i]):
-        j = new_index[i * new_capacity + k] // 3
+        slot = list_slot(i, k, new_stride)
+        j = new_index[slot] // 3
         spring = wp.vec3(0.0)
         for m in range(n_old):
-            if old_index[i * old_capacity + m] // 3 == j:
-                spring = old_spring[i * old_capacity + m]
-        new_spring[i * new_capacity + k] = spring
+            old_slot = list_slot(i, m, old_stride)
+            if old_index[old_slot] // 3 == j:
+                spring = old_spring[old_slot]
+        new_spring[slot] = spring
 
 
 @wp.kernel

@@ -21,6 +21,7 @@ them.
 
 import warp as wp
 from warpscrew.kernels.contact_law import hertz_coulomb, hertz_mindlin
+from warpscrew.kernels.neighbours import list_slot
 from warpscrew.kernels.particle_contact import PairParams
 from warpscrew.kernels.precision import image_shift, position_vector, separation
 
@@ -47,7 +48,7 @@ def make_pair_kernel(tangential: str, rolling: bool, half: bool, precision: str 
         neighbour_index: wp.array(dtype=int),
         neighbour_count: wp.array(dtype=int),
         # parameters
-        capacity: int,
+        slot_stride: wp.vec2i,  # the list layout (kernels/neighbours.py list_slot)
         period: position_vec,
         dt: float,
         # outputs (springs updated in place; forces added to)
@@ -70,7 +71,7 @@ def make_pair_kernel(tangential: str, rolling: bool, half: bool, precision: str 
         rolling_budget = float(0.0)
         contacts = int(0)
         for k in range(neighbour_count[i]):
-            slot = i * capacity + k
+            slot = list_slot(i, k, slot_stride)
             code = neighbour_index[slot]
             j = code // 3
             rj = particle_radius[j]

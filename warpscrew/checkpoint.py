@@ -42,6 +42,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from .errors import CheckpointError, SceneError
+from .state import list_flat, list_rows
 
 if TYPE_CHECKING:
     from .scene import Scene
@@ -202,6 +203,8 @@ def save(sim: Simulation, path: str | os.PathLike[str]) -> None:
     arrays: dict[str, np.ndarray] = {}
     for name, a in sim.state.arrays().items():
         arrays[f"state/{name}"] = a.numpy()
+    for name in _LIST_ARRAYS:  # files hold the list particle-major, whatever the run's layout
+        arrays[f"state/{name}"] = _list_layout(sim, arrays[f"state/{name}"], to_run=False)
     header: dict[str, Any] = {
         "format": FORMAT,
         "format_version": FORMAT_VERSION,
@@ -317,6 +320,28 @@ def read(path: str | os.PathLike[str]) -> tuple[dict[str, Any], dict[str, np.nda
     return header, arrays
 
 
+#: the contact-list arrays whose slot order depends on settings.neighbour_layout
+_LIST_ARRAYS = ("neighbour_index", "neighbour_spring")
+
+
+def _list_layout(sim: Simulation, data: np.ndarray, *, to_run: bool, path: str = "") -> np.ndarray:
+    """A contact-list array between the file's particle-major order and the run's layout
+    (state.list_rows); unchanged for a particle-major run. Uses the state's capacity (set from
+    the header before the arrays on load)."""
+    if not sim.slot_major:
+        return data
+    n, cap = sim.model.particle_count, sim.state.capacity
+    if n == 0:
+        return data
+    if len(data) != n * cap:
+        raise CheckpointError(
+            f"checkpoint {path}: a contact-list array holds {len(data)} entries; expected "
+            f"{n} particles x capacity {cap} (corrupt file?)"
+        )
+    rows = list_rows(data, n, cap, slot_major=not to_run)
+    return list_flat(rows, slot_major=to_run)
+
+
 def _entry(arrays: Any, key: str, p: str) -> np.ndarray:
     """arrays[key], or a CheckpointError naming the file and the missing array."""
     try:
@@ -369,7 +394,9 @@ def load(
     if check_interval is None and checks and target == header.get("device", "cpu"):
         check_interval = int(checks["check_interval"])
     try:
-        sim = Simulation(embedded, device=target, check_interval=check_interval)
+        # a given scene has the same content (hash) and may differ only in the execution
+        # settings (scene.EXECUTION_SETTINGS: kernel layouts, graphs), which then apply
+        sim = Simulation(scene or embedded, device=target, check_interval=check_interval)
     except SceneError as err:
         raise CheckpointError(f"checkpoint {p}: cannot rebuild the simulation: {err}") from None
     if sim.feed is not None:  # open feed: resize to the saved active count first (feed.py)
@@ -390,6 +417,8 @@ def load(
         if old is None:
             raise CheckpointError(f"checkpoint {p}: unknown state array {name!r}")
         host = old.numpy()
+        if name in _LIST_ARRAYS:
+            data = _list_layout(sim, data, to_run=True, path=p)
         if data.dtype != host.dtype:  # assign() would convert silently (float64 <-> float32)
             raise CheckpointError(
                 f"checkpoint {p}: state/{name} is {data.dtype}; the scene's "

@@ -90,6 +90,7 @@ from .scene import (
     _non_negative,
     _positive,
 )
+from .state import list_flat, list_rows
 
 if TYPE_CHECKING:
     from .model import Model, ParticleInit
@@ -745,9 +746,10 @@ class OpenFeed:
         cap = st.capacity
         new_of_old = np.full(max(n_old, 1), -1, dtype=np.int64)
         new_of_old[keep] = np.arange(len(keep))
-        idx = st.neighbour_index.numpy()[: n_old * cap].reshape(n_old, cap)[keep].astype(np.int64)
+        slot_major = self.sim.slot_major
+        idx = list_rows(st.neighbour_index.numpy(), n_old, cap, slot_major)[keep].astype(np.int64)
         cnt = st.neighbour_count.numpy()[:n_old][keep]
-        spr = st.neighbour_spring.numpy()[: n_old * cap].reshape(n_old, cap, 3)[keep]
+        spr = list_rows(st.neighbour_spring.numpy(), n_old, cap, slot_major)[keep]
         valid = np.arange(cap)[None, :] < cnt[:, None]
         j = np.where(valid, idx // 3, 0)
         jn = new_of_old[np.clip(j, 0, max(n_old - 1, 0))]
@@ -764,13 +766,17 @@ class OpenFeed:
         cnt = np.concatenate([valid.sum(axis=1), np.zeros(k, np.int64)]).astype(np.int32)
         size = max(n_new * cap, 1)
         st.neighbour_index = wp.array(
-            enc.reshape(-1) if n_new else np.zeros(size, np.int32), dtype=int, device=dev
+            list_flat(enc, slot_major) if n_new else np.zeros(size, np.int32),
+            dtype=int,
+            device=dev,
         )
         st.neighbour_count = wp.array(
             cnt if n_new else np.zeros(1, np.int32), dtype=int, device=dev
         )
         st.neighbour_spring = wp.array(
-            spr.reshape(-1, 3) if n_new else np.zeros((1, 3), np.float32), dtype=wp.vec3, device=dev
+            list_flat(spr, slot_major) if n_new else np.zeros((1, 3), np.float32),
+            dtype=wp.vec3,
+            device=dev,
         )
 
     def _host_derived(self) -> None:

@@ -441,7 +441,7 @@ class TimeStep:
 
 
 # settings that choose how, not what, is computed (bitwise-equal results): not in the hash
-EXECUTION_SETTINGS = ("fibre_kernel", "cuda_graphs")
+EXECUTION_SETTINGS = ("fibre_kernel", "cuda_graphs", "neighbour_layout")
 
 
 @dataclass(frozen=True)
@@ -460,7 +460,10 @@ class Settings:
     (overflow stops the run). ``pair_list``: ``"full"`` (each pair in both particles' lists,
     gathered without atomics: deterministic on the GPU), ``"half"`` (each pair once, reaction
     scattered: half the pair work, best on the one-threaded CPU backend) or ``"auto"`` (half on
-    the CPU, full on CUDA). ``youngs_softening``: particle E is divided by this. Fibres:
+    the CPU, full on CUDA). ``neighbour_layout``: ``"particle_major"`` (a particle's list
+    entries adjacent), ``"slot_major"`` (the k-th entries of consecutive particles adjacent:
+    coalesced GPU reads) or ``"auto"`` (particle-major until a GPU measurement says otherwise);
+    bitwise the same result. ``youngs_softening``: particle E is divided by this. Fibres:
     ``fibre_treatment`` ``"substep"``, ``"axial_scaled"``, ``"quasi_static"`` or ``"rigid"``;
     ``fibre_substeps`` (0: chosen from the bond time step); ``fibre_axial_stiffness_scale``;
     ``fibre_fibre_contact``; ``fibre_kernel``: ``"per_fibre"`` (one thread walks a fibre
@@ -479,6 +482,7 @@ class Settings:
     rebuild_interval: int = 0
     contacts_per_particle: int = 16
     pair_list: str = "auto"
+    neighbour_layout: str = "auto"
     youngs_softening: float = 1.0
     fibre_treatment: str = "substep"
     fibre_substeps: int = 0
@@ -499,6 +503,12 @@ class Settings:
         _int_at_least(ent, "rebuild_interval", self.rebuild_interval, 0)
         _int_at_least(ent, "contacts_per_particle", self.contacts_per_particle, 1)
         _choice(ent, "pair_list", self.pair_list, ("auto", "full", "half"))
+        _choice(
+            ent,
+            "neighbour_layout",
+            self.neighbour_layout,
+            ("auto", "particle_major", "slot_major"),
+        )
         _in_range(
             ent, "youngs_softening", self.youngs_softening, 1.0, 1e6, lo_open=False, hi_open=False
         )

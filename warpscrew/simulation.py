@@ -14,7 +14,7 @@ from .model import Model
 from .probes import Probes, Results
 from .recording import wall_dicts
 from .scene import Scene
-from .state import State
+from .state import State, slot_stride
 from .timestep import TimeStepReport, choose_time_step
 
 MAX_CAPACITY = 256
@@ -197,6 +197,9 @@ class Simulation:
         self.periodic = self.screw is not None and self.screw.periodic
         cuda = wp.get_device(self.device).is_cuda
         self.half_list = s.pair_list == "half" or (s.pair_list == "auto" and not cuda)
+        # the contact list's layout (kernels/neighbours.py): "auto" keeps particle-major on
+        # every device until a GPU measurement shows slot-major pays (benchmarks/gpu_suite.py)
+        self.slot_major = s.neighbour_layout == "slot_major"
         self._k_build = make_neighbour_build_kernel(
             self.periodic, half=self.half_list, precision=s.precision
         )
@@ -309,6 +312,7 @@ class Simulation:
                     self.model.particle_radius_max + self.skin,
                     self.skin,
                     cap,
+                    self._slot_stride(cap),
                     self.period,
                     self.period_origin,
                 ],
@@ -333,7 +337,15 @@ class Simulation:
         wp.launch(
             neighbour_carry_history,
             n,
-            inputs=[old_index, old_count, old_spring, old_cap, new_index, new_count, cap],
+            inputs=[
+                old_index,
+                old_count,
+                old_spring,
+                self._slot_stride(old_cap),
+                new_index,
+                new_count,
+                self._slot_stride(cap),
+            ],
             outputs=[new_spring],
             device=self.device,
         )
@@ -348,6 +360,11 @@ class Simulation:
         self._list_spare = (old_index, old_count, old_spring, old_cap, n)
         wp.copy(st.position_at_build, st.particle_position)
         self.rebuild_count += 1
+
+    def _slot_stride(self, capacity: int) -> wp.vec2i:
+        """The slot stride of a contact list of the current particles with ``capacity``
+        entries each, in this run's layout (state.slot_stride)."""
+        return slot_stride(capacity, self.model.particle_count, self.slot_major)
 
     def _list_buffers(self, n: int, cap: int) -> tuple[wp.array, wp.array, wp.array]:
         """Zeroed (index, count, spring) arrays for a list of ``n`` particles x ``cap``
@@ -419,7 +436,7 @@ class Simulation:
             st.particle_angular_velocity,
             st.neighbour_index,
             st.neighbour_count,
-            st.capacity,
+            self._slot_stride(st.capacity),
             self.period,
             dt,
             st.neighbour_spring,
@@ -916,7 +933,9 @@ class Simulation:
 
         ``device`` defaults to the one it was written on, ``check_interval`` to the saved one
         on that device (its host-check schedule continues) and to the device's default on
-        another. With ``scene``, a checkpoint of another scene is refused. Raises
+        another. With ``scene``, a checkpoint of another scene is refused, and the scene's
+        execution settings (``fibre_kernel``, ``cuda_graphs``, ``neighbour_layout``: how, not
+        what, is computed) replace the saved ones. Raises
         :class:`~warpscrew.CheckpointError` for another warpscrew version, another scene or a
         corrupt file."""
         from .checkpoint import load

@@ -6,7 +6,9 @@ position_at_build (N,) of the same type (the positions at the last neighbour bui
 particle_velocity/angular_velocity (N,) vec3 [m/s, rad/s] (float32 in both precisions:
 kernels/precision.py);
 neighbour_index (N*K,) int (3 j + image + 1), neighbour_count (N,),
-neighbour_spring (N*K,) vec3 [m];
+neighbour_spring (N*K,) vec3 [m], particle-major (entry k of particle i at i K + k) or
+slot-major (at k N + i; ``settings.neighbour_layout``, kernels/neighbours.py ``list_slot``);
+checkpoints and host code see them particle-major through :func:`list_rows`;
 wall_spring (N*W,) vec3 [m]; shaft_torque (N*S,) float64 [N m s / dt] accumulated per step;
 time (1,) float32 [s] (device copy for ramps; the host keeps the exact float64 time).
 """
@@ -17,6 +19,27 @@ import numpy as np
 import warp as wp
 
 from .model import Model
+
+
+def slot_stride(capacity: int, rows: int, slot_major: bool) -> wp.vec2i:
+    """The ``slot_stride`` of a contact list of ``rows`` particles and ``capacity`` entries
+    each (kernels/neighbours.py ``list_slot``): (K, 1) particle-major, (1, N) slot-major."""
+    return wp.vec2i(1, rows) if slot_major else wp.vec2i(capacity, 1)
+
+
+def list_rows(flat: np.ndarray, rows: int, capacity: int, slot_major: bool) -> np.ndarray:
+    """A contact-list array (rows * capacity, ...) as (rows, capacity, ...), whichever its
+    layout (a view where it can be)."""
+    rest = flat.shape[1:]
+    if slot_major:
+        return flat[: rows * capacity].reshape(capacity, rows, *rest).swapaxes(0, 1)
+    return flat[: rows * capacity].reshape(rows, capacity, *rest)
+
+
+def list_flat(rows_array: np.ndarray, slot_major: bool) -> np.ndarray:
+    """Inverse of :func:`list_rows`: (rows, capacity, ...) to the flat array of the layout."""
+    a = rows_array.swapaxes(0, 1) if slot_major else rows_array
+    return np.ascontiguousarray(a).reshape(-1, *rows_array.shape[2:])
 
 
 class State:

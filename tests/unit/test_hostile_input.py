@@ -86,6 +86,23 @@ def test_restitution_outside_half_open_interval(e, expected):
     assert "interaction 'm'/'m'" in m and "restitution" in m and expected in m
 
 
+@pytest.mark.parametrize(
+    "key, value, choices",
+    [
+        ("neighbour_layout", "column_major", "particle_major"),
+        ("pair_list", "both", "half"),
+        ("fibre_kernel", "per_warp", "per_node"),
+    ],
+)
+def test_unknown_setting_choice_names_key_value_and_choices(key, value, choices):
+    b = builder()
+    b.set_settings(**{key: value})
+    with pytest.raises(ws.SceneError) as ei:
+        b.build()
+    m = _msg(ei)
+    assert "settings" in m and key in m and repr(value) in m and choices in m
+
+
 def test_restitution_one_is_legal():
     assert builder(restitution=1.0).build().interactions[0].restitution == 1.0
 

@@ -142,6 +142,7 @@ def full_scene() -> ws.Scene:
         neighbour_skin=0.25,
         rebuild_interval=10,
         contacts_per_particle=24,
+        neighbour_layout="slot_major",
         youngs_softening=100.0,
         fibre_treatment="quasi_static",
         fibre_substeps=4,
@@ -331,6 +332,7 @@ def random_scene(draw) -> ws.Scene:
         fibre_fibre_contact=draw(st.booleans()),
         fibre_kernel=draw(st.sampled_from(["auto", "per_fibre", "per_node"])),
         cuda_graphs=draw(st.booleans()),
+        neighbour_layout=draw(st.sampled_from(["auto", "particle_major", "slot_major"])),
         coarse_graining=draw(st.floats(1.0, 100.0)),
     )
     b.set_output(
