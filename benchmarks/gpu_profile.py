@@ -1,9 +1,11 @@
-"""Where a default-screw step goes on the GPU: step time at two host-check intervals, then a
+"""Where a step goes on the GPU (the default screw, or ``--bed N``: the peer benchmark's dense
+bed of N spheres after ``--warmup`` settling steps): step time at two host-check intervals, then a
 per-kernel breakdown (each launch synchronised and timed, so the sum exceeds the free-running
 step: it shows each kernel's latency, launch included; measured with CUDA graphs off, since a
 graph replay bypasses wp.launch).
 
     python -m benchmarks.gpu_profile --device cuda:0 --out profile.json
+    python -m benchmarks.gpu_profile --device cuda:0 --bed 1000000 --warmup 8000 --out bed.json
 """
 
 from __future__ import annotations
@@ -20,12 +22,21 @@ def main() -> None:
     p.add_argument("--warmup", type=int, default=300)
     p.add_argument("--steps", type=int, default=300)
     p.add_argument("--out", default="gpu_profile.json")
+    p.add_argument("--bed", type=int, default=0, help="profile the dense bed of N spheres")
+    p.add_argument("--layout", default="particle_major", help="settings.neighbour_layout")
     a = p.parse_args()
     import warp as wp
 
     import warpscrew as ws
 
-    scene = ws.load_scene("flexible_screw").with_overrides({"output.every_steps": 100})
+    if a.bed:
+        from benchmarks import settling_bed as sb
+        from benchmarks.peers import bed as bedmod
+
+        scene = sb.build_scene(bedmod.make_bed(a.bed)).with_overrides({"output.every_steps": 10**9})
+    else:
+        scene = ws.load_scene("flexible_screw").with_overrides({"output.every_steps": 100})
+    scene = scene.with_overrides({"settings.neighbour_layout": a.layout})
     rows = {}
     sims = {}
     for k in (16, 1):

@@ -4,7 +4,8 @@
 # Stages: check (the GPU-only paths against their references: benchmarks/gpu_check.py),
 # screw (default screw: per-fibre vs per-node fibre kernel, with and without CUDA graphs),
 # suite (bed throughput vs N, full and half list, graphs on and off, copy bandwidth),
-# profile (the default screw's step on the GPU, kernel by kernel),
+# profile (the default screw's step on the GPU, kernel by kernel), bedprofile (the same for the
+# 1M dense bed, particle- and slot-major lists),
 # stability (default screw at 0.2 and 0.15 T_R), nbNN (notebook NN at the paper's size, run as
 # a script: notebooks/run_as_script.py). Every stage prints a table last; "nb03+nb05" runs
 # two stages at once.
@@ -36,6 +37,11 @@ run_stage() {
         --graphs "${GRAPHS:-on,off}" --screw-steps 0 --bandwidth --out "$OUT/suite.json" 2>&1 | tee "$OUT/suite.log" ;;
     profile)
       python3 -m benchmarks.gpu_profile --device cuda:0 --out "$OUT/profile.json" 2>&1 | tee "$OUT/profile.log" ;;
+    bedprofile)
+      for lay in particle_major slot_major; do
+        python3 -m benchmarks.gpu_profile --device cuda:0 --bed "${BED_N:-1000000}" --warmup 8000 \
+          --steps 300 --layout "$lay" --out "$OUT/bedprofile_$lay.json" 2>&1 | tee "$OUT/bedprofile_$lay.log"
+      done ;;
     stability)
       python3 -m benchmarks.gpu_suite --device cuda:0 --sizes "" --screw-steps 0 \
         --fractions 0.2,0.15 --stability-duration 0.15 --out "$OUT/stability.json" 2>&1 | tee "$OUT/stability.log" ;;
