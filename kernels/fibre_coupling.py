@@ -278,8 +278,12 @@ def fibre_node_snapshot(
     rebuild: wp.array(dtype=int),
     node_position: wp.array(dtype=wp.vec3),
     node_at_build: wp.array(dtype=wp.vec3),
+    build_count: wp.array(dtype=int),
 ):
-    """node_at_build <- node_position when the candidate list was just rebuilt."""
+    """node_at_build <- node_position when the candidate list was just rebuilt; thread 0
+    counts the builds (build_count[0], a statistic for benchmarks/fibre_list_skin.py)."""
     k = wp.tid()
     if rebuild[0] != 0:
         node_at_build[k] = node_position[k]
+        if k == 0:
+            build_count[0] = build_count[0] + 1

@@ -381,7 +381,8 @@ def load(
     embedded = scene_from_dict(header["scene"])
     if embedded.content_hash() != saved_hash:
         raise CheckpointError(
-            f"checkpoint {p}: the embedded scene does not match its hash (corrupt file)"
+            f"checkpoint {p}: the embedded scene does not match its hash (corrupt file, or "
+            f"written by another build of warpscrew {_version()} whose scene has other fields)"
         )
     if scene is not None and scene.content_hash() != saved_hash:
         raise CheckpointError(

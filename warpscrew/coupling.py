@@ -41,6 +41,7 @@ class FibreCandidates:
         self.n, self.nodes, self.position_dtype, self.device = n, nodes, position_dtype, device
         self.rebuild = wp.ones(1, dtype=int, device=device)  # build at the first coupling
         self.overflow = wp.zeros(1, dtype=int, device=device)
+        self.build_count = wp.zeros(1, dtype=int, device=device)  # builds so far (statistic)
         self.position_at_build = wp.zeros(max(n, 1), dtype=position_dtype, device=device)
         self.node_at_build = wp.zeros(max(nodes, 1), dtype=wp.vec3, device=device)
         self.resize(capacity)
@@ -228,8 +229,10 @@ class FibreCoupling:
         self.grid = wp.HashGrid(32, 32, 32, device=dev)
         self.overflow = wp.zeros(2, dtype=int, device=dev)  # (largest count, a particle)
         s = sim.scene.settings
-        # the Verlet list of fibre segments: the same skin as the sphere neighbour list
-        self.skin = s.neighbour_skin * rmax
+        # the Verlet list of fibre segments has its own skin: the fibre tips sweep ~16 um per
+        # step at 400 rpm, so the sphere list's skin (0.3 r) rebuilt it every 2 steps at ~2 ms
+        # (CPU, default screw); 1.2 r every ~16 (settings.fibre_list_skin, docs/fibres.md)
+        self.skin = s.fibre_list_skin * rmax
         self.candidates = FibreCandidates(
             n,
             fs.fibre_count * fs.nodes_per_fibre,
@@ -424,7 +427,7 @@ class FibreCoupling:
             fibre_node_snapshot,
             nodes,
             inputs=[cl.rebuild, fs.node_position],
-            outputs=[cl.node_at_build],
+            outputs=[cl.node_at_build, cl.build_count],
             device=sim.device,
         )
         cl.rebuild.zero_()
@@ -454,6 +457,11 @@ class FibreCoupling:
         """The host bookkeeping of :meth:`advance` and :meth:`couple` for a replayed step."""
         self._torque_steps += 1
         self.current = 1 - self.current
+
+    @property
+    def candidate_builds(self) -> int:
+        """How many times the particle-fibre Verlet list was built (a device counter)."""
+        return int(self.candidates.build_count.numpy()[0])
 
     @property
     def _torque_sum(self) -> float:

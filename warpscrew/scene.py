@@ -470,7 +470,11 @@ class Settings:
     through all inner steps in one launch: the CPU's), ``"per_node"`` (three launches per inner
     step, one thread per bond / node / fibre, captured in a CUDA graph: the GPU's; bitwise the
     same result) or ``"auto"`` (per_node on CUDA where it applies: substep and axial_scaled
-    without fibre-fibre contact). ``cuda_graphs``: capture repeated launch sequences in CUDA
+    without fibre-fibre contact). ``fibre_list_skin`` [fraction of the largest particle radius]:
+    the skin of the particle-fibre Verlet list, rebuilt when a particle or a fibre node moved
+    half of it (complete at any value: a cost knob; the fibre tips sweep about 16 um per step
+    at 400 rpm, so the neighbour list's 0.3 rebuilt it every 2 steps, 1.2 every ~16).
+    ``cuda_graphs``: capture repeated launch sequences in CUDA
     graphs (no effect on the CPU; off only to measure what they save).
     ``coarse_graining`` factor >= 1.
     """
@@ -489,6 +493,7 @@ class Settings:
     fibre_axial_stiffness_scale: float = 1.0
     fibre_fibre_contact: bool = False
     fibre_kernel: str = "auto"
+    fibre_list_skin: float = 1.2
     cuda_graphs: bool = True
     coarse_graining: float = 1.0
 
@@ -531,6 +536,9 @@ class Settings:
         if not isinstance(self.fibre_fibre_contact, bool):
             raise SceneError(ent, "fibre_fibre_contact", self.fibre_fibre_contact, "true or false")
         _choice(ent, "fibre_kernel", self.fibre_kernel, ("auto", "per_fibre", "per_node"))
+        _in_range(
+            ent, "fibre_list_skin", self.fibre_list_skin, 0.0, 10.0, lo_open=False, hi_open=False
+        )
         if not isinstance(self.cuda_graphs, bool):
             raise SceneError(ent, "cuda_graphs", self.cuda_graphs, "true or false")
         _in_range(

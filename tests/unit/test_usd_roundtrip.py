@@ -149,6 +149,7 @@ def full_scene() -> ws.Scene:
         fibre_axial_stiffness_scale=0.01,
         fibre_fibre_contact=True,
         fibre_kernel="per_fibre",
+        fibre_list_skin=2.5,
         cuda_graphs=False,
         coarse_graining=2.5,
     )
@@ -332,6 +333,7 @@ def random_scene(draw) -> ws.Scene:
         fibre_fibre_contact=draw(st.booleans()),
         fibre_kernel=draw(st.sampled_from(["auto", "per_fibre", "per_node"])),
         cuda_graphs=draw(st.booleans()),
+        fibre_list_skin=draw(st.floats(0.0, 10.0)),
         neighbour_layout=draw(st.sampled_from(["auto", "particle_major", "slot_major"])),
         coarse_graining=draw(st.floats(1.0, 100.0)),
     )

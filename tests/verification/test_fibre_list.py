@@ -5,6 +5,7 @@ found equal a brute-force count over every particle, segment and periodic image.
 from __future__ import annotations
 
 import numpy as np
+import pytest
 
 import warpscrew as ws
 
@@ -34,8 +35,12 @@ def brute_force_contacts(sim: ws.Simulation) -> int:
     return count
 
 
-def test_verlet_list_finds_every_particle_fibre_contact() -> None:
-    scene = ws.load_scene("flexible_screw").with_overrides({"fills.0.count": 1000})
+@pytest.mark.parametrize("skin", [0.3, 1.2])  # the sphere list's skin, the default
+def test_verlet_list_finds_every_particle_fibre_contact(skin: float) -> None:
+    """``settings.fibre_list_skin`` [of r_max]: the list stays complete at any skin."""
+    scene = ws.load_scene("flexible_screw").with_overrides(
+        {"fills.0.count": 1000, "settings.fibre_list_skin": skin}
+    )
     sim = ws.Simulation(scene, threads=1)
     found = []
     for _ in range(6):
