@@ -20,7 +20,7 @@ from __future__ import annotations
 
 import os
 from collections.abc import Callable
-from concurrent.futures import ThreadPoolExecutor
+from concurrent.futures import Future, ThreadPoolExecutor
 from typing import Any
 
 import warp as wp
@@ -73,6 +73,7 @@ class Launcher:
         self.device = device
         self.threads = int(threads)
         self._pool = ThreadPoolExecutor(self.threads - 1) if self.threads > 1 else None
+        self._task: ThreadPoolExecutor | None = None  # Launcher.submit's thread
         self._loaded: set[int] = set()
         # a floor on every range's size; tests lower it to force splits on small scenes
         self.min_chunk = MIN_CHUNK
@@ -124,14 +125,27 @@ class Launcher:
             f.result()  # re-raises a launch error from a worker
         return len(parts)
 
+    def submit(self, fn: Callable[..., Any], *args: Any) -> Future:
+        """Run ``fn(*args)`` on a worker thread (task parallelism: work on disjoint arrays
+        beside the caller's launches); ``.result()`` waits and re-raises its error. Needs
+        ``threads > 1``."""
+        if self._pool is None:
+            raise RuntimeError("Launcher.submit needs threads > 1")
+        # its own thread, not the range pool: fn may split its launches over the pool and
+        # wait for them, which a pool worker waiting on its own pool would deadlock
+        if self._task is None:
+            self._task = ThreadPoolExecutor(1)
+        return self._task.submit(fn, *args)
+
     def ranges(self, dim: int, min_chunk: int = MIN_CHUNK) -> int:
         """How many ranges a launch of ``dim`` indices uses."""
         return len(self.chunks(dim, min_chunk)) if self._pool is not None else 1
 
     def close(self) -> None:
-        if self._pool is not None:
-            self._pool.shutdown(wait=True)
-            self._pool = None
+        for pool in (self._pool, self._task):
+            if pool is not None:
+                pool.shutdown(wait=True)
+        self._pool = self._task = None
 
 
 def graphs_supported(device: Any) -> bool:

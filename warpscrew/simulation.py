@@ -381,10 +381,31 @@ class Simulation:
             wp.zeros(n * cap, dtype=wp.vec3, device=self.device),
         )
 
+    def _overlap_fibres(self) -> bool:
+        """Whether this step advances the fibres on a second CPU thread while the particle
+        forces are computed (warpscrew/parallel.py): CPU with >= 2 threads, fibres and
+        particles, every kernel compiled (not the first step), no graph capture."""
+        return (
+            self.fibres is not None
+            and self.launcher.threads > 1
+            and self.model.particle_count > 0
+            and self.step_count > 0
+            and not self._step_graphs_on
+            and not wp.get_device(self.device).is_cuda
+        )
+
     def _compute_forces(self, history_dt: float | None = None) -> None:
         """Contact forces at the current positions. ``history_dt`` [s] is the time over which
         tangential springs advance (default dt); the set-up evaluation at t = 0 passes 0 so the
         springs do not move before the particles have (LIGGGHTS' setup pass does the same)."""
+        dt = self.dt if history_dt is None else history_dt
+        if self.model.particle_count:
+            self._particle_forces(dt)
+        if self.fibres is not None:
+            self.fibres.couple(self, history_dt=dt)
+
+    def _particle_forces(self, history_dt: float | None = None) -> None:
+        """Wall and sphere-pair forces (the particle arrays only; see _compute_forces)."""
         dt = self.dt if history_dt is None else history_dt
         st, md = self.state, self.model
         n = md.particle_count
@@ -415,8 +436,6 @@ class Simulation:
         )
         if n:  # the sphere pairs, added to the walls' sums
             self._launch_pairs(dt)
-        if self.fibres is not None:
-            self.fibres.couple(self, history_dt=dt)
 
     def _launch_pairs(self, dt: float) -> None:
         """The pair kernel over the neighbour list. On a half list with several CPU threads,
@@ -609,10 +628,20 @@ class Simulation:
             ):
                 self._rebuild_neighbours()
         wp.launch(advance_time, 1, inputs=[st.time, self.dt], device=self.device)
-        if self.fibres is not None:
-            self.fibres.advance(self)
+        if self._overlap_fibres():
+            # two CPU threads: the fibre advance (fibre arrays only) runs beside the
+            # particles' wall and pair forces (particle arrays only); the coupling, which
+            # reads both, waits for it. Disjoint writes: bitwise the sequential order.
+            advancing = self.launcher.submit(self.fibres.advance, self)
+            self._particle_forces()
+            advancing.result()
+            self.fibres.couple(self, history_dt=self.dt)
+        else:
+            if self.fibres is not None:
+                self.fibres.advance(self)
+            if n:
+                self._compute_forces()
         if n:
-            self._compute_forces()
             self.launcher.launch(
                 particle_kick,
                 n,

@@ -91,3 +91,31 @@ def test_thread_count_errors(monkeypatch: pytest.MonkeyPatch) -> None:
         resolve_threads("cpu", None)
     monkeypatch.setenv("WARPSCREW_THREADS", "3")
     assert resolve_threads("cpu", None) == 3
+
+
+def test_fibre_advance_beside_the_particle_forces_is_bitwise() -> None:
+    """Two threads on a screw too small to split any launch: the only parallel work is the
+    fibre advance on a second thread beside the wall and pair forces (Simulation.
+    _overlap_fibres). They write disjoint arrays, so the run is bitwise the one-thread run."""
+    import math
+
+    base = ws.load_scene("flexible_screw")
+    pitch = math.pi * base.screw.tube_diameter * math.tan(math.radians(20.0))
+    scene = base.with_overrides(
+        {
+            "screw.length": pitch,
+            "screw.fibre_segments": 4,
+            "fills.0.count": 150,
+            "output.every_steps": 50,
+        }
+    )
+    one = ws.Simulation(scene, threads=1)
+    two = ws.Simulation(scene, threads=2)
+    assert two.launcher.ranges(two.model.particle_count) == 1  # no range split
+    one.step(300)
+    two.step(300)
+    assert two._overlap_fibres() and not one._overlap_fibres()
+    for name, a in one.state.arrays().items():
+        assert np.array_equal(a.numpy(), getattr(two.state, name).numpy()), name
+    assert np.array_equal(one.fibre_nodes(), two.fibre_nodes())
+    assert np.array_equal(one.results["drive_torque"], two.results["drive_torque"])
