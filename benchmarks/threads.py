@@ -2,6 +2,7 @@
 
     python -m benchmarks.threads --scene bed --n 10000 --warmup 4000 --block 300 --rounds 6
     python -m benchmarks.threads --scene screw --warmup 3000 --block 100 --rounds 6
+    python -m benchmarks.threads --scene screw --checkpoint screw.ckpt --warmup 50 --block 200
 
 Two simulations of the same scene (the settling bed of ``benchmarks/peers/bed.py`` or the
 packaged default screw) are built in one process with 1 and ``--threads`` threads, warmed up,
@@ -28,9 +29,11 @@ from benchmarks.common import write_result
 BENCH = "threads"
 
 
-def build(scene_name: str, n: int, threads: int):
+def build(scene_name: str, n: int, threads: int, checkpoint: str | None = None):
     import warpscrew as ws
 
+    if checkpoint:  # a saved steady state (e.g. warpscrew run --duration 1 --checkpoint F)
+        return ws.Simulation.resume(checkpoint, device="cpu", threads=threads)
     if scene_name == "bed":
         from benchmarks.peers import bed as bedmod
         from benchmarks.settling_bed import build_scene
@@ -57,10 +60,11 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--warmup", type=int, default=4000)
     ap.add_argument("--block", type=int, default=300)
     ap.add_argument("--rounds", type=int, default=6)
+    ap.add_argument("--checkpoint", default=None, help="resume both runs from this file")
     ap.add_argument("--no-write", action="store_true")
     a = ap.parse_args(argv)
     counts = (1, a.threads)
-    sims = {t: build(a.scene, a.n, t) for t in counts}
+    sims = {t: build(a.scene, a.n, t, a.checkpoint) for t in counts}
     for sim in sims.values():
         sim.step(a.warmup)
     wall = {t: [] for t in counts}
