@@ -70,8 +70,13 @@ def main(argv: list[str] | None = None) -> int:
     for s, sim in sims.items():
         torque = np.asarray(sim.results["drive_torque"], dtype=np.float64)[frames0[s] :]
         cnt = sim.fibres.candidates.candidate_count.numpy()
+        n = sim.model.particle_count
         rows.append(
             {
+                "code": "warpscrew",
+                "n_spheres": n,
+                "dt_s": sim.dt,
+                "sphere_steps_per_s": n / statistics.median(cpu[s]),  # per CPU second
                 "fibre_list_skin": s,
                 "skin_m": sim.fibres.skin,
                 "cpu_ms_per_step": 1e3 * statistics.median(cpu[s]),
