@@ -267,12 +267,10 @@ class FibreCoupling:
         n = sim.model.particle_count
         if not n:
             return
-        wp.launch(
+        sim.launcher.run(
             segment_midpoints,
             self.segment_count,
-            inputs=[fs.node_position, fs.segment_node_a, fs.segment_node_b],
-            outputs=[self.midpoint],
-            device=sim.device,
+            [fs.node_position, fs.segment_node_a, fs.segment_node_b, self.midpoint],
         )
         st, md = sim.state, sim.model
         cl = self._update_candidates(sim)
@@ -375,20 +373,13 @@ class FibreCoupling:
         self.grid.build(self.midpoint, self.cell)
         nodes = fs.node_position.shape[0]
         half_skin = 0.5 * self.skin
-        wp.launch(
+        run = sim.launcher.run  # replays recorded launches (warpscrew/parallel.py)
+        run(
             self._k_particle_moved,
             n,
-            inputs=[st.particle_position, cl.position_at_build, half_skin],
-            outputs=[cl.rebuild],
-            device=sim.device,
+            [st.particle_position, cl.position_at_build, half_skin, cl.rebuild],
         )
-        wp.launch(
-            self._k_node_moved,
-            nodes,
-            inputs=[fs.node_position, cl.node_at_build, half_skin],
-            outputs=[cl.rebuild],
-            device=sim.device,
-        )
+        run(self._k_node_moved, nodes, [fs.node_position, cl.node_at_build, half_skin, cl.rebuild])
         while True:
             sim.launcher.launch(
                 self._k_candidates,
@@ -423,12 +414,10 @@ class FibreCoupling:
                 )
             cl.overflow.zero_()
             cl.resize(min(MAX_FIBRE_CANDIDATES, max(need, 2 * cl.capacity)))
-        wp.launch(
+        run(
             fibre_node_snapshot,
             nodes,
-            inputs=[cl.rebuild, fs.node_position],
-            outputs=[cl.node_at_build, cl.build_count],
-            device=sim.device,
+            [cl.rebuild, fs.node_position, cl.node_at_build, cl.build_count],
         )
         cl.rebuild.zero_()
         return cl

@@ -760,21 +760,26 @@ class FibreSystem:
         nodes = self.fibre_count * self.nodes_per_fibre
         m, st, ld = self._model, self._state, self._loads
         for s in range(steps):
-            wp.launch(
-                kp.fibre_bond_kernel, nbonds, inputs=[m, st, self._bond_loads], device=self.device
-            )
-            wp.launch(
+            run = self.launcher.run  # replays recorded launches (warpscrew/parallel.py)
+            run(kp.fibre_bond_kernel, nbonds, [m, st, self._bond_loads])
+            run(
                 self._node_kernel,
                 nodes,
-                inputs=[m, st, ld, self._carrier, self._wall, self._bond_loads, float(h)],
-                device=self.device,
+                [m, st, ld, self._carrier, self._wall, self._bond_loads, float(h)],
             )
-            wp.launch(
+            run(
                 kp.fibre_rotation_kernel,
                 self.fibre_count,
-                inputs=[m, st, ld, self._carrier, self._carrier_motion, float(h), s],
-                outputs=[self.fibre_root_torque],
-                device=self.device,
+                [
+                    m,
+                    st,
+                    ld,
+                    self._carrier,
+                    self._carrier_motion,
+                    float(h),
+                    s,
+                    self.fibre_root_torque,
+                ],
             )
 
     def set_carrier_motion(self, angle: float, omega: float) -> None:
@@ -1008,12 +1013,10 @@ class FibreSystem:
         """torque_sum[0] += :meth:`root_torque` [N m], on the device (no copy to the host)."""
         if self._substeps_done == 0:
             return
-        wp.launch(
+        self.launcher.run(
             kf.fibre_torque_accumulate,
             1,
-            inputs=[self.fibre_root_torque, self.fibre_count, int(self._substeps_done)],
-            outputs=[torque_sum],
-            device=self.device,
+            [self.fibre_root_torque, self.fibre_count, int(self._substeps_done), torque_sum],
         )
 
     def root_torque_per_fibre(self) -> np.ndarray:

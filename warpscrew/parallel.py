@@ -19,11 +19,13 @@ by (dim, threads), so a run is bitwise repeatable for a given thread count.
 from __future__ import annotations
 
 import os
+from collections import OrderedDict
 from collections.abc import Callable
 from concurrent.futures import Future, ThreadPoolExecutor
 from typing import Any
 
 import warp as wp
+from warp._src.codegen import StructInstance
 
 from .errors import SceneError
 
@@ -64,6 +66,43 @@ def resolve_threads(device: str, threads: int | None) -> int:
     return threads
 
 
+#: recorded launches a Launcher keeps (least recently used dropped first); each holds its
+#: arrays, so the cap also bounds the memory kept alive by superseded arrays
+REPLAY_RECORDS = 64
+
+
+def _is_struct(value: Any) -> bool:
+    return isinstance(value, StructInstance)
+
+
+class _Record:
+    """A recorded launch and the arguments it was packed from."""
+
+    __slots__ = ("args", "command", "structs")
+
+    def __init__(self, args: list, command: Any) -> None:
+        self.args = args
+        self.command = command
+        self.structs = [k for k, a in enumerate(args) if _is_struct(a)]
+
+
+def _same_values(old: list, new: list) -> bool:
+    """Whether a recorded launch's arguments still hold: the arrays are the same objects
+    (the record's key), the other values equal and of the same type; struct arguments are
+    re-packed on every replay instead, so they always match here."""
+    for a, b in zip(old, new, strict=True):
+        if a is b or _is_struct(b):
+            continue
+        if isinstance(b, wp.array) or type(a) is not type(b):
+            return False
+        try:
+            if not bool(a == b):
+                return False
+        except (TypeError, ValueError):  # a value without a plain equality: pack it again
+            return False
+    return True
+
+
 class Launcher:
     """Launches kernels on ``threads`` CPU threads over fixed, contiguous index ranges.
 
@@ -77,6 +116,10 @@ class Launcher:
         self._loaded: set[int] = set()
         # a floor on every range's size; tests lower it to force splits on small scenes
         self.min_chunk = MIN_CHUNK
+        # replay recorded launches (see run); WARPSCREW_LAUNCH_REPLAY=0 turns it off
+        self.replay = os.environ.get("WARPSCREW_LAUNCH_REPLAY", "1") != "0"
+        self._records: OrderedDict[tuple, _Record] = OrderedDict()
+        self.replayed = 0  # launches replayed (a statistic for tests and benchmarks)
 
     def chunks(self, dim: int, min_chunk: int = MIN_CHUNK) -> list[tuple[int, int]]:
         """The (first, count) ranges a launch of ``dim`` indices is split into (at least
@@ -107,7 +150,7 @@ class Launcher:
         scatter write into per-range buffers); returns the number of ranges used."""
         parts = self.chunks(dim, min_chunk) if self._pool is not None else [(0, dim)]
         if len(parts) == 1:
-            wp.launch(kernel, dim, inputs=[*args(0), 0], device=self.device)
+            self.run(kernel, dim, [*args(0), 0])
             return 1
         if id(kernel) not in self._loaded:  # compile once, before threads race to do it
             wp.load_module(kernel.module, device=self.device)
@@ -136,6 +179,31 @@ class Launcher:
         if self._task is None:
             self._task = ThreadPoolExecutor(1)
         return self._task.submit(fn, *args)
+
+    def run(self, kernel: Any, dim: int, args: list) -> None:
+        """``wp.launch(kernel, dim, inputs=args)`` on this device, one range, no ``first``
+        appended: replayed from a recorded ``wp.Launch`` when this kernel, dim and these same
+        array objects were launched before with equal other values. A replay skips
+        wp.launch's argument packing (CPU: 50 -> 13 us per launch, benchmarks/README.md);
+        struct arguments are re-packed on every replay, since their fields may change. The
+        kernel and its inputs are those of a plain launch, so the results are bitwise the
+        same (tests/verification/test_launch_replay.py)."""
+        if not self.replay or dim == 0:
+            wp.launch(kernel, dim, inputs=args, device=self.device)
+            return
+        key = (kernel, dim, *[id(a) for a in args if isinstance(a, wp.array)])
+        rec = self._records.get(key)
+        if rec is not None and _same_values(rec.args, args):
+            for k in rec.structs:
+                rec.command.set_param_at_index(k, args[k])
+            self._records.move_to_end(key)
+            self.replayed += 1
+        else:
+            command = wp.launch(kernel, dim, inputs=args, device=self.device, record_cmd=True)
+            rec = self._records[key] = _Record(list(args), command)
+            if len(self._records) > REPLAY_RECORDS:
+                self._records.popitem(last=False)
+        rec.command.launch()
 
     def ranges(self, dim: int, min_chunk: int = MIN_CHUNK) -> int:
         """How many ranges a launch of ``dim`` indices uses."""

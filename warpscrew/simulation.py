@@ -609,12 +609,10 @@ class Simulation:
             )
             if self.check_interval == 1:
                 st.rebuild_flag.zero_()
-                wp.launch(
+                self.launcher.run(
                     self._k_displacement,
                     n,
-                    inputs=[st.particle_position, st.position_at_build, 0.5 * self.skin],
-                    outputs=[st.rebuild_flag],
-                    device=self.device,
+                    [st.particle_position, st.position_at_build, 0.5 * self.skin, st.rebuild_flag],
                 )
                 flags = np.concatenate([st.rebuild_flag.numpy(), st.guard.numpy()])
                 if flags[1]:
@@ -627,7 +625,7 @@ class Simulation:
                 and self.step_count % self.scene.settings.rebuild_interval == 0
             ):
                 self._rebuild_neighbours()
-        wp.launch(advance_time, 1, inputs=[st.time, self.dt], device=self.device)
+        self.launcher.run(advance_time, 1, [st.time, self.dt])
         if self._overlap_fibres():
             # two CPU threads: the fibre advance (fibre arrays only) runs beside the
             # particles' wall and pair forces (particle arrays only); the coupling, which

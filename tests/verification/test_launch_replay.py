@@ -1,0 +1,82 @@
+"""Recorded launches replayed by the Launcher (warpscrew/parallel.py ``Launcher.run``) give
+bitwise the results of plain ``wp.launch`` calls.
+
+A replay reuses the packed arguments of an earlier launch of the same kernel, dim and array
+objects when every other value is equal, and re-packs struct arguments every time (Warp packs
+a struct as its live ctypes storage, so field changes of the same struct object, such as the
+per-fibre advance's carrier angle, are seen either way; the re-pack covers a new struct
+object). Scalars change between launches (the per-node fibre kernel's inner-step index, the
+substep count) and the neighbour list's arrays alternate between rebuilds. A stale argument
+would change the trajectory: these runs compare every state array after hundreds of steps. A
+mutation check when this was written (treating every scalar as unchanged) failed two of them.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from test_pair_list import packed_box
+
+import warpscrew as ws
+
+
+def small_screw(kernel: str) -> ws.Scene:
+    """One periodic 20-degree pitch of the default screw, 4 fibre segments, 150 particles."""
+    base = ws.load_scene("flexible_screw")
+    pitch = math.pi * base.screw.tube_diameter * math.tan(math.radians(20.0))
+    return base.with_overrides(
+        {
+            "screw.length": pitch,
+            "screw.fibre_segments": 4,
+            "fills.0.count": 150,
+            "output.every_steps": 50,
+            "settings.fibre_kernel": kernel,
+        }
+    )
+
+
+def run(scene: ws.Scene, replay: bool, steps: int) -> ws.Simulation:
+    sim = ws.Simulation(scene, threads=1)
+    sim.launcher.replay = replay
+    sim.step(steps)
+    return sim
+
+
+@pytest.mark.parametrize("kernel", ["per_fibre", "per_node"])
+def test_screw_replayed_is_bitwise_plain(kernel: str) -> None:
+    plain = run(small_screw(kernel), False, 300)
+    replayed = run(small_screw(kernel), True, 300)
+    assert plain.launcher.replayed == 0
+    assert replayed.launcher.replayed > 10 * 300  # most launches of most steps
+    assert replayed.rebuild_count > 0  # the list arrays alternated
+    for name, a in plain.state.arrays().items():
+        assert np.array_equal(a.numpy(), getattr(replayed.state, name).numpy()), name
+    assert np.array_equal(plain.fibre_nodes(), replayed.fibre_nodes())
+    assert np.array_equal(plain.results["drive_torque"], replayed.results["drive_torque"])
+
+
+def test_packed_box_replayed_is_bitwise_plain() -> None:
+    plain = run(packed_box("half"), False, 400)
+    replayed = run(packed_box("half"), True, 400)
+    assert replayed.launcher.replayed > 3 * 400
+    for name, a in plain.state.arrays().items():
+        assert np.array_equal(a.numpy(), getattr(replayed.state, name).numpy()), name
+
+
+def test_records_are_bounded() -> None:
+    """Fresh arrays at every launch (a new record each time) keep at most REPLAY_RECORDS
+    records, so superseded arrays are not kept alive without bound."""
+    import warp as wp
+    from warpscrew.kernels.integrate import advance_time
+
+    from warpscrew.parallel import REPLAY_RECORDS, Launcher
+
+    launcher = Launcher("cpu", 1)
+    for _ in range(3 * REPLAY_RECORDS):
+        t = wp.zeros(1, dtype=float, device="cpu")
+        launcher.run(advance_time, 1, [t, 0.5])
+        assert float(t.numpy()[0]) == 0.5  # each launch ran: 0 + 0.5
+    assert len(launcher._records) == REPLAY_RECORDS
+    assert launcher.replayed == 0
