@@ -4,8 +4,8 @@ WARPSCREW_CPU_GRAPHS=1; this runs them on CUDA, where graphs are captured for re
 * fibres alone (no particles, so no atomics anywhere): the per-node kernel replayed from CUDA
   graphs against the per-fibre kernel, which must be bitwise equal (the same functions in the
   same order of additions, kernels/fibre_parallel.py);
-* a dense packed box (full list: gathers, no atomics): steps replayed from graphs against
-  plain launches, bitwise;
+* a dense packed box (full list: gathers, no atomics): steps replayed from graphs (and
+  recorded launches, Launcher.run) against plain wp.launch calls, bitwise;
 * the same box with the slot-major contact list (settings.neighbour_layout) against the
   particle-major one, both replayed from graphs: bitwise (only the addresses differ);
 * a small screw section (particle-fibre loads are scattered with atomics, so only close):
@@ -61,11 +61,12 @@ def packed_bed(device: str) -> dict:
     for graphs in (False, True):
         scene = packed_box("full").with_overrides({"settings.cuda_graphs": graphs})
         sim = ws.Simulation(scene, device=device, check_interval=16)
+        sim.launcher.replay = graphs  # plain wp.launch calls against replays + graphs
         sim.step(400)
         runs[graphs] = (sim.positions(), sim.velocities(), len(sim._step_graphs))
     a, b = runs[False], runs[True]
     return {
-        "case": "packed box, plain vs step graphs",
+        "case": "packed box, plain wp.launch vs launch replay + step graphs",
         "bitwise": bool(np.array_equal(a[0], b[0]) and np.array_equal(a[1], b[1])),
         "max_position_diff_m": float(np.abs(a[0] - b[0]).max()),
         "step_graphs": b[2],
