@@ -19,6 +19,7 @@ by (dim, threads), so a run is bitwise repeatable for a given thread count.
 from __future__ import annotations
 
 import os
+import threading
 from collections import OrderedDict
 from collections.abc import Callable
 from concurrent.futures import Future, ThreadPoolExecutor
@@ -119,6 +120,7 @@ class Launcher:
         # replay recorded launches (see run); WARPSCREW_LAUNCH_REPLAY=0 turns it off
         self.replay = os.environ.get("WARPSCREW_LAUNCH_REPLAY", "1") != "0"
         self._records: OrderedDict[tuple, _Record] = OrderedDict()
+        self._records_lock = threading.Lock()
         self.replayed = 0  # launches replayed (a statistic for tests and benchmarks)
 
     def chunks(self, dim: int, min_chunk: int = MIN_CHUNK) -> list[tuple[int, int]]:
@@ -192,17 +194,21 @@ class Launcher:
             wp.launch(kernel, dim, inputs=args, device=self.device)
             return
         key = (kernel, dim, *[id(a) for a in args if isinstance(a, wp.array)])
-        rec = self._records.get(key)
-        if rec is not None and _same_values(rec.args, args):
-            for k in rec.structs:
-                rec.command.set_param_at_index(k, args[k])
-            self._records.move_to_end(key)
-            self.replayed += 1
-        else:
-            command = wp.launch(kernel, dim, inputs=args, device=self.device, record_cmd=True)
-            rec = self._records[key] = _Record(list(args), command)
-            if len(self._records) > REPLAY_RECORDS:
-                self._records.popitem(last=False)
+        # the main thread and Launcher.submit's thread launch at once (Simulation.
+        # _overlap_fibres): the record table is shared, so its bookkeeping takes a lock;
+        # each thread launches its own kernels (different keys), outside the lock
+        with self._records_lock:
+            rec = self._records.get(key)
+            if rec is not None and _same_values(rec.args, args):
+                for k in rec.structs:
+                    rec.command.set_param_at_index(k, args[k])
+                self._records.move_to_end(key)
+                self.replayed += 1
+            else:
+                command = wp.launch(kernel, dim, inputs=args, device=self.device, record_cmd=True)
+                rec = self._records[key] = _Record(list(args), command)
+                if len(self._records) > REPLAY_RECORDS:
+                    self._records.popitem(last=False)
         rec.command.launch()
 
     def ranges(self, dim: int, min_chunk: int = MIN_CHUNK) -> int:
