@@ -462,7 +462,8 @@ class Settings:
     scattered: half the pair work, best on the one-threaded CPU backend) or ``"auto"`` (half on
     the CPU, full on CUDA). ``neighbour_layout``: ``"particle_major"`` (a particle's list
     entries adjacent), ``"slot_major"`` (the k-th entries of consecutive particles adjacent:
-    coalesced GPU reads) or ``"auto"`` (particle-major until a GPU measurement says otherwise);
+    coalesced GPU reads: 1.40x on the dense 1M bed on an H100) or ``"auto"`` (slot-major on
+    CUDA, particle-major on the CPU);
     bitwise the same result. ``youngs_softening``: particle E is divided by this. Fibres:
     ``fibre_treatment`` ``"substep"``, ``"axial_scaled"``, ``"quasi_static"`` or ``"rigid"``;
     ``fibre_substeps`` (0: chosen from the bond time step); ``fibre_axial_stiffness_scale``;

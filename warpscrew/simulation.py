@@ -197,9 +197,12 @@ class Simulation:
         self.periodic = self.screw is not None and self.screw.periodic
         cuda = wp.get_device(self.device).is_cuda
         self.half_list = s.pair_list == "half" or (s.pair_list == "auto" and not cuda)
-        # the contact list's layout (kernels/neighbours.py): "auto" keeps particle-major on
-        # every device until a GPU measurement shows slot-major pays (benchmarks/gpu_suite.py)
-        self.slot_major = s.neighbour_layout == "slot_major"
+        # the contact list's layout (kernels/neighbours.py): "auto" is slot-major on CUDA
+        # (H100, dense 1M bed: 9.18e8 -> 1.285e9 sphere-steps/s, benchmarks/README.md
+        # session 5) and particle-major on the CPU (a particle's entries in one cache line)
+        self.slot_major = s.neighbour_layout == "slot_major" or (
+            s.neighbour_layout == "auto" and cuda
+        )
         self._k_build = make_neighbour_build_kernel(
             self.periodic, half=self.half_list, precision=s.precision
         )
