@@ -13,28 +13,16 @@ mutation check when this was written (treating every scalar as unchanged) failed
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 import pytest
+from screw_pitch import screw_pitch
 from test_pair_list import packed_box
 
 import warpscrew as ws
 
 
 def small_screw(kernel: str) -> ws.Scene:
-    """One periodic 20-degree pitch of the default screw, 4 fibre segments, 150 particles."""
-    base = ws.load_scene("flexible_screw")
-    pitch = math.pi * base.screw.tube_diameter * math.tan(math.radians(20.0))
-    return base.with_overrides(
-        {
-            "screw.length": pitch,
-            "screw.fibre_segments": 4,
-            "fills.0.count": 150,
-            "output.every_steps": 50,
-            "settings.fibre_kernel": kernel,
-        }
-    )
+    return screw_pitch(fibre_kernel=kernel)
 
 
 def run(scene: ws.Scene, replay: bool, steps: int) -> ws.Simulation:

@@ -12,12 +12,13 @@ written in one layout and resumed in the other.
 from __future__ import annotations
 
 import importlib.util
-import math
 import os
 from pathlib import Path
 
 import numpy as np
 import pytest
+from screw_pitch import screw_pitch
+from test_pair_list import packed_box as pair_list_box
 
 import warpscrew as ws
 from warpscrew.state import list_flat, list_rows
@@ -26,21 +27,11 @@ DEVICE = os.environ.get("WARPSCREW_TEST_DEVICE", "cpu")
 LAYOUTS = ("particle_major", "slot_major")
 
 
-def packed_box(n: int = 300, **settings) -> ws.Scene:
-    """Random spheres (r = 0.8-1.2 mm) thrown into a box, friction and rolling on."""
-    rng = np.random.default_rng(11)
-    b = ws.SceneBuilder(gravity=(0.0, 0.0, -9.81))
-    b.add_material("m", youngs_modulus=5e6, poisson_ratio=0.3, density=2500.0)
-    b.set_interaction("m", "m", restitution=0.5, friction=0.5, rolling_friction=0.05)
-    k = int(np.ceil(n ** (1 / 3)))
-    idx = np.arange(n)
-    grid = np.stack([idx % k, (idx // k) % k, idx // (k * k)], 1) * 0.0026 + 0.002
-    pos = grid + rng.uniform(-2e-4, 2e-4, size=grid.shape)
-    vel = rng.normal(0.0, 0.3, size=grid.shape)
-    b.add_spheres(positions=pos, radii=rng.uniform(8e-4, 1.2e-3, n), velocities=vel, material="m")
-    b.add_box(lo=(0, 0, 0), hi=(0.02, 0.02, 0.05), material="m")
-    b.set_settings(**settings)
-    return b.build()
+def packed_box(**settings) -> ws.Scene:
+    """tests/verification/test_pair_list.py's colliding box with ``settings.<key>`` overrides."""
+    return pair_list_box(settings.pop("pair_list")).with_overrides(
+        {f"settings.{k}": v for k, v in settings.items()}
+    )
 
 
 def contact_rows(sim: ws.Simulation) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -111,19 +102,8 @@ def test_dense_box_bitwise_with_rebuilds_and_growth(pair_list: str) -> None:
     assert_bitwise_same(a, b)
 
 
-def small_screw(layout: str, **extra) -> ws.Scene:
-    """One periodic 20-degree pitch of the default screw, 4 fibre segments, 150 particles."""
-    base = ws.load_scene("flexible_screw")
-    pitch = math.pi * base.screw.tube_diameter * math.tan(math.radians(20.0))
-    over = {
-        "screw.length": pitch,
-        "screw.fibre_segments": 4,
-        "fills.0.count": 150,
-        "output.every_steps": 50,
-        "settings.neighbour_layout": layout,
-    }
-    over.update(extra)
-    return base.with_overrides(over)
+def small_screw(layout: str) -> ws.Scene:
+    return screw_pitch(neighbour_layout=layout)
 
 
 def test_periodic_screw_bitwise() -> None:

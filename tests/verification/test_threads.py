@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from screw_pitch import screw_pitch
 from test_pair_list import packed_box
 
 import warpscrew as ws
@@ -97,18 +98,7 @@ def test_fibre_advance_beside_the_particle_forces_is_bitwise() -> None:
     """Two threads on a screw too small to split any launch: the only parallel work is the
     fibre advance on a second thread beside the wall and pair forces (Simulation.
     _overlap_fibres). They write disjoint arrays, so the run is bitwise the one-thread run."""
-    import math
-
-    base = ws.load_scene("flexible_screw")
-    pitch = math.pi * base.screw.tube_diameter * math.tan(math.radians(20.0))
-    scene = base.with_overrides(
-        {
-            "screw.length": pitch,
-            "screw.fibre_segments": 4,
-            "fills.0.count": 150,
-            "output.every_steps": 50,
-        }
-    )
+    scene = screw_pitch()
     one = ws.Simulation(scene, threads=1)
     two = ws.Simulation(scene, threads=2)
     assert two.launcher.ranges(two.model.particle_count) == 1  # no range split
