@@ -5,7 +5,8 @@
 # screw (default screw: per-fibre vs per-node fibre kernel, with and without CUDA graphs),
 # suite (bed throughput vs N, full and half list, graphs on and off, copy bandwidth),
 # profile (the default screw's step on the GPU, kernel by kernel), bedprofile (the same for the
-# 1M dense bed, particle- and slot-major lists),
+# 1M dense bed, particle- and slot-major lists), pairtune (the pair kernel's register cap and
+# block size on the settled 1M bed: benchmarks/gpu_pair_tuning.py),
 # stability (default screw at 0.2 and 0.15 T_R), nbNN (notebook NN at the paper's size, run as
 # a script: notebooks/run_as_script.py). Every stage prints a table last; "nb03+nb05" runs
 # two stages at once.
@@ -42,6 +43,9 @@ run_stage() {
         python3 -m benchmarks.gpu_profile --device cuda:0 --bed "${BED_N:-1000000}" --warmup 8000 \
           --steps 300 --layout "$lay" --out "$OUT/bedprofile_$lay.json" 2>&1 | tee "$OUT/bedprofile_$lay.log"
       done ;;
+    pairtune)
+      python3 -m benchmarks.gpu_pair_tuning --device cuda:0 --n "${BED_N:-1000000}" --warmup 8000 \
+        --out "$OUT/pairtune.json" 2>&1 | tee "$OUT/pairtune.log" ;;
     stability)
       python3 -m benchmarks.gpu_suite --device cuda:0 --sizes "" --screw-steps 0 \
         --fractions 0.2,0.15 --stability-duration 0.15 --out "$OUT/stability.json" 2>&1 | tee "$OUT/stability.log" ;;

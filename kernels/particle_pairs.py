@@ -26,15 +26,24 @@ from warpscrew.kernels.particle_contact import PairParams
 from warpscrew.kernels.precision import image_shift, position_vector, separation
 
 
-def make_pair_kernel(tangential: str, rolling: bool, half: bool, precision: str = "float32"):
+def make_pair_kernel(
+    tangential: str,
+    rolling: bool,
+    half: bool,
+    precision: str = "float32",
+    cuda_max_registers: int | None = None,
+):
     """The pair kernel for one physics variant (``tangential``: ``"mindlin"`` with history or
     ``"coulomb"``; ``rolling``: EDEM type-A rolling budget on/off; ``half``: the list stores each
     pair once and the reaction is scattered to j; ``precision``: ``"float32"`` or ``"float64"``
-    particle positions)."""
+    particle positions). ``cuda_max_registers`` caps the registers per thread of the CUDA
+    build (``__maxnreg__``: more resident warps to hide the gathers' latency, at the price of
+    spills; the arithmetic is the same, so the result is bitwise; benchmarks/gpu_pair_tuning.py
+    measures it); None leaves the choice to the compiler."""
     position_vec = position_vector(precision)
     pair_law = hertz_mindlin if tangential == "mindlin" else hertz_coulomb
 
-    @wp.kernel(module="unique")
+    @wp.kernel(module="unique", cuda_max_registers=cuda_max_registers)
     def particle_pairs(
         # model
         particle_radius: wp.array(dtype=float),

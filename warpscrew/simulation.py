@@ -440,14 +440,9 @@ class Simulation:
         if n:  # the sphere pairs, added to the walls' sums
             self._launch_pairs(dt)
 
-    def _launch_pairs(self, dt: float) -> None:
-        """The pair kernel over the neighbour list. On a half list with several CPU threads,
-        range k > 0 scatters into its own zeroed load arrays, added to the main ones after
-        (kernels/particle_pairs.py: the CPU backend's atomics are not atomic across threads)."""
-        from .kernels.particle_pairs import add_particle_loads
-
+    def _pair_arguments(self, dt: float) -> tuple[list, list]:
+        """The pair kernel's inputs and its four load outputs (without ``first``)."""
         st, md = self.state, self.model
-        n = md.particle_count
         common = [
             md.particle_radius,
             md.particle_mass,
@@ -463,7 +458,21 @@ class Simulation:
             dt,
             st.neighbour_spring,
         ]
-        main = [st.particle_force, st.particle_torque, st.particle_rolling, st.particle_contacts]
+        return common, [
+            st.particle_force,
+            st.particle_torque,
+            st.particle_rolling,
+            st.particle_contacts,
+        ]
+
+    def _launch_pairs(self, dt: float) -> None:
+        """The pair kernel over the neighbour list. On a half list with several CPU threads,
+        range k > 0 scatters into its own zeroed load arrays, added to the main ones after
+        (kernels/particle_pairs.py: the CPU backend's atomics are not atomic across threads)."""
+        from .kernels.particle_pairs import add_particle_loads
+
+        n = self.model.particle_count
+        common, main = self._pair_arguments(dt)
         ranges = self.launcher.ranges(n)
         if not self.half_list or ranges == 1:
             self.launcher.launch(self._k_pairs, n, inputs=common, outputs=main)
