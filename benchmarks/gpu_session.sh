@@ -37,7 +37,10 @@ run_stage() {
         --steps "${STEPS:-500}" --warmup "${WARMUP:-2000}" --pair-lists "${PAIR_LISTS:-full,half}" \
         --graphs "${GRAPHS:-on,off}" --screw-steps 0 --bandwidth --out "$OUT/suite.json" 2>&1 | tee "$OUT/suite.log" ;;
     profile)
-      python3 -m benchmarks.gpu_profile --device cuda:0 --out "$OUT/profile.json" 2>&1 | tee "$OUT/profile.log" ;;
+      for fk in per_node per_fibre; do
+        python3 -m benchmarks.gpu_profile --device cuda:0 --fibre-kernel "$fk" \
+          --out "$OUT/profile_$fk.json" 2>&1 | tee "$OUT/profile_$fk.log"
+      done ;;
     bedprofile)
       for lay in particle_major slot_major; do
         python3 -m benchmarks.gpu_profile --device cuda:0 --bed "${BED_N:-1000000}" --warmup 8000 \
