@@ -1,9 +1,10 @@
 """The sphere-pair kernel alone on the settled dense bed, against its CUDA build options: the
 register cap per thread (``cuda_max_registers``: more resident warps to hide the latency of
-the neighbour gathers, at the price of spills) and the block size. Every variant starts from
-the same saved springs and loads, must give bitwise the default's loads and springs (the
-arithmetic is the same; only the register allocation differs), and is timed over ``--repeats``
-launches queued back to back (one synchronisation at the end).
+the neighbour gathers, at the price of spills), the block size and, on a monodisperse
+one-material bed, the ``uniform`` variant that does not gather j's radius, mass and material.
+Every variant starts from the same saved springs and loads, must give bitwise the default's
+loads and springs (the same arithmetic), and is timed over ``--repeats`` launches queued back
+to back (one synchronisation at the end).
 
     python -m benchmarks.gpu_pair_tuning --device cuda:0 --n 1000000 --warmup 8000
 """
@@ -23,8 +24,9 @@ def main() -> None:
     p.add_argument("--n", type=int, default=1_000_000)
     p.add_argument("--warmup", type=int, default=8000)
     p.add_argument("--repeats", type=int, default=50)
-    p.add_argument("--registers", default="0,32,40,48,56,64,80,96,128", help="0: no cap")
+    p.add_argument("--registers", default="0,40,64,96,128", help="0: no cap")
     p.add_argument("--blocks", default="128,256")
+    p.add_argument("--uniform", default="0,1", help="the monodisperse one-material variant")
     p.add_argument("--out", default="gpu_pair_tuning.json")
     a = p.parse_args()
     import warp as wp
@@ -50,13 +52,24 @@ def main() -> None:
 
     rows = []
     reference = None
-    for regs in (int(r) for r in a.registers.split(",")):
+    radius, mass, material = (x.numpy() for x in common[:3])
+    monodisperse = bool(
+        (radius == radius[0]).all() and (mass == mass[0]).all() and (material == material[0]).all()
+    )
+    variants = [
+        (int(u), int(r))
+        for u in a.uniform.split(",")
+        for r in a.registers.split(",")
+        if monodisperse or not int(u)
+    ]
+    for uniform, regs in variants:
         kernel = make_pair_kernel(
             s.tangential_model,
             s.rolling_model != "none",
             sim.half_list,
             precision=s.precision,
             cuda_max_registers=regs or None,
+            uniform=bool(uniform),
         )
         for block in (int(b) for b in a.blocks.split(",")):
             args = [*common, *main_out, 0]
@@ -76,6 +89,7 @@ def main() -> None:
             wp.synchronize_device(a.device)
             ms = 1e3 * (time.perf_counter() - t0) / a.repeats
             row = {
+                "uniform": bool(uniform),
                 "max_registers": regs or None,
                 "block_dim": block,
                 "pair_kernel_ms": ms,
@@ -84,7 +98,7 @@ def main() -> None:
             }
             rows.append(row)
             print(
-                f"registers {regs or 'free':>4}  block {block:4d}  {ms:8.4f} ms  "
+                f"uniform {uniform} registers {regs or 'free':>4}  block {block:4d}  {ms:8.4f} ms  "
                 f"{row['pair_sphere_steps_per_s']:.3e} sphere/s  bitwise {bitwise}",
                 flush=True,
             )

@@ -32,6 +32,7 @@ def make_pair_kernel(
     half: bool,
     precision: str = "float32",
     cuda_max_registers: int | None = None,
+    uniform: bool = False,
 ):
     """The pair kernel for one physics variant (``tangential``: ``"mindlin"`` with history or
     ``"coulomb"``; ``rolling``: EDEM type-A rolling budget on/off; ``half``: the list stores each
@@ -39,7 +40,9 @@ def make_pair_kernel(
     particle positions). ``cuda_max_registers`` caps the registers per thread of the CUDA
     build (``__maxnreg__``: more resident warps to hide the gathers' latency, at the price of
     spills; the arithmetic is the same, so the result is bitwise; benchmarks/gpu_pair_tuning.py
-    measures it); None leaves the choice to the compiler."""
+    measures it); None leaves the choice to the compiler. ``uniform``: every sphere has sphere
+    i's radius, mass and material (a monodisperse one-material scene), so j's are not gathered
+    (the same values: bitwise the general kernel on such a scene)."""
     position_vec = position_vector(precision)
     pair_law = hertz_mindlin if tangential == "mindlin" else hertz_coulomb
 
@@ -83,7 +86,10 @@ def make_pair_kernel(
             slot = list_slot(i, k, slot_stride)
             code = neighbour_index[slot]
             j = code // 3
-            rj = particle_radius[j]
+            if wp.static(uniform):
+                rj = ri
+            else:
+                rj = particle_radius[j]
             overlap, dist, d = separation(
                 xi - particle_position[j] - image_shift(code - 3 * j - 1, period), ri + rj
             )
@@ -94,8 +100,12 @@ def make_pair_kernel(
                 v_rel = (vi + wp.cross(wi, -arm_i * n)) - (
                     particle_velocity[j] + wp.cross(particle_angular_velocity[j], arm_j * n)
                 )
-                p = mat_i * pairs.material_count + particle_material[j]
-                mj = particle_mass[j]
+                if wp.static(uniform):
+                    p = mat_i * pairs.material_count + mat_i
+                    mj = mi
+                else:
+                    p = mat_i * pairs.material_count + particle_material[j]
+                    mj = particle_mass[j]
                 cf = pair_law(
                     overlap,
                     n,
