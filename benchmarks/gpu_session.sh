@@ -5,7 +5,7 @@
 # screw (default screw: per-fibre vs per-node fibre kernel, with and without CUDA graphs),
 # suite (bed throughput vs N, full and half list, graphs on and off, copy bandwidth),
 # profile (the default screw's step on the GPU, kernel by kernel), bedprofile (the same for the
-# 1M dense bed, particle- and slot-major lists), pairtune (the pair kernel's register cap and
+# 1M dense bed; LAYOUTS="particle_major slot_major" for both lists), pairtune (the pair kernel's register cap and
 # block size on the settled 1M bed: benchmarks/gpu_pair_tuning.py),
 # stability (default screw at 0.2 and 0.15 T_R), nbNN (notebook NN at the paper's size, run as
 # a script: notebooks/run_as_script.py). Every stage prints a table last; "nb03+nb05" runs
@@ -42,7 +42,7 @@ run_stage() {
           --out "$OUT/profile_$fk.json" 2>&1 | tee "$OUT/profile_$fk.log"
       done ;;
     bedprofile)
-      for lay in particle_major slot_major; do
+      for lay in ${LAYOUTS:-slot_major}; do
         python3 -m benchmarks.gpu_profile --device cuda:0 --bed "${BED_N:-1000000}" --warmup 8000 \
           --steps 300 --layout "$lay" --out "$OUT/bedprofile_$lay.json" 2>&1 | tee "$OUT/bedprofile_$lay.log"
       done ;;

@@ -115,6 +115,16 @@ class Model:
         from .feed import FeedSpec  # screw.feed = "open": particles inserted later (feed.py)
 
         self.feed = FeedSpec.for_model(self, scene, screw_geometry)
+        # one radius and one material for every sphere, now and for the whole run (no open
+        # feed to insert others): the pair kernel then takes sphere j's radius, mass and
+        # material from sphere i's instead of gathering them (kernels/particle_pairs.py,
+        # ``uniform``; the same values, so bitwise the general kernel)
+        self.uniform_particles = bool(
+            n
+            and self.feed is None
+            and (r == r[0]).all()
+            and (self.init.material == self.init.material[0]).all()
+        )
         self.pair_table = PairTable.from_scene(scene, particle_materials)
 
         with wp.ScopedDevice(device):

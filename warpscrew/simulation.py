@@ -216,7 +216,11 @@ class Simulation:
             precision=s.precision,
         )
         self._k_pairs = make_pair_kernel(
-            s.tangential_model, s.rolling_model != "none", self.half_list, precision=s.precision
+            s.tangential_model,
+            s.rolling_model != "none",
+            self.half_list,
+            precision=s.precision,
+            uniform=self.model.uniform_particles,
         )
         from .kernels.integrate import kick_drift_kernel, period_vectors_f64
         from .kernels.neighbours import displacement_kernel

@@ -71,3 +71,40 @@ def test_periodic_screw_pairs_across_the_seam() -> None:
     ref.step(30)
     assert sim.contact_count() == ref.contact_count()
     assert np.abs(sim.positions() - ref.positions()).max() < 1e-8
+
+
+def test_uniform_spheres_skip_gathers_bitwise() -> None:
+    """A one-radius, one-material scene gets the pair kernel that takes sphere j's radius, mass
+    and material from sphere i (Model.uniform_particles): bitwise the general kernel, on the
+    full and the half list; a scene with two radii keeps the general one."""
+    from warpscrew.kernels.particle_pairs import make_pair_kernel
+
+    rng = np.random.default_rng(3)
+    n, k = 300, 7
+    idx = np.arange(n)
+    grid = np.stack([idx % k, (idx // k) % k, idx // (k * k)], 1) * 0.0023 + 0.002
+    pos = grid + rng.uniform(-1e-4, 1e-4, size=grid.shape)
+    vel = rng.normal(0.0, 0.2, size=grid.shape)
+    for pair_list in ("full", "half"):
+        b = ws.SceneBuilder(gravity=(0.0, 0.0, -9.81))
+        b.add_material("m", youngs_modulus=5e6, poisson_ratio=0.3, density=2500.0)
+        b.set_interaction("m", "m", restitution=0.5, friction=0.5, rolling_friction=0.05)
+        b.add_spheres(positions=pos, radii=np.full(n, 1e-3), velocities=vel, material="m")
+        b.add_box(lo=(0, 0, 0), hi=(0.02, 0.02, 0.05), material="m")
+        b.set_settings(pair_list=pair_list)
+        scene = b.build()
+        runs = []
+        for uniform in (True, False):
+            sim = ws.Simulation(scene)
+            assert sim.model.uniform_particles
+            s = scene.settings
+            sim._k_pairs = make_pair_kernel(
+                s.tangential_model, True, sim.half_list, s.precision, uniform=uniform
+            )
+            sim.step(300)
+            runs.append((sim.positions(), sim.velocities(), sim.contact_count()))
+        assert runs[0][2] > 0  # the spheres touch
+        # the same values reach the same arithmetic: bitwise
+        assert np.array_equal(runs[0][0], runs[1][0])
+        assert np.array_equal(runs[0][1], runs[1][1])
+    assert not ws.Simulation(packed_box("full")).model.uniform_particles  # r = 0.8-1.2 mm
