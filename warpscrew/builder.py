@@ -7,6 +7,7 @@ from typing import Any
 
 import numpy as np
 
+from .errors import SceneError
 from .scene import (
     Fibre,
     Interaction,
@@ -45,11 +46,15 @@ class SceneBuilder:
         self.duration = 0.1
         self._materials: dict[str, Material] = {}
         self._interactions: dict[tuple[str, str], Interaction] = {}
+        # spheres added one by one wait in these lists; add_spheres and build move them into
+        # _blocks of arrays (in order), so millions of spheres from arrays never loop in Python
         self._pos: list[Vec3] = []
         self._rad: list[float] = []
         self._vel: list[Vec3] = []
         self._ang: list[Vec3] = []
         self._mat: list[str] = []
+        self._blocks: list[tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, tuple]] = []
+        self._block_count = 0  # spheres in _blocks
         self._planes: list[Plane] = []
         self._tubes: list[Tube] = []
         self._shafts: list[Shaft] = []
@@ -99,7 +104,24 @@ class SceneBuilder:
         self._vel.append(tuple(velocity))
         self._ang.append(tuple(angular_velocity))
         self._mat.append(material)
-        return len(self._rad) - 1
+        return self._block_count + len(self._rad) - 1
+
+    def _flush_spheres(self) -> None:
+        """Move the one-by-one spheres into a block of arrays."""
+        n = len(self._rad)
+        if not n:
+            return
+        self._blocks.append(
+            (
+                np.asarray(self._pos, dtype=np.float64).reshape(n, 3),
+                np.asarray(self._rad, dtype=np.float64).reshape(n),
+                np.asarray(self._vel, dtype=np.float64).reshape(n, 3),
+                np.asarray(self._ang, dtype=np.float64).reshape(n, 3),
+                tuple(self._mat),
+            )
+        )
+        self._block_count += n
+        self._pos, self._rad, self._vel, self._ang, self._mat = [], [], [], [], []
 
     def add_spheres(
         self,
@@ -110,24 +132,27 @@ class SceneBuilder:
         velocities: np.ndarray | None = None,
         angular_velocities: np.ndarray | None = None,
     ) -> SceneBuilder:
-        """Many spheres at once: positions (N, 3), radii (N,) or a scalar."""
-        positions = np.asarray(positions, dtype=np.float64).reshape(-1, 3)
+        """Many spheres at once: positions (N, 3) [m], radii (N,) or a scalar [m], velocities
+        (N, 3) [m/s] and angular velocities (N, 3) [rad/s] (zero when None)."""
+        positions = np.array(positions, dtype=np.float64).reshape(-1, 3)
         n = positions.shape[0]
-        radii = np.broadcast_to(np.asarray(radii, dtype=np.float64), (n,))
-        vel = np.zeros((n, 3)) if velocities is None else np.asarray(velocities, float)
-        ang = (
-            np.zeros((n, 3))
-            if angular_velocities is None
-            else np.asarray(angular_velocities, float)
-        )
-        for i in range(n):
-            self.add_sphere(
-                position=tuple(positions[i]),
-                radius=float(radii[i]),
-                material=material,
-                velocity=tuple(vel[i]),
-                angular_velocity=tuple(ang[i]),
-            )
+        radii = np.array(np.broadcast_to(np.asarray(radii, dtype=np.float64), (n,)))
+
+        def per_sphere(values: np.ndarray | None, key: str) -> np.ndarray:
+            if values is None:
+                return np.zeros((n, 3))
+            a = np.array(values, dtype=np.float64)
+            if a.shape != (n, 3):
+                raise SceneError(
+                    "spheres", key, f"shape {a.shape}", f"shape ({n}, 3), one row per sphere"
+                )
+            return a
+
+        vel = per_sphere(velocities, "velocities")
+        ang = per_sphere(angular_velocities, "angular_velocities")
+        self._flush_spheres()
+        self._blocks.append((positions, radii, vel, ang, (material,) * n))
+        self._block_count += n
         return self
 
     def add_fill(self, **kwargs: Any) -> SceneBuilder:
@@ -258,16 +283,17 @@ class SceneBuilder:
     # ------------------------------------------------------------------------------------
     def build(self) -> Scene:
         """Validate and freeze. Raises :class:`~warpscrew.SceneError` on the first bad value."""
-        n = len(self._rad)
+        self._flush_spheres()
+        blocks = self._blocks
         spheres = (
             Spheres(
-                position=np.asarray(self._pos, dtype=np.float64).reshape(n, 3),
-                radius=np.asarray(self._rad, dtype=np.float64).reshape(n),
-                velocity=np.asarray(self._vel, dtype=np.float64).reshape(n, 3),
-                angular_velocity=np.asarray(self._ang, dtype=np.float64).reshape(n, 3),
-                material=tuple(self._mat),
+                position=np.concatenate([b[0] for b in blocks]),
+                radius=np.concatenate([b[1] for b in blocks]),
+                velocity=np.concatenate([b[2] for b in blocks]),
+                angular_velocity=np.concatenate([b[3] for b in blocks]),
+                material=tuple(m for b in blocks for m in b[4]),
             )
-            if n
+            if self._block_count
             else Spheres.empty()
         )
         scene = Scene(

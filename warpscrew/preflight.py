@@ -151,10 +151,18 @@ def overlapping_pairs(
     if n < 2:
         return empty
     cell = 2.0 * float(r.max())
-    c = np.floor((x - x.min(axis=0)) / cell).astype(np.int64)
-    key = _cell_hash(c)
+    c = np.floor((x - x.min(axis=0)) / cell).astype(np.int64) + 1  # >= 1: offsets stay >= 0
+    dims = c.max(axis=0) + 2
+    cells = int(np.prod(dims))
+    # a dense grid (cell -> first sphere, count) when it is small next to n: O(1) lookups;
+    # else hashed cells and binary searches (20x slower at 2M spheres)
+    dense = cells <= max(8 * n, 1 << 20)
+    key = (c[:, 0] * dims[1] + c[:, 1]) * dims[2] + c[:, 2] if dense else _cell_hash(c)
     order = np.argsort(key, kind="stable")
     sorted_key = key[order]
+    if dense:
+        per_cell = np.bincount(key, minlength=cells)
+        cell_start = np.cumsum(per_cell) - per_cell
     out_i, out_j, out_o = [], [], []
     # half of the 26 neighbour offsets (+ the own cell): each pair of cells is visited once
     offsets = [
@@ -165,9 +173,13 @@ def overlapping_pairs(
         if (dx, dy, dz) >= (0, 0, 0)
     ]
     for off in offsets:
-        nk = _cell_hash(c + np.array(off, dtype=np.int64))
-        start = np.searchsorted(sorted_key, nk, side="left")
-        count = np.searchsorted(sorted_key, nk, side="right") - start
+        if dense:
+            nk = key + (off[0] * dims[1] + off[1]) * dims[2] + off[2]
+            start, count = cell_start[nk], per_cell[nk]
+        else:
+            nk = _cell_hash(c + np.array(off, dtype=np.int64))
+            start = np.searchsorted(sorted_key, nk, side="left")
+            count = np.searchsorted(sorted_key, nk, side="right") - start
         total = int(count.sum())
         if total == 0:
             continue

@@ -172,6 +172,26 @@ def test_overlap_check_matches_brute_force():
     assert set(zip(i.tolist(), j.tolist())) == set(zip(bi.tolist(), bj.tolist()))
 
 
+def test_overlap_check_dense_and_hashed_cells_agree() -> None:
+    """The preflight overlap search finds the same pairs on its dense cell grid as on hashed
+    cells (a far sphere makes the grid too big for the dense path); brute force on a small
+    set decides both."""
+    from warpscrew.preflight import OVERLAP_TOLERANCE, overlapping_pairs
+
+    rng = np.random.default_rng(0)
+    x = rng.uniform(0.0, 0.01, (400, 3))
+    r = rng.uniform(4e-4, 6e-4, 400)
+    d = np.linalg.norm(x[:, None] - x[None], axis=2)
+    ov = r[:, None] + r[None] - d
+    bad = np.triu(ov > OVERLAP_TOLERANCE * np.minimum(r[:, None], r[None]), 1)
+    expected = set(zip(*np.nonzero(bad), strict=True))
+    far = np.vstack([x, [[1e3, 0.0, 0.0]]])
+    for xs, rs in ((x, r), (far, np.append(r, 5e-4))):
+        i, j, _ = overlapping_pairs(xs, rs)
+        assert set(zip(i.tolist(), j.tolist(), strict=True)) == expected
+    assert len(expected) > 10  # the set is dense enough to test something
+
+
 def test_sphere_inside_a_wall_refused():
     """A sphere whose centre is 1 mm above the floor of the box (r = 1.5 mm): it starts
     0.5 mm = 33 % of its radius into the plane z = 0 (> 5 %)."""
