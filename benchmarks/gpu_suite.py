@@ -40,11 +40,13 @@ def settling_bed(
     pair_list: str = "auto",
     graphs: str = "on",
     layout: str = "particle_major",
+    skin: float | None = None,
 ) -> dict:
     """The peer benchmark's dense bed (benchmarks/peers/bed.py, same scene and dt as the
     LIGGGHTS deck): ``warmup`` untimed steps (settling), then ``steps`` timed ones; ``graphs``
     "on"/"off": steps between host checks replayed from CUDA graphs or launched one by one;
-    ``layout``: the contact list's ``settings.neighbour_layout``."""
+    ``layout``: the contact list's ``settings.neighbour_layout``; ``skin``: its
+    ``settings.neighbour_skin`` [fraction of the radius] (None: the default)."""
     import warpscrew as ws
     from benchmarks import settling_bed as sb
     from benchmarks.peers import bed as bedmod
@@ -58,6 +60,8 @@ def settling_bed(
             "settings.neighbour_layout": layout,
         }
     )
+    if skin is not None:
+        scene = scene.with_overrides({"settings.neighbour_skin": skin})
     t_init = time.perf_counter()
     sim = ws.Simulation(scene, device=device)
     t_init = time.perf_counter() - t_init
@@ -76,6 +80,7 @@ def settling_bed(
     return {
         "case": f"bed_{pair_list}_g{graphs}_{layout[:4]}",
         "layout": layout,
+        "neighbour_skin": scene.settings.neighbour_skin,
         "n": bed.n,
         "steps": steps,
         "warmup": warmup,
@@ -108,7 +113,8 @@ def screw(
     layout: str = "particle_major",
 ) -> dict:
     """The default screw from rest: ``warmup`` untimed steps, then ``steps`` timed ones;
-    ``layout``: the contact list's ``settings.neighbour_layout``."""
+    ``layout``: the contact list's ``settings.neighbour_layout``; ``skin``: its
+    ``settings.neighbour_skin`` [fraction of the radius] (None: the default)."""
     import warpscrew as ws
 
     parts = variant.split(":")
@@ -220,16 +226,18 @@ def main() -> None:
         default="particle_major,slot_major",
         help="settings.neighbour_layout values, bed and screw (bitwise the same physics)",
     )
+    p.add_argument("--skins", default="", help="bed: settings.neighbour_skin values")
     a = p.parse_args()
     import warp as wp
 
     wp.init()
+    skins = [float(x) for x in a.skins.split(",") if x] or [None]
     rows = []
     for n in [int(s) for s in a.sizes.split(",") if s]:
         for pl in a.pair_lists.split(","):
             for g in a.graphs.split(","):
-                for lay in a.layouts.split(","):
-                    rows.append(settling_bed(n, a.device, a.steps, a.warmup, pl, g, lay))
+                for lay, sk in [(x, y) for x in a.layouts.split(",") for y in skins]:
+                    rows.append(settling_bed(n, a.device, a.steps, a.warmup, pl, g, lay, sk))
                     print(rows[-1], flush=True)
     if a.screw_steps:
         first = None
