@@ -9,7 +9,9 @@ WARPSCREW_CPU_GRAPHS=1; this runs them on CUDA, where graphs are captured for re
 * the same box with the slot-major contact list (settings.neighbour_layout) against the
   particle-major one, both replayed from graphs: bitwise (only the addresses differ);
 * a small screw section (particle-fibre loads are scattered with atomics, so only close):
-  per_fibre/plain against per_node/graphs, largest node and particle differences.
+  per_fibre/plain against per_node/graphs, largest node and particle differences; and
+  per_node/graphs with the fibres on their own CUDA stream (Simulation.overlap_streams)
+  against one stream.
 
     python -m benchmarks.gpu_check --device cuda:0
 """
@@ -100,7 +102,11 @@ def small_screw(device: str) -> dict:
     base = ws.load_scene("flexible_screw")
     pitch = math.pi * base.screw.tube_diameter * math.tan(math.radians(20.0))
     runs = {}
-    for kernel, graphs in (("per_fibre", False), ("per_node", True)):
+    for kernel, graphs, overlap in (
+        ("per_fibre", False, False),
+        ("per_node", True, False),
+        ("per_node", True, True),
+    ):
         scene = base.with_overrides(
             {
                 "screw.length": pitch,
@@ -112,20 +118,24 @@ def small_screw(device: str) -> dict:
             }
         )
         sim = ws.Simulation(scene, device=device)
+        sim.overlap_streams = overlap  # fibres on their own stream beside the particle forces
         sim.step(1500)
-        runs[kernel] = (
+        runs[(kernel, overlap)] = (
             sim.positions(),
             sim.fibre_nodes(),
             np.asarray(sim.results.series["drive_torque"]),
             len(sim._step_graphs),
         )
-    a, b = runs["per_fibre"], runs["per_node"]
+    a, b, c = runs[("per_fibre", False)], runs[("per_node", False)], runs[("per_node", True)]
     return {
-        "case": "screw pitch, per_fibre/plain vs per_node/graphs",
+        "case": "screw pitch, per_fibre/plain vs per_node/graphs (one stream, then two)",
         "max_particle_diff_m": float(np.abs(a[0] - b[0]).max()),
         "max_node_diff_m": float(np.abs(a[1] - b[1]).max()),
         "torque_rel_diff": float(np.abs(a[2] - b[2]).max() / np.abs(a[2]).max()),
         "step_graphs": b[3],
+        "two_streams_bitwise_one": bool(np.array_equal(b[0], c[0]) and np.array_equal(b[1], c[1])),
+        "two_streams_max_particle_diff_m": float(np.abs(b[0] - c[0]).max()),
+        "two_streams_step_graphs": c[3],
     }
 
 

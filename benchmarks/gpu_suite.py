@@ -101,8 +101,12 @@ def settling_bed(
 
 # default-screw variants "fibre_kernel:graphs[:softening]": the session-3 path (one thread
 # per fibre, plain launches), the per-node fibre kernel without and with CUDA graphs, and the
-# last with 10x particle softening (below the noise in docs/tradeoff.md)
-SCREW_VARIANTS = "per_fibre:off,per_node:off,per_node:on,per_node:on:10"
+# last two with 10x particle softening (below the noise in docs/tradeoff.md); "one_stream":
+# the fibres not on their own CUDA stream (as before session 6)
+SCREW_VARIANTS = (
+    "per_fibre:off,per_node:off,per_node:on:one_stream,per_node:on,per_node:on:10:one_stream,"
+    "per_node:on:10"
+)
 
 
 def screw(
@@ -113,11 +117,14 @@ def screw(
     layout: str = "particle_major",
 ) -> dict:
     """The default screw from rest: ``warmup`` untimed steps, then ``steps`` timed ones;
-    ``layout``: the contact list's ``settings.neighbour_layout``; ``skin``: its
-    ``settings.neighbour_skin`` [fraction of the radius] (None: the default)."""
+    ``variant`` "fibre_kernel:graphs[:extra...]", extras a softening factor or "one_stream"
+    (fibres and particle forces in order on one CUDA stream, Simulation.overlap_streams off);
+    ``layout``: the contact list's ``settings.neighbour_layout``."""
     import warpscrew as ws
 
     parts = variant.split(":")
+    one_stream = "one_stream" in parts[2:]
+    parts = parts[:2] + [x for x in parts[2:] if x != "one_stream"]
     over = {
         "output.every_steps": 100,
         "settings.fibre_kernel": parts[0],
@@ -128,6 +135,7 @@ def screw(
         over["settings.youngs_softening"] = float(parts[2])
     scene = ws.load_scene("flexible_screw").with_overrides(over)
     sim = ws.Simulation(scene, device=device)
+    sim.overlap_streams = not one_stream
     sim.step(warmup)
     sim.synchronize()
     frames0 = len(sim.results.series.get("drive_torque", []))
@@ -250,7 +258,8 @@ def main() -> None:
             # same stiffness; different atomics orders make the GPU runs differ in round-off
             if first is None:
                 first = r
-            if len(v.split(":")) == 2 and first["mean_torque"]:
+            softened = any(x.replace(".", "", 1).isdigit() for x in v.split(":")[2:])
+            if not softened and first["mean_torque"]:
                 rel = abs(r["mean_torque"] - first["mean_torque"]) / abs(first["mean_torque"])
                 r["torque_rel_diff"] = rel
                 r["physics_agrees"] = bool(rel < 0.02)

@@ -125,6 +125,11 @@ class Simulation:
         from .feed import attach_feed  # open feed: capacity-sized arrays, inlet/outlet events
 
         self.feed = attach_feed(self)
+        # CUDA: the fibres advance on their own stream beside the particle forces
+        # (_step_launches); set overlap_streams = False before the first step to run them
+        # in order on one stream (bitwise the same: the two write disjoint arrays)
+        self.overlap_streams = True
+        self._fibre_stream_cache = None
         # CUDA graphs of whole steps (_step_graph_key)
         self._step_graphs: dict[tuple, Any] = {}
         self._step_graphs_seen: set[tuple] = set()
@@ -388,6 +393,18 @@ class Simulation:
             wp.zeros(n * cap, dtype=wp.vec3, device=self.device),
         )
 
+    @property
+    def _fibre_stream(self):
+        """The fibres' CUDA stream while ``overlap_streams`` is on (created on first use), or
+        None (CPU, no fibres, or the overlap off)."""
+        if not (
+            self.overlap_streams and self.fibres is not None and wp.get_device(self.device).is_cuda
+        ):
+            return None
+        if self._fibre_stream_cache is None:
+            self._fibre_stream_cache = wp.Stream(self.device)
+        return self._fibre_stream_cache
+
     def _overlap_fibres(self) -> bool:
         """Whether this step advances the fibres on a second CPU thread while the particle
         forces are computed (warpscrew/parallel.py): CPU with >= 2 threads, fibres and
@@ -649,6 +666,17 @@ class Simulation:
             advancing = self.launcher.submit(self.fibres.advance, self)
             self._particle_forces()
             advancing.result()
+            self.fibres.couple(self, history_dt=self.dt)
+        elif self._fibre_stream is not None and n and self.step_count > 0:
+            # CUDA: the same split on two streams. The fibre sub-steps are a chain of small
+            # latency-bound kernels on a few SMs, so the wall and pair kernels fill the rest
+            # of the GPU meanwhile; inside a step graph's capture the fork and join become
+            # graph edges. Entering the scope makes the fibre stream wait for the kick-drift.
+            main = wp.get_stream(self.device)
+            with wp.ScopedStream(self._fibre_stream):
+                self.fibres.advance(self)
+            self._particle_forces()
+            main.wait_stream(self._fibre_stream)
             self.fibres.couple(self, history_dt=self.dt)
         else:
             if self.fibres is not None:
