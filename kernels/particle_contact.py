@@ -14,6 +14,8 @@ their axial component there (it adds nothing to a x r or to a moment about a), s
 coordinate enters float32.
 """
 
+import functools
+
 import warp as wp
 from warpscrew.kernels.contact_law import hertz_coulomb, hertz_mindlin
 from warpscrew.kernels.helicoid import (
@@ -173,7 +175,8 @@ def axis_lever(
     return radial - offset
 
 
-def make_particle_force_kernel(
+@functools.cache
+def make_particle_wall_loads(
     tangential: str,
     rolling: bool,
     planes: bool,
@@ -182,21 +185,19 @@ def make_particle_force_kernel(
     helicoid: bool = False,
     precision: str = "float32",
 ):
-    """Build the force kernel for one physics variant.
-
-    tangential: ``"mindlin"`` (history) or ``"coulomb"`` (history-free); rolling: EDEM type-A
-    rolling resistance on/off; planes/tubes/shafts: whether the scene has such walls;
-    helicoid: a rigid screw flight (its moment goes to the last shaft's torque, the screw's).
-    Sphere-wall contact only: it *assigns* the per-particle force, torque, rolling budget and
-    contact count; the sphere-sphere pairs are added afterwards by the kernel of
-    warpscrew/kernels/particle_pairs.py (full or half neighbour list). ``precision``:
-    ``"float32"`` or ``"float64"`` particle positions (see the module docstring).
+    """The sphere-wall loads of one sphere, as a ``wp.func`` for one physics variant (cached):
+    ``particle_wall_loads(i, ...) -> (force [N], torque [N m], rolling budget [N m], contact
+    count)`` of sphere i against every wall, updating its wall springs in place, adding the
+    walls' moments to ``shaft_torque`` and raising ``guard`` for an escaped sphere. Used by the
+    wall kernel (:func:`make_particle_force_kernel`) and by the fused wall + pair kernel of
+    warpscrew/kernels/particle_pairs.py; the arguments are those of the wall kernel.
     """
     position_vec = position_vector(precision)
     pair_law = hertz_mindlin if tangential == "mindlin" else hertz_coulomb
 
-    @wp.kernel(module="unique")
-    def particle_force(
+    @wp.func(module="unique")
+    def particle_wall_loads(
+        i: int,
         # model
         particle_radius: wp.array(dtype=float),
         particle_mass: wp.array(dtype=float),
@@ -210,17 +211,11 @@ def make_particle_force_kernel(
         time: wp.array(dtype=float),
         # parameters
         dt: float,
-        # outputs (springs are updated in place)
+        # outputs (updated in place)
         wall_spring: wp.array(dtype=wp.vec3),
-        particle_force: wp.array(dtype=wp.vec3),
-        particle_torque: wp.array(dtype=wp.vec3),
-        particle_rolling: wp.array(dtype=float),
-        particle_contacts: wp.array(dtype=int),
         shaft_torque: wp.array(dtype=wp.float64),
         guard: wp.array(dtype=int),
-        first: int,  # the first particle of this launch (CPU threads: warpscrew/parallel.py)
     ):
-        i = wp.tid() + first
         xi = particle_position[i]
         vi = particle_velocity[i]
         wi = particle_angular_velocity[i]
@@ -380,6 +375,77 @@ def make_particle_force_kernel(
             else:
                 wall_spring[slot] = wp.vec3(0.0)
 
+        return force, torque, rolling_budget, contacts
+
+    return particle_wall_loads
+
+
+def make_particle_force_kernel(
+    tangential: str,
+    rolling: bool,
+    planes: bool,
+    tubes: bool,
+    shafts: bool,
+    helicoid: bool = False,
+    precision: str = "float32",
+):
+    """Build the force kernel for one physics variant.
+
+    tangential: ``"mindlin"`` (history) or ``"coulomb"`` (history-free); rolling: EDEM type-A
+    rolling resistance on/off; planes/tubes/shafts: whether the scene has such walls;
+    helicoid: a rigid screw flight (its moment goes to the last shaft's torque, the screw's).
+    Sphere-wall contact only: it *assigns* the per-particle force, torque, rolling budget and
+    contact count; the sphere-sphere pairs are added afterwards by the kernel of
+    warpscrew/kernels/particle_pairs.py (full or half neighbour list). ``precision``:
+    ``"float32"`` or ``"float64"`` particle positions (see the module docstring).
+    """
+    position_vec = position_vector(precision)
+    wall_loads = make_particle_wall_loads(
+        tangential, rolling, planes, tubes, shafts, helicoid, precision
+    )
+
+    @wp.kernel(module="unique")
+    def particle_force(
+        # model
+        particle_radius: wp.array(dtype=float),
+        particle_mass: wp.array(dtype=float),
+        particle_material: wp.array(dtype=int),
+        pairs: PairParams,
+        walls: Walls,
+        # state in
+        particle_position: wp.array(dtype=position_vec),
+        particle_velocity: wp.array(dtype=wp.vec3),
+        particle_angular_velocity: wp.array(dtype=wp.vec3),
+        time: wp.array(dtype=float),
+        # parameters
+        dt: float,
+        # outputs (springs are updated in place)
+        wall_spring: wp.array(dtype=wp.vec3),
+        particle_force: wp.array(dtype=wp.vec3),
+        particle_torque: wp.array(dtype=wp.vec3),
+        particle_rolling: wp.array(dtype=float),
+        particle_contacts: wp.array(dtype=int),
+        shaft_torque: wp.array(dtype=wp.float64),
+        guard: wp.array(dtype=int),
+        first: int,  # the first particle of this launch (CPU threads: warpscrew/parallel.py)
+    ):
+        i = wp.tid() + first
+        force, torque, rolling_budget, contacts = wall_loads(
+            i,
+            particle_radius,
+            particle_mass,
+            particle_material,
+            pairs,
+            walls,
+            particle_position,
+            particle_velocity,
+            particle_angular_velocity,
+            time,
+            dt,
+            wall_spring,
+            shaft_torque,
+            guard,
+        )
         particle_force[i] = force
         particle_torque[i] = torque
         particle_rolling[i] = rolling_budget

@@ -16,38 +16,41 @@ default. ``precision = "float64"``: positions and period are vec3d and the separ
 - image L a and the overlap r_i + r_j - |d| are formed in float64, then rounded to float32 for
 the (float32) pair law (kernels/precision.py). Runs after the wall kernel
 (warpscrew/kernels/particle_contact.py), which *assigns* the force arrays; this one adds to
-them.
+them; on the full list the two run fused (:func:`make_wall_pair_kernel`: one pass over the
+spheres, bitwise the two launches). The pair loop itself is a ``wp.func``
+(:func:`make_pair_loads`) shared by both kernels.
 """
+
+import functools
 
 import warp as wp
 from warpscrew.kernels.contact_law import hertz_coulomb, hertz_mindlin
 from warpscrew.kernels.neighbours import list_slot
-from warpscrew.kernels.particle_contact import PairParams
+from warpscrew.kernels.particle_contact import PairParams, Walls, make_particle_wall_loads
 from warpscrew.kernels.precision import image_shift, position_vector, separation
 
 
-def make_pair_kernel(
-    tangential: str,
-    rolling: bool,
-    half: bool,
-    precision: str = "float32",
-    cuda_max_registers: int | None = None,
-    uniform: bool = False,
+@functools.cache
+def make_pair_loads(
+    tangential: str, rolling: bool, half: bool, precision: str = "float32", uniform: bool = False
 ):
-    """The pair kernel for one physics variant (``tangential``: ``"mindlin"`` with history or
-    ``"coulomb"``; ``rolling``: EDEM type-A rolling budget on/off; ``half``: the list stores each
-    pair once and the reaction is scattered to j; ``precision``: ``"float32"`` or ``"float64"``
-    particle positions). ``cuda_max_registers`` caps the registers per thread of the CUDA
-    build (``__maxnreg__``: more resident warps to hide the gathers' latency, at the price of
-    spills; the arithmetic is the same, so the result is bitwise; benchmarks/gpu_pair_tuning.py
-    measures it); None leaves the choice to the compiler. ``uniform``: every sphere has sphere
-    i's radius, mass and material (a monodisperse one-material scene), so j's are not gathered
-    (the same values: bitwise the general kernel on such a scene)."""
+    """The pair loads of one sphere as a ``wp.func`` (cached): ``particle_pair_loads(i, ...)
+    -> (force [N], torque [N m], rolling budget [N m], contact count)`` of sphere i from its
+    list entries, updating their springs in place and, on a half list, scattering the reactions
+    to j with atomics.
+
+    ``tangential``: ``"mindlin"`` with history or ``"coulomb"``; ``rolling``: EDEM type-A
+    rolling budget on/off; ``half``: the list stores each pair once and the reaction is
+    scattered to j; ``precision``: ``"float32"`` or ``"float64"`` particle positions;
+    ``uniform``: every sphere has sphere i's radius, mass and material (a monodisperse
+    one-material scene), so j's are not gathered (the same values: bitwise the general code on
+    such a scene)."""
     position_vec = position_vector(precision)
     pair_law = hertz_mindlin if tangential == "mindlin" else hertz_coulomb
 
-    @wp.kernel(module="unique", cuda_max_registers=cuda_max_registers)
-    def particle_pairs(
+    @wp.func(module="unique")
+    def particle_pair_loads(
+        i: int,
         # model
         particle_radius: wp.array(dtype=float),
         particle_mass: wp.array(dtype=float),
@@ -63,15 +66,13 @@ def make_pair_kernel(
         slot_stride: wp.vec2i,  # the list layout (kernels/neighbours.py list_slot)
         period: position_vec,
         dt: float,
-        # outputs (springs updated in place; forces added to)
+        # outputs (springs updated in place; on a half list, j's loads added to)
         neighbour_spring: wp.array(dtype=wp.vec3),
         particle_force: wp.array(dtype=wp.vec3),
         particle_torque: wp.array(dtype=wp.vec3),
         particle_rolling: wp.array(dtype=float),
         particle_contacts: wp.array(dtype=int),
-        first: int,  # the first particle of this launch (CPU threads: warpscrew/parallel.py)
     ):
-        i = wp.tid() + first
         xi = particle_position[i]
         vi = particle_velocity[i]
         wi = particle_angular_velocity[i]
@@ -135,6 +136,73 @@ def make_pair_kernel(
                     wp.atomic_add(particle_contacts, j, 1)
             else:
                 neighbour_spring[slot] = wp.vec3(0.0)
+        return force, torque, rolling_budget, contacts
+
+    return particle_pair_loads
+
+
+def make_pair_kernel(
+    tangential: str,
+    rolling: bool,
+    half: bool,
+    precision: str = "float32",
+    cuda_max_registers: int | None = None,
+    uniform: bool = False,
+):
+    """The pair kernel for one physics variant (the arguments as :func:`make_pair_loads`): it
+    adds the pair loads to the force arrays the wall kernel assigned. ``cuda_max_registers``
+    caps the registers per thread of the CUDA build (``__maxnreg__``: more resident warps to
+    hide the gathers' latency, at the price of spills; the same arithmetic, so bitwise;
+    benchmarks/gpu_pair_tuning.py measures it); None leaves the choice to the compiler."""
+    position_vec = position_vector(precision)
+    pair_loads = make_pair_loads(tangential, rolling, half, precision, uniform)
+
+    @wp.kernel(module="unique", cuda_max_registers=cuda_max_registers)
+    def particle_pairs(
+        # model
+        particle_radius: wp.array(dtype=float),
+        particle_mass: wp.array(dtype=float),
+        particle_material: wp.array(dtype=int),
+        pairs: PairParams,
+        # state in
+        particle_position: wp.array(dtype=position_vec),
+        particle_velocity: wp.array(dtype=wp.vec3),
+        particle_angular_velocity: wp.array(dtype=wp.vec3),
+        neighbour_index: wp.array(dtype=int),
+        neighbour_count: wp.array(dtype=int),
+        # parameters
+        slot_stride: wp.vec2i,  # the list layout (kernels/neighbours.py list_slot)
+        period: position_vec,
+        dt: float,
+        # outputs (springs updated in place; forces added to)
+        neighbour_spring: wp.array(dtype=wp.vec3),
+        particle_force: wp.array(dtype=wp.vec3),
+        particle_torque: wp.array(dtype=wp.vec3),
+        particle_rolling: wp.array(dtype=float),
+        particle_contacts: wp.array(dtype=int),
+        first: int,  # the first particle of this launch (CPU threads: warpscrew/parallel.py)
+    ):
+        i = wp.tid() + first
+        force, torque, rolling_budget, contacts = pair_loads(
+            i,
+            particle_radius,
+            particle_mass,
+            particle_material,
+            pairs,
+            particle_position,
+            particle_velocity,
+            particle_angular_velocity,
+            neighbour_index,
+            neighbour_count,
+            slot_stride,
+            period,
+            dt,
+            neighbour_spring,
+            particle_force,
+            particle_torque,
+            particle_rolling,
+            particle_contacts,
+        )
         if wp.static(half):  # other threads add to i too
             wp.atomic_add(particle_force, i, force)
             wp.atomic_add(particle_torque, i, torque)
@@ -149,6 +217,106 @@ def make_pair_kernel(
             particle_contacts[i] = particle_contacts[i] + contacts
 
     return particle_pairs
+
+
+def make_wall_pair_kernel(
+    tangential: str,
+    rolling: bool,
+    planes: bool,
+    tubes: bool,
+    shafts: bool,
+    helicoid: bool = False,
+    precision: str = "float32",
+    uniform: bool = False,
+):
+    """The wall kernel and the full-list pair kernel fused: one thread per sphere assigns
+    wall loads + pair loads, summed in the order of the two kernels (walls, then the pairs'
+    own sum added), so bitwise the two launches, while the sphere's own data, the load arrays
+    and a launch are read, written and paid once instead of twice. Full (gather) list only:
+    on a half list other threads add to i. The arguments are the wall kernel's, then the pair
+    kernel's list arrays and parameters (kernels/particle_contact.py, make_pair_kernel)."""
+    position_vec = position_vector(precision)
+    wall_loads = make_particle_wall_loads(
+        tangential, rolling, planes, tubes, shafts, helicoid, precision
+    )
+    pair_loads = make_pair_loads(tangential, rolling, False, precision, uniform)
+
+    @wp.kernel(module="unique")
+    def particle_walls_and_pairs(
+        # model
+        particle_radius: wp.array(dtype=float),
+        particle_mass: wp.array(dtype=float),
+        particle_material: wp.array(dtype=int),
+        pairs: PairParams,
+        walls: Walls,
+        # state in
+        particle_position: wp.array(dtype=position_vec),
+        particle_velocity: wp.array(dtype=wp.vec3),
+        particle_angular_velocity: wp.array(dtype=wp.vec3),
+        time: wp.array(dtype=float),
+        neighbour_index: wp.array(dtype=int),
+        neighbour_count: wp.array(dtype=int),
+        # parameters
+        slot_stride: wp.vec2i,
+        period: position_vec,
+        dt: float,
+        # outputs (springs updated in place; loads assigned)
+        wall_spring: wp.array(dtype=wp.vec3),
+        neighbour_spring: wp.array(dtype=wp.vec3),
+        particle_force: wp.array(dtype=wp.vec3),
+        particle_torque: wp.array(dtype=wp.vec3),
+        particle_rolling: wp.array(dtype=float),
+        particle_contacts: wp.array(dtype=int),
+        shaft_torque: wp.array(dtype=wp.float64),
+        guard: wp.array(dtype=int),
+        first: int,
+    ):
+        i = wp.tid() + first
+        wall_force, wall_torque, wall_rolling, wall_contacts = wall_loads(
+            i,
+            particle_radius,
+            particle_mass,
+            particle_material,
+            pairs,
+            walls,
+            particle_position,
+            particle_velocity,
+            particle_angular_velocity,
+            time,
+            dt,
+            wall_spring,
+            shaft_torque,
+            guard,
+        )
+        force, torque, rolling_budget, contacts = pair_loads(
+            i,
+            particle_radius,
+            particle_mass,
+            particle_material,
+            pairs,
+            particle_position,
+            particle_velocity,
+            particle_angular_velocity,
+            neighbour_index,
+            neighbour_count,
+            slot_stride,
+            period,
+            dt,
+            neighbour_spring,
+            particle_force,
+            particle_torque,
+            particle_rolling,
+            particle_contacts,
+        )
+        particle_force[i] = wall_force + force
+        particle_torque[i] = wall_torque + torque
+        if wp.static(rolling):
+            particle_rolling[i] = wall_rolling + rolling_budget
+        else:
+            particle_rolling[i] = wall_rolling
+        particle_contacts[i] = wall_contacts + contacts
+
+    return particle_walls_and_pairs
 
 
 @wp.kernel

@@ -195,7 +195,7 @@ class Simulation:
     def _build_kernels(self) -> None:
         from .kernels.neighbours import make_neighbour_build_kernel
         from .kernels.particle_contact import make_particle_force_kernel
-        from .kernels.particle_pairs import make_pair_kernel
+        from .kernels.particle_pairs import make_pair_kernel, make_wall_pair_kernel
 
         s = self.scene.settings
         ws = self.model.wall_set
@@ -226,6 +226,23 @@ class Simulation:
             self.half_list,
             precision=s.precision,
             uniform=self.model.uniform_particles,
+        )
+        # full list: the wall and pair kernels fused into one pass over the spheres (bitwise
+        # the two; set fuse_wall_pairs = False to launch them apart)
+        self.fuse_wall_pairs = True
+        self._k_wall_pairs = (
+            None
+            if self.half_list
+            else make_wall_pair_kernel(
+                s.tangential_model,
+                s.rolling_model != "none",
+                bool(ws.planes),
+                bool(ws.tubes),
+                bool(ws.shafts),
+                helicoid=ws.helicoid is not None,
+                precision=s.precision,
+                uniform=self.model.uniform_particles,
+            )
         )
         from .kernels.integrate import kick_drift_kernel, period_vectors_f64
         from .kernels.neighbours import displacement_kernel
@@ -433,6 +450,21 @@ class Simulation:
         dt = self.dt if history_dt is None else history_dt
         st, md = self.state, self.model
         n = md.particle_count
+        if n and self.fuse_wall_pairs and self._k_wall_pairs is not None:
+            common, loads = self._pair_arguments(dt)
+            self.launcher.launch(
+                self._k_wall_pairs,
+                n,
+                inputs=[
+                    *common[:4],  # radius, mass, material, pair table
+                    md.walls,
+                    *common[4:7],  # position, velocity, angular velocity
+                    st.time,
+                    *common[7:12],  # list index and count, slot stride, period, dt
+                ],
+                outputs=[st.wall_spring, common[12], *loads, st.shaft_torque, st.guard],
+            )
+            return
         self.launcher.launch(
             self._k_force,
             n,

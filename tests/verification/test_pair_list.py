@@ -108,3 +108,33 @@ def test_uniform_spheres_skip_gathers_bitwise() -> None:
         assert np.array_equal(runs[0][0], runs[1][0])
         assert np.array_equal(runs[0][1], runs[1][1])
     assert not ws.Simulation(packed_box("full")).model.uniform_particles  # r = 0.8-1.2 mm
+
+
+def test_fused_wall_and_pair_kernel_is_bitwise_the_two() -> None:
+    """On a full list the wall and pair kernels run fused (one pass over the spheres,
+    Simulation.fuse_wall_pairs); it sums walls then pairs as the two kernels do, so the result
+    is bitwise theirs: box planes, and a screw pitch (tube, shaft, fibres, periodic seam)."""
+    import sys
+    from pathlib import Path
+
+    sys.path.insert(0, str(Path(__file__).parent))
+    from screw_pitch import screw_pitch
+
+    for scene, steps in ((packed_box("full"), 400), (screw_pitch(300, pair_list="full"), 400)):
+        runs = []
+        for fused in (True, False):
+            sim = ws.Simulation(scene)
+            assert sim._k_wall_pairs is not None  # a full list
+            sim.fuse_wall_pairs = fused
+            sim.step(steps)
+            runs.append(
+                (
+                    sim.positions(),
+                    sim.velocities(),
+                    sim.state.shaft_torque.numpy(),
+                    int(sim.state.particle_contacts.numpy().sum()),  # walls + pairs
+                )
+            )
+        assert runs[0][3] > 0  # contacts act
+        for a, b in zip(runs[0][:3], runs[1][:3], strict=True):
+            assert np.array_equal(a, b)  # the same sums in the same order: bitwise
