@@ -41,12 +41,16 @@ def settling_bed(
     graphs: str = "on",
     layout: str = "particle_major",
     skin: float | None = None,
+    fuse: str = "on",
+    registers: int = 0,
 ) -> dict:
     """The peer benchmark's dense bed (benchmarks/peers/bed.py, same scene and dt as the
     LIGGGHTS deck): ``warmup`` untimed steps (settling), then ``steps`` timed ones; ``graphs``
     "on"/"off": steps between host checks replayed from CUDA graphs or launched one by one;
     ``layout``: the contact list's ``settings.neighbour_layout``; ``skin``: its
-    ``settings.neighbour_skin`` [fraction of the radius] (None: the default)."""
+    ``settings.neighbour_skin`` [fraction of the radius] (None: the default); ``fuse``
+    "on"/"off": the full list's wall and pair kernels fused or apart; ``registers``: a CUDA
+    register cap for the fused kernel (0: none)."""
     import warpscrew as ws
     from benchmarks import settling_bed as sb
     from benchmarks.peers import bed as bedmod
@@ -65,6 +69,22 @@ def settling_bed(
     t_init = time.perf_counter()
     sim = ws.Simulation(scene, device=device)
     t_init = time.perf_counter() - t_init
+    sim.fuse_wall_pairs = fuse == "on"
+    if registers and sim._k_wall_pairs is not None:
+        from warpscrew.kernels.particle_pairs import make_wall_pair_kernel
+
+        s, ws_ = scene.settings, sim.model.wall_set
+        sim._k_wall_pairs = make_wall_pair_kernel(
+            s.tangential_model,
+            s.rolling_model != "none",
+            bool(ws_.planes),
+            bool(ws_.tubes),
+            bool(ws_.shafts),
+            helicoid=ws_.helicoid is not None,
+            precision=s.precision,
+            uniform=sim.model.uniform_particles,
+            cuda_max_registers=registers,
+        )
     sim.step(max(warmup, 50))
     sim.synchronize()
     t0 = time.perf_counter()
@@ -78,8 +98,11 @@ def settling_bed(
     nbytes = bytes_per_sphere_step(entries, touching, 5)
     rate = bed.n * steps / wall
     return {
-        "case": f"bed_{pair_list}_g{graphs}_{layout[:4]}",
+        "case": f"bed_{pair_list}_g{graphs}_{layout[:4]}_fuse{fuse}_r{registers}",
         "layout": layout,
+        "fused": bool(sim.fuse_wall_pairs and sim._k_wall_pairs is not None),
+        "registers": registers,
+        "uniform": bool(sim.model.uniform_particles),
         "neighbour_skin": scene.settings.neighbour_skin,
         "n": bed.n,
         "steps": steps,
@@ -235,6 +258,8 @@ def main() -> None:
         help="settings.neighbour_layout values, bed and screw (bitwise the same physics)",
     )
     p.add_argument("--skins", default="", help="bed: settings.neighbour_skin values")
+    p.add_argument("--fuse", default="on", help="bed: on,off (wall + pair kernels fused)")
+    p.add_argument("--registers", default="0", help="bed: CUDA register caps, 0 = none")
     a = p.parse_args()
     import warp as wp
 
@@ -244,8 +269,17 @@ def main() -> None:
     for n in [int(s) for s in a.sizes.split(",") if s]:
         for pl in a.pair_lists.split(","):
             for g in a.graphs.split(","):
-                for lay, sk in [(x, y) for x in a.layouts.split(",") for y in skins]:
-                    rows.append(settling_bed(n, a.device, a.steps, a.warmup, pl, g, lay, sk))
+                combos = [
+                    (lay, sk, fu, int(rg))
+                    for lay in a.layouts.split(",")
+                    for sk in skins
+                    for fu in a.fuse.split(",")
+                    for rg in a.registers.split(",")
+                ]
+                for lay, sk, fu, rg in combos:
+                    rows.append(
+                        settling_bed(n, a.device, a.steps, a.warmup, pl, g, lay, sk, fu, rg)
+                    )
                     print(rows[-1], flush=True)
     if a.screw_steps:
         first = None

@@ -228,20 +228,22 @@ def make_wall_pair_kernel(
     helicoid: bool = False,
     precision: str = "float32",
     uniform: bool = False,
+    cuda_max_registers: int | None = None,
 ):
     """The wall kernel and the full-list pair kernel fused: one thread per sphere assigns
     wall loads + pair loads, summed in the order of the two kernels (walls, then the pairs'
     own sum added), so bitwise the two launches, while the sphere's own data, the load arrays
     and a launch are read, written and paid once instead of twice. Full (gather) list only:
     on a half list other threads add to i. The arguments are the wall kernel's, then the pair
-    kernel's list arrays and parameters (kernels/particle_contact.py, make_pair_kernel)."""
+    kernel's list arrays and parameters (kernels/particle_contact.py, make_pair_kernel);
+    ``cuda_max_registers`` as in :func:`make_pair_kernel`."""
     position_vec = position_vector(precision)
     wall_loads = make_particle_wall_loads(
         tangential, rolling, planes, tubes, shafts, helicoid, precision
     )
     pair_loads = make_pair_loads(tangential, rolling, False, precision, uniform)
 
-    @wp.kernel(module="unique")
+    @wp.kernel(module="unique", cuda_max_registers=cuda_max_registers)
     def particle_walls_and_pairs(
         # model
         particle_radius: wp.array(dtype=float),
