@@ -451,19 +451,8 @@ class Simulation:
         st, md = self.state, self.model
         n = md.particle_count
         if n and self.fuse_wall_pairs and self._k_wall_pairs is not None:
-            common, loads = self._pair_arguments(dt)
-            self.launcher.launch(
-                self._k_wall_pairs,
-                n,
-                inputs=[
-                    *common[:4],  # radius, mass, material, pair table
-                    md.walls,
-                    *common[4:7],  # position, velocity, angular velocity
-                    st.time,
-                    *common[7:12],  # list index and count, slot stride, period, dt
-                ],
-                outputs=[st.wall_spring, common[12], *loads, st.shaft_torque, st.guard],
-            )
+            inputs, outputs = self._wall_pair_arguments(dt)
+            self.launcher.launch(self._k_wall_pairs, n, inputs=inputs, outputs=outputs)
             return
         self.launcher.launch(
             self._k_force,
@@ -517,6 +506,19 @@ class Simulation:
             st.particle_rolling,
             st.particle_contacts,
         ]
+
+    def _wall_pair_arguments(self, dt: float) -> tuple[list, list]:
+        """The fused wall + pair kernel's inputs and outputs (without ``first``)."""
+        st, md = self.state, self.model
+        common, loads = self._pair_arguments(dt)
+        inputs = [
+            *common[:4],  # radius, mass, material, pair table
+            md.walls,
+            *common[4:7],  # position, velocity, angular velocity
+            st.time,
+            *common[7:12],  # list index and count, slot stride, period, dt
+        ]
+        return inputs, [st.wall_spring, common[12], *loads, st.shaft_torque, st.guard]
 
     def _launch_pairs(self, dt: float) -> None:
         """The pair kernel over the neighbour list. On a half list with several CPU threads,
