@@ -31,7 +31,7 @@ run_stage() {
       python3 -m benchmarks.gpu_check --device cuda:0 --out "$OUT/check.json" 2>&1 | tee "$OUT/check.log" ;;
     screw)
       python3 -m benchmarks.gpu_suite --device cuda:0 --sizes "" --screw-steps "${SCREW_STEPS:-3000}" \
-        --out "$OUT/screw.json" 2>&1 | tee "$OUT/screw.log" ;;
+        --layouts "${SUITE_LAYOUTS:-particle_major,slot_major}" --out "$OUT/screw.json" 2>&1 | tee "$OUT/screw.log" ;;
     suite)
       python3 -m benchmarks.gpu_suite --device cuda:0 --sizes "${SIZES:-1000,10000,100000,1000000,4000000}" \
         --steps "${STEPS:-500}" --warmup "${WARMUP:-2000}" --pair-lists "${PAIR_LISTS:-full,half}" \
