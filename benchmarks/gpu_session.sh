@@ -31,14 +31,15 @@ run_stage() {
       python3 -m benchmarks.gpu_check --device cuda:0 --out "$OUT/check.json" 2>&1 | tee "$OUT/check.log" ;;
     screw)
       python3 -m benchmarks.gpu_suite --device cuda:0 --sizes "" --screw-steps "${SCREW_STEPS:-3000}" \
-        --layouts "${SUITE_LAYOUTS:-particle_major,slot_major}" --out "$OUT/screw.json" 2>&1 | tee "$OUT/screw.log" ;;
+        --layouts "${SUITE_LAYOUTS:-particle_major,slot_major}" ${SCREW_VARIANTS:+--screw-variants "$SCREW_VARIANTS"} \
+        --out "$OUT/screw.json" 2>&1 | tee "$OUT/screw.log" ;;
     suite)
       python3 -m benchmarks.gpu_suite --device cuda:0 --sizes "${SIZES:-1000,10000,100000,1000000,4000000}" \
         --steps "${STEPS:-500}" --warmup "${WARMUP:-2000}" --pair-lists "${PAIR_LISTS:-full,half}" \
         --graphs "${GRAPHS:-on,off}" --layouts "${SUITE_LAYOUTS:-particle_major,slot_major}" \
         --skins "${SKINS:-}" --fuse "${FUSE:-on}" --registers "${REGISTERS:-0}" --screw-steps 0 --bandwidth --out "$OUT/suite${SUITE_TAG:-}.json" 2>&1 | tee "$OUT/suite${SUITE_TAG:-}.log" ;;
     profile)
-      for fk in per_node per_fibre; do
+      for fk in ${FIBRE_KERNELS:-per_node per_fibre}; do
         python3 -m benchmarks.gpu_profile --device cuda:0 --fibre-kernel "$fk" \
           --out "$OUT/profile_$fk.json" 2>&1 | tee "$OUT/profile_$fk.log"
       done ;;
