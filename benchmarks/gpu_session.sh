@@ -50,7 +50,7 @@ run_stage() {
       done ;;
     pairtune)
       python3 -m benchmarks.gpu_pair_tuning --device cuda:0 --n "${BED_N:-1000000}" --warmup 8000 \
-        --out "$OUT/pairtune.json" 2>&1 | tee "$OUT/pairtune.log" ;;
+        ${PAIRTUNE_ARGS:-} --out "$OUT/pairtune.json" 2>&1 | tee "$OUT/pairtune.log" ;;
     stability)
       python3 -m benchmarks.gpu_suite --device cuda:0 --sizes "" --screw-steps 0 \
         --fractions 0.2,0.15 --stability-duration 0.15 --out "$OUT/stability.json" 2>&1 | tee "$OUT/stability.log" ;;
