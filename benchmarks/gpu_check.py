@@ -6,6 +6,8 @@ WARPSCREW_CPU_GRAPHS=1; this runs them on CUDA, where graphs are captured for re
   same order of additions, kernels/fibre_parallel.py);
 * a dense packed box (full list: gathers, no atomics): steps replayed from graphs (and
   recorded launches, Launcher.run) against plain wp.launch calls, bitwise;
+* the same box with the wall and pair kernels fused (Simulation.fuse_wall_pairs) against
+  the two launches: bitwise;
 * the same box with the slot-major contact list (settings.neighbour_layout) against the
   particle-major one, both replayed from graphs: bitwise (only the addresses differ);
 * a small screw section (particle-fibre loads are scattered with atomics, so only close):
@@ -96,6 +98,26 @@ def list_layouts(device: str) -> dict:
     }
 
 
+def fused_walls(device: str) -> dict:
+    sys.path.insert(0, "tests/verification")
+    from test_pair_list import packed_box
+
+    import warpscrew as ws
+
+    runs = {}
+    for fused in (False, True):
+        sim = ws.Simulation(packed_box("full"), device=device, check_interval=16)
+        sim.fuse_wall_pairs = fused  # one fused wall + pair kernel, or the two
+        sim.step(400)
+        runs[fused] = (sim.positions(), sim.velocities())
+    a, b = runs[False], runs[True]
+    return {
+        "case": "packed box, wall + pair kernels apart vs fused",
+        "bitwise": bool(np.array_equal(a[0], b[0]) and np.array_equal(a[1], b[1])),
+        "max_position_diff_m": float(np.abs(a[0] - b[0]).max()),
+    }
+
+
 def small_screw(device: str) -> dict:
     import warpscrew as ws
 
@@ -145,7 +167,7 @@ def main() -> None:
     p.add_argument("--out", default="gpu_check.json")
     a = p.parse_args()
     rows = []
-    for fn in (fibres_alone, packed_bed, list_layouts, small_screw):
+    for fn in (fibres_alone, packed_bed, list_layouts, fused_walls, small_screw):
         try:
             rows.append(fn(a.device))
         except Exception as err:  # noqa: BLE001 - report every check, keep going

@@ -125,10 +125,11 @@ class Simulation:
         from .feed import attach_feed  # open feed: capacity-sized arrays, inlet/outlet events
 
         self.feed = attach_feed(self)
-        # CUDA: the fibres advance on their own stream beside the particle forces
-        # (_step_launches); set overlap_streams = False before the first step to run them
-        # in order on one stream (bitwise the same: the two write disjoint arrays)
-        self.overlap_streams = True
+        # CUDA: overlap_streams = True advances the fibres on their own stream beside the
+        # particle forces (_step_launches), bitwise the one-stream order (the two write
+        # disjoint arrays). Opt-in until a GPU run measures it: gpu_suite's screw variants
+        # "per_node:on" against "per_node:on:one_stream" (benchmarks/README.md, session 6)
+        self.overlap_streams = False
         self._fibre_stream_cache = None
         # CUDA graphs of whole steps (_step_graph_key)
         self._step_graphs: dict[tuple, Any] = {}
@@ -227,9 +228,10 @@ class Simulation:
             precision=s.precision,
             uniform=self.model.uniform_particles,
         )
-        # full list: the wall and pair kernels fused into one pass over the spheres (bitwise
-        # the two; set fuse_wall_pairs = False to launch them apart)
-        self.fuse_wall_pairs = True
+        # full list: the wall and pair kernels fused into one pass over the spheres, bitwise
+        # the two launches (tests/verification/test_pair_list.py). Opt-in (True) until a GPU
+        # run measures it: `gpu_suite --fuse on,off` (benchmarks/README.md, session 6)
+        self.fuse_wall_pairs = False
         self._k_wall_pairs = (
             None
             if self.half_list
