@@ -46,7 +46,7 @@ def main() -> None:
     sim.step(a.warmup)
     sim.synchronize()
     s = scene.settings
-    st, walls = sim.state, sim.model.wall_set
+    st = sim.state
     common, main_out = sim._pair_arguments(sim.dt)
     fused_in, fused_out = sim._wall_pair_arguments(sim.dt)
     state = [st.neighbour_spring, st.wall_spring, *main_out, st.shaft_torque, st.guard]
@@ -69,17 +69,11 @@ def main() -> None:
                 s.tangential_model, rolling, sim.half_list, s.precision, regs or None, uniform
             )
             return kernel, [*common, *main_out, 0]
-        kernel = make_wall_pair_kernel(  # the fused wall + pair kernel the engine runs
-            s.tangential_model,
-            rolling,
-            bool(walls.planes),
-            bool(walls.tubes),
-            bool(walls.shafts),
-            helicoid=walls.helicoid is not None,
-            precision=s.precision,
-            uniform=uniform,
-            cuda_max_registers=regs or None,
-        )
+        kernel = sim.wall_pair_kernel(regs or None)  # the fused kernel the engine runs
+        if uniform != sim.model.uniform_particles:
+            kernel = make_wall_pair_kernel(
+                *sim._wall_variant(), uniform=uniform, cuda_max_registers=regs or None
+            )
         return kernel, [*fused_in, *fused_out, 0]
 
     kinds = [k for k in a.kernels.split(",") if k != "fused" or not sim.half_list]

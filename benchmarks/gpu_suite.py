@@ -71,20 +71,7 @@ def settling_bed(
     t_init = time.perf_counter() - t_init
     sim.fuse_wall_pairs = fuse == "on"
     if registers and sim._k_wall_pairs is not None:
-        from warpscrew.kernels.particle_pairs import make_wall_pair_kernel
-
-        s, ws_ = scene.settings, sim.model.wall_set
-        sim._k_wall_pairs = make_wall_pair_kernel(
-            s.tangential_model,
-            s.rolling_model != "none",
-            bool(ws_.planes),
-            bool(ws_.tubes),
-            bool(ws_.shafts),
-            helicoid=ws_.helicoid is not None,
-            precision=s.precision,
-            uniform=sim.model.uniform_particles,
-            cuda_max_registers=registers,
-        )
+        sim._k_wall_pairs = sim.wall_pair_kernel(cuda_max_registers=registers)
     sim.step(max(warmup, 50))
     sim.synchronize()
     t0 = time.perf_counter()

@@ -196,10 +196,9 @@ class Simulation:
     def _build_kernels(self) -> None:
         from .kernels.neighbours import make_neighbour_build_kernel
         from .kernels.particle_contact import make_particle_force_kernel
-        from .kernels.particle_pairs import make_pair_kernel, make_wall_pair_kernel
+        from .kernels.particle_pairs import make_pair_kernel
 
         s = self.scene.settings
-        ws = self.model.wall_set
         self.periodic = self.screw is not None and self.screw.periodic
         cuda = wp.get_device(self.device).is_cuda
         self.half_list = s.pair_list == "half" or (s.pair_list == "auto" and not cuda)
@@ -212,15 +211,7 @@ class Simulation:
         self._k_build = make_neighbour_build_kernel(
             self.periodic, half=self.half_list, precision=s.precision
         )
-        self._k_force = make_particle_force_kernel(
-            s.tangential_model,
-            s.rolling_model != "none",
-            bool(ws.planes),
-            bool(ws.tubes),
-            bool(ws.shafts),
-            helicoid=ws.helicoid is not None,
-            precision=s.precision,
-        )
+        self._k_force = make_particle_force_kernel(*self._wall_variant())
         self._k_pairs = make_pair_kernel(
             s.tangential_model,
             s.rolling_model != "none",
@@ -232,20 +223,7 @@ class Simulation:
         # the two launches (tests/verification/test_pair_list.py). Opt-in (True) until a GPU
         # run measures it: `gpu_suite --fuse on,off` (benchmarks/README.md, session 6)
         self.fuse_wall_pairs = False
-        self._k_wall_pairs = (
-            None
-            if self.half_list
-            else make_wall_pair_kernel(
-                s.tangential_model,
-                s.rolling_model != "none",
-                bool(ws.planes),
-                bool(ws.tubes),
-                bool(ws.shafts),
-                helicoid=ws.helicoid is not None,
-                precision=s.precision,
-                uniform=self.model.uniform_particles,
-            )
-        )
+        self._k_wall_pairs = None if self.half_list else self.wall_pair_kernel()
         from .kernels.integrate import kick_drift_kernel, period_vectors_f64
         from .kernels.neighbours import displacement_kernel
 
@@ -410,6 +388,31 @@ class Simulation:
             wp.zeros(n * cap, dtype=int, device=self.device),
             wp.zeros(n, dtype=int, device=self.device),
             wp.zeros(n * cap, dtype=wp.vec3, device=self.device),
+        )
+
+    def _wall_variant(self) -> tuple:
+        """The wall kernels' compile-time variant: (tangential model, rolling on, planes,
+        tubes, shafts, helicoid, precision), as make_particle_force_kernel takes it."""
+        s, ws = self.scene.settings, self.model.wall_set
+        return (
+            s.tangential_model,
+            s.rolling_model != "none",
+            bool(ws.planes),
+            bool(ws.tubes),
+            bool(ws.shafts),
+            ws.helicoid is not None,
+            s.precision,
+        )
+
+    def wall_pair_kernel(self, cuda_max_registers: int | None = None) -> Any:
+        """The fused wall + pair kernel for this scene (full list; kernels/particle_pairs.py
+        make_wall_pair_kernel), with an optional CUDA register cap (benchmarks tune it)."""
+        from .kernels.particle_pairs import make_wall_pair_kernel
+
+        return make_wall_pair_kernel(
+            *self._wall_variant(),
+            uniform=self.model.uniform_particles,
+            cuda_max_registers=cuda_max_registers,
         )
 
     @property
