@@ -33,26 +33,36 @@ def fibres_alone(device: str) -> dict:
 
     base = ws.load_scene("flexible_screw").with_overrides({"fills.0.count": 0})
     out = {}
-    for kernel, graphs in (("per_fibre", False), ("per_node", True)):
+    for kernel, graphs in (
+        ("per_fibre", False),
+        ("per_node", True),
+        ("per_block", False),
+        ("per_block", True),
+    ):
         scene = base.with_overrides(
             {"settings.fibre_kernel": kernel, "settings.cuda_graphs": graphs}
         )
         sim = ws.Simulation(scene, device=device)
         sim.step(400)
         fs = sim.fibres.system
-        out[kernel] = (
+        out[(kernel, graphs)] = (
             fs.node_position.numpy(),
             fs.node_orientation.numpy(),
             fs.fibre_root_torque.numpy(),
             len(fs._graphs),
         )
-    a, b = out["per_fibre"], out["per_node"]
-    return {
-        "case": "fibres alone, per_fibre vs per_node+graphs",
-        "bitwise": all(np.array_equal(x, y) for x, y in zip(a[:3], b[:3], strict=True)),
-        "max_node_diff_m": float(np.abs(a[0] - b[0]).max()),
-        "fibre_graphs": b[3],
-    }
+    a = out[("per_fibre", False)]
+    row = {"case": "fibres alone, per_fibre vs per_node+graphs, per_block plain and graphs"}
+    for key, b in out.items():
+        if key == ("per_fibre", False):
+            continue
+        name = f"{key[0]}_{'graphs' if key[1] else 'plain'}"
+        row[f"{name}_bitwise"] = all(
+            np.array_equal(x, y) for x, y in zip(a[:3], b[:3], strict=True)
+        )
+        row[f"{name}_max_node_diff_m"] = float(np.abs(a[0] - b[0]).max())
+        row[f"{name}_fibre_graphs"] = b[3]
+    return row
 
 
 def packed_bed(device: str) -> dict:
@@ -128,6 +138,8 @@ def small_screw(device: str) -> dict:
         ("per_fibre", False, False),
         ("per_node", True, False),
         ("per_node", True, True),
+        ("per_block", True, False),
+        ("per_block", True, True),
     ):
         scene = base.with_overrides(
             {
@@ -158,6 +170,13 @@ def small_screw(device: str) -> dict:
         "two_streams_bitwise_one": bool(np.array_equal(b[0], c[0]) and np.array_equal(b[1], c[1])),
         "two_streams_max_particle_diff_m": float(np.abs(b[0] - c[0]).max()),
         "two_streams_step_graphs": c[3],
+        "per_block_bitwise_per_node": all(
+            np.array_equal(x, y) for x, y in zip(b[:3], runs[("per_block", False)][:3], strict=True)
+        ),
+        "per_block_two_streams_bitwise_per_node": all(
+            np.array_equal(x, y) for x, y in zip(c[:3], runs[("per_block", True)][:3], strict=True)
+        ),
+        "per_block_max_particle_diff_m": float(np.abs(b[0] - runs[("per_block", False)][0]).max()),
     }
 
 

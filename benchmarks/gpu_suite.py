@@ -112,10 +112,11 @@ def settling_bed(
 # default-screw variants "fibre_kernel:graphs[:softening]": the session-3 path (one thread
 # per fibre, plain launches), the per-node fibre kernel without and with CUDA graphs, and the
 # last two with 10x particle softening (below the noise in docs/tradeoff.md); "one_stream":
-# the fibres not on their own CUDA stream (as before session 6)
+# the fibres not on their own CUDA stream (as before session 6); per_block: all inner steps
+# of an outer step in one launch, a block per fibre (session 7)
 SCREW_VARIANTS = (
     "per_fibre:off,per_node:off,per_node:on:one_stream,per_node:on,per_node:on:10:one_stream,"
-    "per_node:on:10"
+    "per_node:on:10,per_block:off:one_stream,per_block:on:one_stream,per_block:on,per_block:on:10"
 )
 
 

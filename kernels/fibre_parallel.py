@@ -20,6 +20,12 @@ launch overhead than they save, so on CUDA warpscrew/fibre.py captures them once
 graph and replays it (``settings.cuda_graphs``); the carrier's angle and rate then come from a
 device array (``carrier_motion``: (1,) vec2 [rad, rad/s] at the start of the outer step),
 written before each replay, instead of kernel arguments frozen into the graph.
+
+``settings.fibre_kernel = "per_block"`` (:func:`block_kernel`) runs the same three phases for
+all inner steps of an outer step in *one* launch: a CUDA block per fibre, one thread per node,
+``__syncthreads()`` between the phases (:func:`block_barrier`). Even replayed from a graph, the
+45 per-node launches of an outer step cost a few microseconds each in launch latency; the block
+kernel pays that once (benchmarks/README.md, session 7).
 """
 
 import functools
@@ -52,10 +58,9 @@ class BondLoads:
     torque_b: wp.array(dtype=wp.vec3)
 
 
-@wp.kernel(module="unique")
-def fibre_bond_kernel(model: FibreModel, state: FibreState, bond_loads: BondLoads):
-    """bond_loads <- the elastic + damping loads of every bond (one thread per bond)."""
-    bond = wp.tid()
+@wp.func
+def bond_phase(model: FibreModel, state: FibreState, bond_loads: BondLoads, bond: int):
+    """bond_loads[bond] <- the elastic + damping loads of ``bond`` (``bond_load``)."""
     a = bond_node_a(model, bond)
     load = bond_load_of(model, state, bond, a, node_quat(state, a), node_quat(state, a + 1))
     bond_loads.force[bond] = load.force
@@ -63,12 +68,19 @@ def fibre_bond_kernel(model: FibreModel, state: FibreState, bond_loads: BondLoad
     bond_loads.torque_b[bond] = load.torque_b
 
 
-@functools.cache
-def node_kernel(with_wall: bool):
-    """The node kernel variant (one per value, cached): tube-wall contact compiled in or out."""
+@wp.kernel(module="unique")
+def fibre_bond_kernel(model: FibreModel, state: FibreState, bond_loads: BondLoads):
+    """bond_loads <- the elastic + damping loads of every bond (one thread per bond)."""
+    bond_phase(model, state, bond_loads, wp.tid())
 
-    @wp.kernel(module="unique")
-    def fibre_node_kernel(
+
+@functools.cache
+def node_phase(with_wall: bool):
+    """The node phase (one ``wp.func`` per value, cached): tube-wall contact compiled in or
+    out."""
+
+    @wp.func
+    def fibre_node_phase(
         model: FibreModel,
         state: FibreState,
         loads: FibreLoads,
@@ -76,10 +88,10 @@ def node_kernel(with_wall: bool):
         wall: Wall,
         bond_loads: BondLoads,
         dt: float,
+        i: int,
     ):
-        """Node loads F = F_ext - F_left + F_right + m g (+ wall), tau likewise [N, N m], then
-        v += dt F/m, x += dt v for the free nodes (one thread per node; dt [s])."""
-        i = wp.tid()
+        """Node i's loads F = F_ext - F_left + F_right + m g (+ wall), tau likewise [N, N m],
+        then v += dt F/m, x += dt v if it is free (dt [s])."""
         npf = model.nodes_per_fibre
         fibre = i / npf
         k = i % npf
@@ -98,6 +110,27 @@ def node_kernel(with_wall: bool):
             node_wall_contact(model, state, loads, wall, dt, i)
         if k >= model.fibre_clamped[fibre]:
             node_translate(model, state, loads, dt, i)
+
+    return fibre_node_phase
+
+
+@functools.cache
+def node_kernel(with_wall: bool):
+    """The node kernel variant (one per value, cached): tube-wall contact compiled in or out."""
+    phase = node_phase(with_wall)
+
+    @wp.kernel(module="unique")
+    def fibre_node_kernel(
+        model: FibreModel,
+        state: FibreState,
+        loads: FibreLoads,
+        carrier: Carrier,
+        wall: Wall,
+        bond_loads: BondLoads,
+        dt: float,
+    ):
+        """:func:`node_phase` of every node (one thread per node; dt [s])."""
+        phase(model, state, loads, carrier, wall, bond_loads, dt, wp.tid())
 
     return fibre_node_kernel
 
@@ -126,3 +159,90 @@ def fibre_rotation_kernel(
         fibre_root_torque[fibre] = wp.float64(0.0) + torque
     else:
         fibre_root_torque[fibre] = fibre_root_torque[fibre] + torque
+
+
+# --------------------------------------------------------------------------------------------
+# per block: one CUDA block per fibre, all inner steps in one launch
+# --------------------------------------------------------------------------------------------
+
+
+@wp.func_native("#if defined(__CUDA_ARCH__)\n__syncthreads();\n#endif\n")
+def block_barrier():
+    """``__syncthreads()`` on CUDA: every thread of the block waits here, and the global
+    memory writes made before it are visible to the whole block after it (CUDA C++ Programming
+    Guide, "Synchronization functions"). A no-op on the CPU, where one thread runs all the
+    lanes of a fibre phase by phase, so the order of the phases is the same."""
+    ...
+
+
+@functools.cache
+def block_kernel(with_wall: bool):
+    """The per-block kernel variant (one per value, cached): tube-wall contact compiled in
+    or out."""
+    phase = node_phase(with_wall)
+
+    @wp.kernel(module="unique")
+    def fibre_block_kernel(
+        model: FibreModel,
+        state: FibreState,
+        loads: FibreLoads,
+        carrier: Carrier,
+        wall: Wall,
+        bond_loads: BondLoads,
+        carrier_motion: wp.array(dtype=wp.vec2),
+        dt: float,
+        steps: int,
+        threads_per_fibre: int,
+        lanes_per_thread: int,
+        fibre_root_torque: wp.array(dtype=wp.float64),
+    ):
+        """``steps`` inner steps of length dt [s] of the per-node kernels in one launch.
+
+        Thread t serves fibre t / threads_per_fibre and its lanes (bond and node numbers
+        within the fibre) l0 .. l0 + lanes_per_thread - 1, l0 = (t % threads_per_fibre)
+        lanes_per_thread. On CUDA a block is one fibre (threads_per_fibre = block size >=
+        nodes per fibre, one lane per thread) and :func:`block_barrier` separates the three
+        phases of each inner step: bonds (:func:`bond_phase`), nodes (:func:`node_phase`) and
+        the fibre's rotation (``fibre_rotate``, lane 0). On the CPU one thread takes all lanes
+        (threads_per_fibre = 1). Either way each phase reads only what the previous phases
+        wrote, as in the three per-node launches, so the result is bitwise theirs
+        (tests/verification/test_fibre_kernel.py). fibre_root_torque [N m] <- the sum over the
+        steps of the drive torque; carrier_motion[0] = (angle [rad], rate [rad/s]) at the
+        start of the outer step."""
+        tid = wp.tid()
+        fibre = tid / threads_per_fibre
+        first_lane = (tid % threads_per_fibre) * lanes_per_thread
+        npf = model.nodes_per_fibre
+        segments = npf - 1
+        motion = carrier_motion[0]
+        total = wp.float64(0.0)
+        for s in range(steps):
+            for offset in range(lanes_per_thread):
+                k = first_lane + offset
+                if k < segments:
+                    bond_phase(model, state, bond_loads, fibre * segments + k)
+            block_barrier()
+            for offset in range(lanes_per_thread):
+                k = first_lane + offset
+                if k < npf:
+                    phase(model, state, loads, carrier, wall, bond_loads, dt, fibre * npf + k)
+            block_barrier()
+            if first_lane == 0:
+                angle_end = motion[0] + motion[1] * dt * float(s + 1)
+                total = total + fibre_rotate(
+                    model, state, loads, carrier.origin, carrier.axis, motion[1], dt, angle_end,
+                    fibre,
+                )  # fmt: skip
+            block_barrier()
+        if first_lane == 0:
+            fibre_root_torque[fibre] = total
+
+    return fibre_block_kernel
+
+
+def block_threads(nodes_per_fibre: int, is_cuda: bool) -> tuple[int, int]:
+    """(threads per fibre, lanes per thread) of :func:`block_kernel`: on CUDA a block of whole
+    warps (32 threads) with at least one thread per node; on the CPU one thread per fibre."""
+    if not is_cuda:
+        return 1, int(nodes_per_fibre)
+    return 32 * ((int(nodes_per_fibre) + 31) // 32), 1

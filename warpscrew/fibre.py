@@ -720,19 +720,21 @@ class FibreSystem:
             and self._contact is None
             and self._qs is None
         )
-        if choice == "per_node" and not supported:
+        if choice in ("per_node", "per_block") and not supported:
             raise SceneError(
                 "settings",
                 "fibre_kernel",
                 choice,
                 f"'auto' or 'per_fibre' with fibre_treatment {self.treatment!r}"
                 + (" and fibre_fibre_contact on" if self._contact is not None else "")
-                + " (the per-node kernel implements 'substep' and 'axial_scaled' without "
+                + f" (the {choice} kernel implements 'substep' and 'axial_scaled' without "
                 "fibre-fibre contact)",
             )
         self.per_node = supported and (
-            choice == "per_node" or (choice == "auto" and self.device.is_cuda)
+            choice in ("per_node", "per_block") or (choice == "auto" and self.device.is_cuda)
         )
+        # per_block: the per-node phases of all inner steps in one launch (a block per fibre)
+        self.per_block = self.per_node and choice == "per_block"
         self._graphs: dict = {}
         self._graphs_seen: set = set()
         self.capturing = False  # inside a step graph's capture (Simulation._step_graphed)
@@ -747,6 +749,9 @@ class FibreSystem:
         self._bond_loads = bl
         self._carrier_motion = wp.zeros(1, dtype=wp.vec2, device=self.device)
         self._node_kernel = kp.node_kernel(bool(self.tube is not None))
+        if self.per_block:
+            self._block_kernel = kp.block_kernel(bool(self.tube is not None))
+            self._block_threads = kp.block_threads(self.nodes_per_fibre, self.device.is_cuda)
         from .parallel import graphs_supported
 
         self.use_graphs = bool(self.settings.cuda_graphs) and graphs_supported(self.device)
@@ -759,6 +764,13 @@ class FibreSystem:
         nbonds = self.fibre_count * self.segments
         nodes = self.fibre_count * self.nodes_per_fibre
         m, st, ld = self._model, self._state, self._loads
+        if self.per_block:  # all inner steps in one launch, a block per fibre on CUDA
+            threads, lanes = self._block_threads
+            args = [m, st, ld, self._carrier, self._wall, self._bond_loads, self._carrier_motion]
+            args += [float(h), int(steps), threads, lanes, self.fibre_root_torque]
+            block = threads if self.device.is_cuda else None
+            self.launcher.run(self._block_kernel, self.fibre_count * threads, args, block)
+            return
         for s in range(steps):
             run = self.launcher.run  # replays recorded launches (warpscrew/parallel.py)
             run(kp.fibre_bond_kernel, nbonds, [m, st, self._bond_loads])

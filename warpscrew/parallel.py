@@ -182,18 +182,19 @@ class Launcher:
             self._task = ThreadPoolExecutor(1)
         return self._task.submit(fn, *args)
 
-    def run(self, kernel: Any, dim: int, args: list) -> None:
+    def run(self, kernel: Any, dim: int, args: list, block_dim: int | None = None) -> None:
         """``wp.launch(kernel, dim, inputs=args)`` on this device, one range, no ``first``
         appended: replayed from a recorded ``wp.Launch`` when this kernel, dim and these same
         array objects were launched before with equal other values. A replay skips
         wp.launch's argument packing (CPU: 50 -> 13 us per launch, benchmarks/README.md);
         struct arguments are re-packed on every replay, since their fields may change. The
         kernel and its inputs are those of a plain launch, so the results are bitwise the
-        same (tests/verification/test_launch_replay.py)."""
+        same (tests/verification/test_launch_replay.py). ``block_dim``: threads per CUDA block
+        (Warp's default when None)."""
         if not self.replay or dim == 0:
-            wp.launch(kernel, dim, inputs=args, device=self.device)
+            wp.launch(kernel, dim, inputs=args, device=self.device, block_dim=block_dim)
             return
-        key = (kernel, dim, *[id(a) for a in args if isinstance(a, wp.array)])
+        key = (kernel, dim, block_dim, *[id(a) for a in args if isinstance(a, wp.array)])
         # the main thread and Launcher.submit's thread launch at once (Simulation.
         # _overlap_fibres): the record table is shared, so its bookkeeping takes a lock;
         # each thread launches its own kernels (different keys), outside the lock
@@ -205,7 +206,14 @@ class Launcher:
                 self._records.move_to_end(key)
                 self.replayed += 1
             else:
-                command = wp.launch(kernel, dim, inputs=args, device=self.device, record_cmd=True)
+                command = wp.launch(
+                    kernel,
+                    dim,
+                    inputs=args,
+                    device=self.device,
+                    record_cmd=True,
+                    block_dim=block_dim,
+                )
                 rec = self._records[key] = _Record(list(args), command)
                 if len(self._records) > REPLAY_RECORDS:
                     self._records.popitem(last=False)

@@ -470,7 +470,9 @@ class Settings:
     ``fibre_fibre_contact``; ``fibre_kernel``: ``"per_fibre"`` (one thread walks a fibre
     through all inner steps in one launch: the CPU's), ``"per_node"`` (three launches per inner
     step, one thread per bond / node / fibre, captured in a CUDA graph: the GPU's; bitwise the
-    same result) or ``"auto"`` (per_node on CUDA where it applies: substep and axial_scaled
+    same result), ``"per_block"`` (the per-node phases of all inner steps in one launch, a
+    CUDA block per fibre synchronised between phases; on the CPU one thread per fibre; bitwise
+    the same again) or ``"auto"`` (per_node on CUDA where it applies: substep and axial_scaled
     without fibre-fibre contact). ``fibre_list_skin`` [fraction of the largest particle radius]:
     the skin of the particle-fibre Verlet list, rebuilt when a particle or a fibre node moved
     half of it (complete at any value: a cost knob; the fibre tips sweep about 16 um per step
@@ -536,7 +538,9 @@ class Settings:
         )
         if not isinstance(self.fibre_fibre_contact, bool):
             raise SceneError(ent, "fibre_fibre_contact", self.fibre_fibre_contact, "true or false")
-        _choice(ent, "fibre_kernel", self.fibre_kernel, ("auto", "per_fibre", "per_node"))
+        _choice(
+            ent, "fibre_kernel", self.fibre_kernel, ("auto", "per_fibre", "per_node", "per_block")
+        )
         _in_range(
             ent, "fibre_list_skin", self.fibre_list_skin, 0.0, 10.0, lo_open=False, hi_open=False
         )

@@ -1,12 +1,15 @@
-"""The per-node fibre kernel (kernels/fibre_parallel.py, ``settings.fibre_kernel``) against the
-per-fibre kernel (kernels/fibre.py).
+"""The per-node and per-block fibre kernels (kernels/fibre_parallel.py, ``settings.fibre_kernel``)
+against the per-fibre kernel (kernels/fibre.py).
 
 Both run the same device functions (``bond_load``, ``node_wall_contact``, ``node_translate``,
 ``fibre_rotate``) with the same order of floating-point additions, so the reference is exact:
 every node position, orientation, velocity and the drive torque must be bitwise equal after
 many inner steps, with a tube wall (the screw) and without (free and clamped fibres, turning
 carrier, gravity, external loads). On CUDA the per-node launches are replayed from a CUDA
-graph, checked the same way when WARPSCREW_TEST_DEVICE=cuda:0.
+graph, checked the same way when WARPSCREW_TEST_DEVICE=cuda:0. The per-block kernel runs the
+per-node phases of all inner steps in one launch; on the CPU one thread per fibre takes the
+phases in turn, on CUDA a block per fibre with a barrier between phases (benchmarks/gpu_check.py
+compares it there).
 """
 
 from __future__ import annotations
@@ -26,6 +29,7 @@ from warpscrew.scene import Fibre, Material, Settings
 wp.config.log_level = 0
 
 DEVICE = os.environ.get("WARPSCREW_TEST_DEVICE", "cpu")
+KERNELS = ("per_fibre", "per_node", "per_block")
 NYLON = Material("nylon", youngs_modulus=3.2e9, poisson_ratio=0.28, density=1130.0)
 
 
@@ -59,21 +63,23 @@ def fibre_state(fs: FibreSystem) -> list[np.ndarray]:
 @pytest.mark.parametrize("treatment", ["substep", "axial_scaled"])
 def test_per_node_screw_is_bitwise_the_per_fibre_screw(treatment):
     runs = {}
-    for kernel in ("per_fibre", "per_node"):
+    for kernel in KERNELS:
         extra = {"settings.fibre_treatment": treatment}
         if treatment == "axial_scaled":
             extra["settings.fibre_axial_stiffness_scale"] = 0.01
         sim = small_screw(kernel, **extra)
-        assert sim.fibres.system.per_node == (kernel == "per_node")
+        assert sim.fibres.system.per_node == (kernel != "per_fibre")
+        assert sim.fibres.system.per_block == (kernel == "per_block")
         sim.step(250)
         runs[kernel] = (
             [sim.positions(), sim.velocities(), sim.angular_velocities()]
             + fibre_state(sim.fibres.system)
             + [np.asarray(sim.results.series["drive_torque"])]
         )
-    for a, b in zip(runs["per_fibre"], runs["per_node"], strict=True):
-        # exact: the same functions, the same order of additions (module docstring)
-        assert np.array_equal(a, b)
+    for kernel in KERNELS[1:]:
+        for a, b in zip(runs["per_fibre"], runs[kernel], strict=True):
+            # exact: the same functions, the same order of additions (module docstring)
+            assert np.array_equal(a, b), kernel
     # the run did something: the fibres are bent against the wall and carry a torque
     assert np.abs(runs["per_fibre"][-1]).max() > 0.0
 
@@ -98,7 +104,7 @@ def free_and_clamped(kernel: str) -> FibreSystem:
 
 def test_per_node_free_and_clamped_fibres_are_bitwise_the_per_fibre_ones():
     states = {}
-    for kernel in ("per_fibre", "per_node"):
+    for kernel in KERNELS:
         fs = free_and_clamped(kernel)
         ext = np.zeros((fs.fibre_count * fs.nodes_per_fibre, 3), dtype=np.float32)
         ext[fs.nodes_per_fibre - 1] = (0.0, 0.05, -0.02)  # a tip load on the clamped fibre
@@ -108,8 +114,9 @@ def test_per_node_free_and_clamped_fibres_are_bitwise_the_per_fibre_ones():
         for step in range(40):  # outer steps of 12 inner steps, the carrier turning
             fs.advance(dt, 12, carrier_angle=omega * 12 * dt * step, carrier_omega=omega)
         states[kernel] = fibre_state(fs) + [np.array([fs.root_torque()])]
-    for a, b in zip(states["per_fibre"], states["per_node"], strict=True):
-        assert np.array_equal(a, b)  # exact (module docstring)
+    for kernel in KERNELS[1:]:
+        for a, b in zip(states["per_fibre"], states[kernel], strict=True):
+            assert np.array_equal(a, b), kernel  # exact (module docstring)
     # the free fibre fell: g t^2 / 2 over 40 x 12 inner steps, to first order (no contact)
     fs = free_and_clamped("per_fibre")
     t = 40 * 12 * fs.stable_dt()
@@ -126,6 +133,7 @@ def test_per_node_refuses_treatments_it_does_not_implement():
     for settings in (
         Settings(fibre_kernel="per_node", fibre_treatment="rigid"),
         Settings(fibre_kernel="per_node", fibre_treatment="quasi_static"),
+        Settings(fibre_kernel="per_block", fibre_treatment="rigid"),
     ):
         with pytest.raises(SceneError, match="fibre_kernel"):
             FibreSystem.from_fibres([fibre], {"nylon": NYLON}, device=DEVICE, settings=settings)

@@ -32,7 +32,7 @@ def run(scene: ws.Scene, replay: bool, steps: int) -> ws.Simulation:
     return sim
 
 
-@pytest.mark.parametrize("kernel", ["per_fibre", "per_node"])
+@pytest.mark.parametrize("kernel", ["per_fibre", "per_node", "per_block"])
 def test_screw_replayed_is_bitwise_plain(kernel: str) -> None:
     plain = run(small_screw(kernel), False, 300)
     replayed = run(small_screw(kernel), True, 300)

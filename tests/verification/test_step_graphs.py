@@ -26,7 +26,7 @@ def cpu_graphs(monkeypatch):
     monkeypatch.setenv("WARPSCREW_CPU_GRAPHS", "1")
 
 
-def small_screw(graphs: bool) -> ws.Scene:
+def small_screw(graphs: bool, kernel: str = "per_node") -> ws.Scene:
     """One periodic 20-degree pitch of the default screw, 4 segments, 150 particles."""
     base = ws.load_scene("flexible_screw")
     pitch = math.pi * base.screw.tube_diameter * math.tan(math.radians(20.0))
@@ -36,7 +36,7 @@ def small_screw(graphs: bool) -> ws.Scene:
             "screw.fibre_segments": 4,
             "fills.0.count": 150,
             "output.every_steps": 40,
-            "settings.fibre_kernel": "per_node",
+            "settings.fibre_kernel": kernel,
             "settings.cuda_graphs": graphs,
         }
     )
@@ -57,9 +57,10 @@ def assert_bitwise(a: list[np.ndarray], b: list[np.ndarray]) -> None:
         assert np.array_equal(x, y)  # exact: the replay runs the captured launches
 
 
-def test_screw_steps_from_graphs_are_bitwise_the_plain_steps(cpu_graphs):
-    plain = ws.Simulation(small_screw(False), check_interval=16)
-    graphed = ws.Simulation(small_screw(True), check_interval=16)
+@pytest.mark.parametrize("kernel", ["per_node", "per_block"])
+def test_screw_steps_from_graphs_are_bitwise_the_plain_steps(cpu_graphs, kernel):
+    plain = ws.Simulation(small_screw(False, kernel), check_interval=16)
+    graphed = ws.Simulation(small_screw(True, kernel), check_interval=16)
     assert not plain._step_graphs_on and graphed._step_graphs_on
     plain.step(1500)
     graphed.step(1500)
