@@ -128,14 +128,16 @@ def screw(
     layout: str = "particle_major",
 ) -> dict:
     """The default screw from rest: ``warmup`` untimed steps, then ``steps`` timed ones;
-    ``variant`` "fibre_kernel:graphs[:extra...]", extras a softening factor or "one_stream"
-    (fibres and particle forces in order on one CUDA stream, Simulation.overlap_streams off);
+    ``variant`` "fibre_kernel:graphs[:extra...]", extras a softening factor, "one_stream"
+    (fibres and particle forces in order on one CUDA stream, Simulation.overlap_streams off)
+    or "fused" (the wall + pair kernel, Simulation.fuse_wall_pairs);
     ``layout``: the contact list's ``settings.neighbour_layout``."""
     import warpscrew as ws
 
     parts = variant.split(":")
     one_stream = "one_stream" in parts[2:]
-    parts = parts[:2] + [x for x in parts[2:] if x != "one_stream"]
+    fused = "fused" in parts[2:]
+    parts = parts[:2] + [x for x in parts[2:] if x not in ("one_stream", "fused")]
     over = {
         "output.every_steps": 100,
         "settings.fibre_kernel": parts[0],
@@ -147,6 +149,7 @@ def screw(
     scene = ws.load_scene("flexible_screw").with_overrides(over)
     sim = ws.Simulation(scene, device=device)
     sim.overlap_streams = not one_stream
+    sim.fuse_wall_pairs = fused
     sim.step(warmup)
     sim.synchronize()
     frames0 = len(sim.results.series.get("drive_torque", []))

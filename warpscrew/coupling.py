@@ -259,7 +259,7 @@ class FibreCoupling:
         """Particle-fibre contact at the current positions: adds to the particle forces and
         sets the fibres' external node loads for the next fibre advance. ``history_dt`` [s]:
         how far the tangential springs advance (default sim.dt; 0 at set-up)."""
-        from .kernels.fibre_coupling import add_node_loads, segment_midpoints
+        from .kernels.fibre_coupling import add_node_loads
 
         fs = self.system
         fs.node_external_force.zero_()
@@ -267,11 +267,6 @@ class FibreCoupling:
         n = sim.model.particle_count
         if not n:
             return
-        sim.launcher.run(
-            segment_midpoints,
-            self.segment_count,
-            [fs.node_position, fs.segment_node_a, fs.segment_node_b, self.midpoint],
-        )
         st, md = sim.state, sim.model
         cl = self._update_candidates(sim)
         src, dst = self.current, 1 - self.current
@@ -359,18 +354,21 @@ class FibreCoupling:
     def _update_candidates(self, sim: Simulation) -> FibreCandidates:
         """Rebuild the Verlet list of fibre segments where the device says so: the flag is set
         when a particle or a fibre node moved more than skin/2 since the last build (or at
-        the first coupling, or after a resize), and the build kernel returns at once when it
-        is not, so no host decision is needed per step. The hash grid of segment midpoints is
-        rebuilt every step (cheap: 800 points on the default screw). A list overflow grows the
-        capacity and rebuilds: read at once where host reads are free (check_interval 1,
-        the CPU), else at the next host check."""
+        the first coupling, or after a resize). The build (segment midpoints, their hash
+        grid, the candidate kernel) runs under ``wp.capture_if`` on that flag: inside a CUDA
+        step graph a conditional node, so the steps between builds launch none of it (the
+        grid build alone is several launches: hash, sort, cell ranges); on the CPU the flag
+        is read directly. On CUDA outside a capture the build is launched every step
+        instead (reading the flag would synchronise) and the candidate kernel returns at once
+        when the flag is clear: the same lists either way. A list overflow grows the capacity
+        and rebuilds: read at once where host reads are free (check_interval 1, the CPU),
+        else at the next host check."""
         from .kernels.fibre_coupling import fibre_node_snapshot
 
         fs, cl = self.system, self.candidates
         st, md = sim.state, sim.model
         n = md.particle_count
         cl.ensure(n)
-        self.grid.build(self.midpoint, self.cell)
         nodes = fs.node_position.shape[0]
         half_skin = 0.5 * self.skin
         run = sim.launcher.run  # replays recorded launches (warpscrew/parallel.py)
@@ -380,24 +378,12 @@ class FibreCoupling:
             [st.particle_position, cl.position_at_build, half_skin, cl.rebuild],
         )
         run(self._k_node_moved, nodes, [fs.node_position, cl.node_at_build, half_skin, cl.rebuild])
+        device = wp.get_device(sim.device)
         while True:
-            sim.launcher.launch(
-                self._k_candidates,
-                n,
-                inputs=[
-                    cl.rebuild,
-                    self.grid.id,
-                    self.midpoint,
-                    md.particle_radius,
-                    st.particle_position,
-                    self.query_extra + self.skin,
-                    sim.period,
-                    sim.period_origin,
-                    self.image_reach + self.skin,
-                    cl.capacity,
-                ],
-                outputs=[cl.candidate, cl.candidate_count, cl.position_at_build, cl.overflow],
-            )
+            if device.is_cuda and not device.is_capturing:
+                self._build_candidates(sim)
+            else:
+                wp.capture_if(cl.rebuild, on_true=self._build_candidates, sim=sim)
             if not (sim.check_interval == 1 or sim._host_check_due):
                 break
             need = int(cl.overflow.numpy()[0])
@@ -421,6 +407,37 @@ class FibreCoupling:
         )
         cl.rebuild.zero_()
         return cl
+
+    def _build_candidates(self, sim: Simulation) -> None:
+        """Segment midpoints, their hash grid and the candidate lists (kernels/fibre_coupling.py
+        ``fibre_candidates``, which builds only where ``rebuild`` is set)."""
+        from .kernels.fibre_coupling import segment_midpoints
+
+        fs, cl = self.system, self.candidates
+        st, md = sim.state, sim.model
+        sim.launcher.run(
+            segment_midpoints,
+            self.segment_count,
+            [fs.node_position, fs.segment_node_a, fs.segment_node_b, self.midpoint],
+        )
+        self.grid.build(self.midpoint, self.cell)
+        sim.launcher.launch(
+            self._k_candidates,
+            md.particle_count,
+            inputs=[
+                cl.rebuild,
+                self.grid.id,
+                self.midpoint,
+                md.particle_radius,
+                st.particle_position,
+                self.query_extra + self.skin,
+                sim.period,
+                sim.period_origin,
+                self.image_reach + self.skin,
+                cl.capacity,
+            ],
+            outputs=[cl.candidate, cl.candidate_count, cl.position_at_build, cl.overflow],
+        )
 
     def _carrier_motion(self, sim: Simulation) -> tuple[float, float]:
         """Carrier angle at the start of the particle step [rad] and its rate at mid-step
