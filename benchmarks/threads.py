@@ -61,10 +61,16 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--block", type=int, default=300)
     ap.add_argument("--rounds", type=int, default=6)
     ap.add_argument("--checkpoint", default=None, help="resume both runs from this file")
+    ap.add_argument(
+        "--min-chunk", type=int, default=0, help="launcher.min_chunk (0: the engine's MIN_CHUNK)"
+    )
     ap.add_argument("--no-write", action="store_true")
     a = ap.parse_args(argv)
     counts = (1, a.threads)
     sims = {t: build(a.scene, a.n, t, a.checkpoint) for t in counts}
+    if a.min_chunk:
+        for sim in sims.values():
+            sim.launcher.min_chunk = a.min_chunk
     for sim in sims.values():
         sim.step(a.warmup)
     wall = {t: [] for t in counts}
@@ -108,6 +114,7 @@ def main(argv: list[str] | None = None) -> int:
                     "warmup_steps": a.warmup,
                     "block_steps": a.block,
                     "rounds": a.rounds,
+                    "min_chunk": sims[t].launcher.min_chunk,
                     "ms_per_step_median": 1e3 * statistics.median(wall[t]),
                     "cpu_share_median": statistics.median(share[t]),
                     "observable": values[t],

@@ -31,12 +31,22 @@ from warp._src.codegen import StructInstance
 from .errors import SceneError
 
 # below this many indices per thread a split costs more than it saves. Measured on the 2-core
-# VM (benchmarks/threads.py, 2026-12-14, nothing else running): a launch handed to a second
-# thread costs ~1 ms here, so 2 threads ran the 10k settling bed at 0.74x and the 5k bed at
-# 0.39x of one thread, the default screw (100 fibres, 10k particles) at 1.02x, but the 100k bed
-# at 1.31x (loose) and 1.57x (settled, benchmarks/peers/compare.py): split only ranges of
-# >= 32768 particles (fibres: >= 512)
+# VM (benchmarks/threads.py, 2026-12-14, nothing else running): with plain wp.launch calls per
+# range (session 5) 2 threads ran the 10k settling bed at 0.74x and the 5k bed at 0.39x of one
+# thread, the default screw (100 fibres, 10k particles) at 1.02x, but the 100k bed at 1.31x
+# (loose) and 1.57x (settled, benchmarks/peers/compare.py): split only ranges of >= 32768
+# particles (fibres: >= 512). Since session 7 each range replays its own recorded launch, but
+# splitting every particle kernel of the 10k bed (MIN_CHUNK 4096) still ran it no faster than
+# splitting the pair kernel alone (PAIR_MIN_CHUNK): 2.81e6/2.60e6 against 2.97e6/2.90e6
+# sphere-steps/s (peers.compare --threads 2), so the memory-bound kernels keep this floor
 MIN_CHUNK = 32768
+# the sphere-pair kernel is compute-bound (~200 ns per sphere on the dense bed), so it pays the
+# handoff from this many spheres per range. Session 7 (benchmarks/threads.py, 10k dense bed,
+# split launches replayed): splitting the pair kernel alone ran it 1.55x faster (2.25 ->
+# 1.45 ms), while the memory-bound kicks gained nothing (0.36 -> 0.36 ms) and a 10k-element
+# add lost (70 -> 170 us): the handoff costs ~50-100 us and the VM's two vCPUs share memory
+# bandwidth. Used only where the second core is free (not beside the fibre overlap).
+PAIR_MIN_CHUNK = 4096
 
 
 def available_cores() -> int:
@@ -69,7 +79,7 @@ def resolve_threads(device: str, threads: int | None) -> int:
 
 #: recorded launches a Launcher keeps (least recently used dropped first); each holds its
 #: arrays, so the cap also bounds the memory kept alive by superseded arrays
-REPLAY_RECORDS = 64
+REPLAY_RECORDS = 128
 
 
 def _is_struct(value: Any) -> bool:
@@ -157,15 +167,16 @@ class Launcher:
         if id(kernel) not in self._loaded:  # compile once, before threads race to do it
             wp.load_module(kernel.module, device=self.device)
             self._loaded.add(id(kernel))
+        # each range replays its own recorded launch (``run`` with the range as part of the
+        # key): packing a launch's arguments holds the GIL for ~50 us, which the ranges of
+        # plain wp.launch calls paid one after the other
         futures = [
-            self._pool.submit(
-                wp.launch, kernel, count, inputs=[*args(k), first], device=self.device
-            )
+            self._pool.submit(self.run, kernel, count, [*args(k), first], None, k)
             for k, (first, count) in enumerate(parts)
             if k > 0
         ]
         first, count = parts[0]
-        wp.launch(kernel, count, inputs=[*args(0), first], device=self.device)
+        self.run(kernel, count, [*args(0), first])
         for f in futures:
             f.result()  # re-raises a launch error from a worker
         return len(parts)
@@ -182,7 +193,9 @@ class Launcher:
             self._task = ThreadPoolExecutor(1)
         return self._task.submit(fn, *args)
 
-    def run(self, kernel: Any, dim: int, args: list, block_dim: int | None = None) -> None:
+    def run(
+        self, kernel: Any, dim: int, args: list, block_dim: int | None = None, part: int = 0
+    ) -> None:
         """``wp.launch(kernel, dim, inputs=args)`` on this device, one range, no ``first``
         appended: replayed from a recorded ``wp.Launch`` when this kernel, dim and these same
         array objects were launched before with equal other values. A replay skips
@@ -190,11 +203,12 @@ class Launcher:
         struct arguments are re-packed on every replay, since their fields may change. The
         kernel and its inputs are those of a plain launch, so the results are bitwise the
         same (tests/verification/test_launch_replay.py). ``block_dim``: threads per CUDA block
-        (Warp's default when None)."""
+        (Warp's default when None); ``part``: the index range of a split launch (ranges of
+        equal size launch with the same dim and arrays, so each keeps its own record)."""
         if not self.replay or dim == 0:
             wp.launch(kernel, dim, inputs=args, device=self.device, block_dim=block_dim)
             return
-        key = (kernel, dim, block_dim, *[id(a) for a in args if isinstance(a, wp.array)])
+        key = (kernel, dim, block_dim, part, *[id(a) for a in args if isinstance(a, wp.array)])
         # the main thread and Launcher.submit's thread launch at once (Simulation.
         # _overlap_fibres): the record table is shared, so its bookkeeping takes a lock;
         # each thread launches its own kernels (different keys), outside the lock

@@ -530,12 +530,15 @@ class Simulation:
         range k > 0 scatters into its own zeroed load arrays, added to the main ones after
         (kernels/particle_pairs.py: the CPU backend's atomics are not atomic across threads)."""
         from .kernels.particle_pairs import add_particle_loads
+        from .parallel import MIN_CHUNK, PAIR_MIN_CHUNK
 
         n = self.model.particle_count
         common, main = self._pair_arguments(dt)
-        ranges = self.launcher.ranges(n)
+        # the second core takes half the pairs unless it is advancing the fibres
+        chunk = MIN_CHUNK if self._overlap_fibres() else PAIR_MIN_CHUNK
+        ranges = self.launcher.ranges(n, chunk)
         if not self.half_list or ranges == 1:
-            self.launcher.launch(self._k_pairs, n, inputs=common, outputs=main)
+            self.launcher.launch(self._k_pairs, n, inputs=common, outputs=main, min_chunk=chunk)
             return
         if len(self._scatter) != ranges - 1 or self._scatter[0][0].shape[0] != n:
             self._scatter = [
@@ -551,7 +554,7 @@ class Simulation:
             for a in buffers:
                 a.zero_()
         self.launcher.launch_each(
-            self._k_pairs, n, lambda k: common + (main if k == 0 else self._scatter[k - 1])
+            self._k_pairs, n, lambda k: common + (main if k == 0 else self._scatter[k - 1]), chunk
         )
         for buffers in self._scatter:  # in range order: deterministic for a thread count
             self.launcher.launch(add_particle_loads, n, inputs=buffers, outputs=main)
