@@ -156,12 +156,22 @@ class Launcher:
         self.launch_each(kernel, dim, lambda _chunk: args, min_chunk)
 
     def launch_each(
-        self, kernel: Any, dim: int, args: Callable[[int], list], min_chunk: int = MIN_CHUNK
+        self,
+        kernel: Any,
+        dim: int,
+        args: Callable[[int], list],
+        min_chunk: int = MIN_CHUNK,
+        before_first: Callable[[], None] | None = None,
     ) -> int:
         """Like :meth:`launch`, with the arguments of range k given by ``args(k)`` (kernels that
-        scatter write into per-range buffers); returns the number of ranges used."""
+        scatter write into per-range buffers); returns the number of ranges used.
+        ``before_first``: work the calling thread does after handing ranges k > 0 to the
+        other threads and before it runs range 0 (it must not touch what those ranges read
+        or write); without a split it simply runs first."""
         parts = self.chunks(dim, min_chunk) if self._pool is not None else [(0, dim)]
         if len(parts) == 1:
+            if before_first is not None:
+                before_first()
             self.run(kernel, dim, [*args(0), 0])
             return 1
         if id(kernel) not in self._loaded:  # compile once, before threads race to do it
@@ -175,6 +185,8 @@ class Launcher:
             for k, (first, count) in enumerate(parts)
             if k > 0
         ]
+        if before_first is not None:
+            before_first()
         first, count = parts[0]
         self.run(kernel, count, [*args(0), first])
         for f in futures:

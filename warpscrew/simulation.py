@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 import time as _time
+from collections.abc import Callable
 from typing import Any
 
 import numpy as np
@@ -11,6 +12,7 @@ import warp as wp
 
 from .errors import CapacityError, SceneError, StabilityError
 from .model import Model
+from .parallel import MIN_CHUNK, PAIR_MIN_CHUNK
 from .probes import Probes, Results
 from .recording import wall_dicts
 from .scene import Scene
@@ -459,33 +461,39 @@ class Simulation:
             inputs, outputs = self._wall_pair_arguments(dt)
             self.launcher.launch(self._k_wall_pairs, n, inputs=inputs, outputs=outputs)
             return
-        self.launcher.launch(
-            self._k_force,
-            n,
-            inputs=[
-                md.particle_radius,
-                md.particle_mass,
-                md.particle_material,
-                md.pairs,
-                md.walls,
-                st.particle_position,
-                st.particle_velocity,
-                st.particle_angular_velocity,
-                st.time,
-                dt,
-            ],
-            outputs=[
-                st.wall_spring,
-                st.particle_force,
-                st.particle_torque,
-                st.particle_rolling,
-                st.particle_contacts,
-                st.shaft_torque,
-                st.guard,
-            ],
-        )
+
+        def walls(min_chunk: int = MIN_CHUNK) -> None:
+            self.launcher.launch(
+                self._k_force,
+                n,
+                min_chunk=min_chunk,
+                inputs=[
+                    md.particle_radius,
+                    md.particle_mass,
+                    md.particle_material,
+                    md.pairs,
+                    md.walls,
+                    st.particle_position,
+                    st.particle_velocity,
+                    st.particle_angular_velocity,
+                    st.time,
+                    dt,
+                ],
+                outputs=[
+                    st.wall_spring,
+                    st.particle_force,
+                    st.particle_torque,
+                    st.particle_rolling,
+                    st.particle_contacts,
+                    st.shaft_torque,
+                    st.guard,
+                ],
+            )
+
         if n:  # the sphere pairs, added to the walls' sums
-            self._launch_pairs(dt)
+            self._launch_pairs(dt, walls)
+        else:
+            walls()
 
     def _pair_arguments(self, dt: float) -> tuple[list, list]:
         """The pair kernel's inputs and its four load outputs (without ``first``)."""
@@ -525,12 +533,15 @@ class Simulation:
         ]
         return inputs, [st.wall_spring, common[12], *loads, st.shaft_torque, st.guard]
 
-    def _launch_pairs(self, dt: float) -> None:
-        """The pair kernel over the neighbour list. On a half list with several CPU threads,
-        range k > 0 scatters into its own zeroed load arrays, added to the main ones after
-        (kernels/particle_pairs.py: the CPU backend's atomics are not atomic across threads)."""
+    def _launch_pairs(self, dt: float, walls: Callable[..., None]) -> None:
+        """``walls()`` (the wall kernel, which starts the load sums), then the pair kernel over
+        the neighbour list. On a half list with several CPU threads, range k > 0 scatters into
+        its own zeroed load arrays, added to the main ones after (kernels/particle_pairs.py:
+        the CPU backend's atomics are not atomic across threads); those ranges touch neither
+        the main load arrays nor the wall state, so they run while this thread runs the walls
+        and then range 0, the same sums in the same order as walls before all pairs (10k
+        dense bed, 2 threads: see benchmarks/README.md, session 7)."""
         from .kernels.particle_pairs import add_particle_loads
-        from .parallel import MIN_CHUNK, PAIR_MIN_CHUNK
 
         n = self.model.particle_count
         common, main = self._pair_arguments(dt)
@@ -538,6 +549,7 @@ class Simulation:
         chunk = MIN_CHUNK if self._overlap_fibres() else PAIR_MIN_CHUNK
         ranges = self.launcher.ranges(n, chunk)
         if not self.half_list or ranges == 1:
+            walls()
             self.launcher.launch(self._k_pairs, n, inputs=common, outputs=main, min_chunk=chunk)
             return
         if len(self._scatter) != ranges - 1 or self._scatter[0][0].shape[0] != n:
@@ -554,7 +566,12 @@ class Simulation:
             for a in buffers:
                 a.zero_()
         self.launcher.launch_each(
-            self._k_pairs, n, lambda k: common + (main if k == 0 else self._scatter[k - 1]), chunk
+            self._k_pairs,
+            n,
+            lambda k: common + (main if k == 0 else self._scatter[k - 1]),
+            chunk,
+            # unsplit: the other threads are busy with the pair ranges meanwhile
+            before_first=lambda: walls(n + 1),
         )
         for buffers in self._scatter:  # in range order: deterministic for a thread count
             self.launcher.launch(add_particle_loads, n, inputs=buffers, outputs=main)
