@@ -565,13 +565,17 @@ class Simulation:
         for buffers in self._scatter:
             for a in buffers:
                 a.zero_()
+        # a wall launch too small to split overlaps the other threads' pair ranges; a larger
+        # one is split itself, before the pairs
+        overlap = self.launcher.ranges(n) == 1
+        if not overlap:
+            walls()
         self.launcher.launch_each(
             self._k_pairs,
             n,
             lambda k: common + (main if k == 0 else self._scatter[k - 1]),
             chunk,
-            # unsplit: the other threads are busy with the pair ranges meanwhile
-            before_first=lambda: walls(n + 1),
+            before_first=walls if overlap else None,
         )
         for buffers in self._scatter:  # in range order: deterministic for a thread count
             self.launcher.launch(add_particle_loads, n, inputs=buffers, outputs=main)

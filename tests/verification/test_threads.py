@@ -61,6 +61,33 @@ def test_two_thread_runs_are_bitwise_repeatable() -> None:
     assert np.array_equal(a.positions(), b.positions())
 
 
+def test_walls_beside_the_pair_ranges_are_bitwise_the_split_walls(monkeypatch) -> None:
+    """Below the wall kernel's split size the wall kernel runs on the calling thread while the
+    other thread takes its pair range (Launcher.launch_each before_first). Both kernels gather
+    or write per-range buffers, so this is bitwise the path that splits both."""
+    import warpscrew.simulation as simulation
+
+    both_split = split(ws.Simulation(packed_box("half")), 2)
+    monkeypatch.setattr(simulation, "PAIR_MIN_CHUNK", 1)  # pairs split, walls (32768) not
+    beside = ws.Simulation(packed_box("half"), threads=2)
+    n = beside.model.particle_count
+    assert beside.launcher.ranges(n) == 1 and beside.launcher.ranges(n, 1) == 2
+    calls = []
+    each = beside.launcher.launch_each
+
+    def spy(kernel, dim, args, min_chunk=32768, before_first=None):
+        calls.append(before_first is not None)
+        return each(kernel, dim, args, min_chunk, before_first)
+
+    beside.launcher.launch_each = spy
+    both_split.step(200)
+    beside.step(200)
+    assert any(calls) and len(beside._scatter) == 1  # the overlap ran, pairs in 2 ranges
+    assert beside.contact_count() == both_split.contact_count() > 0
+    assert np.array_equal(beside.positions(), both_split.positions())  # exact (docstring)
+    assert np.array_equal(beside.velocities(), both_split.velocities())
+
+
 def test_screw_with_fibres_on_two_threads() -> None:
     """Particle-fibre contact scatters reactions onto fibre nodes: per-range node arrays.
     Over 250 steps of a screw section filling with 1000 particles (fibre contacts from step
