@@ -360,6 +360,130 @@ def node_translate(model: FibreModel, state: FibreState, loads: FibreLoads, dt: 
 
 
 @wp.func
+def root_spin(
+    model: FibreModel, carrier_axis: wp.vec3, carrier_omega: float, fibre: int
+) -> wp.vec3:
+    """Angular velocity of fibre ``fibre``'s kinematic root [rad/s]: the carrier's if carried."""
+    if model.fibre_carried[fibre] != 0:
+        return carrier_omega * carrier_axis
+    return wp.vec3(0.0)
+
+
+@wp.func
+def rotation_row(
+    model: FibreModel,
+    state: FibreState,
+    loads: FibreLoads,
+    root_omega: wp.vec3,
+    dt: float,
+    fibre: int,
+    k: int,
+):
+    """Row k of the implicit rotational-damping system of ``fibre`` (see :func:`fibre_rotate`):
+    loads.scratch_c[i] <- diagonal (I/dt + c_left + c_right) [N m s], loads.scratch_d[i] <-
+    right-hand side (I/dt) w + tau (+ c_left w_root next to a kinematic root) [N m] of node i
+    = fibre * nodes_per_fibre + k. Rows are independent: the per-block kernel forms them one
+    thread per node."""
+    segments = model.nodes_per_fibre - 1
+    i = fibre * model.nodes_per_fibre + k
+    diag = model.node_inertia[i] / dt
+    rhs = diag * state.node_angular_velocity[i] + loads.node_torque[i]
+    if k > 0:
+        c_left = model.bond_damping_rotation[fibre * segments + k - 1]
+        diag = diag + c_left
+        if k == model.fibre_clamped[fibre]:
+            rhs = rhs + c_left * root_omega  # kinematic neighbour
+    if k < segments:
+        diag = diag + model.bond_damping_rotation[fibre * segments + k]
+    loads.scratch_c[i] = diag
+    loads.scratch_d[i] = rhs
+
+
+@wp.func
+def rotation_solve(model: FibreModel, state: FibreState, loads: FibreLoads, fibre: int):
+    """Thomas solve of the rows :func:`rotation_row` left in scratch_c / scratch_d: the forward
+    sweep overwrites them with c_k = upper_k / den_k and d_k = (rhs_k - lower_k d_(k-1)) /
+    den_k, den_k = diag_k - lower_k c_(k-1); back substitution w_k = d_k - c_k w_(k+1) into
+    node_angular_velocity [rad/s]. Sequential along the fibre (one thread)."""
+    npf = model.nodes_per_fibre
+    base = fibre * npf
+    segments = npf - 1
+    start = model.fibre_clamped[fibre]  # 1: node 0 is kinematic
+    previous_c = float(0.0)  # forward sweep
+    previous_d = wp.vec3(0.0)
+    for k in range(start, npf):
+        i = base + k
+        lower = float(0.0)
+        upper = float(0.0)
+        if k > start:
+            lower = -model.bond_damping_rotation[fibre * segments + k - 1]
+        if k < segments:
+            upper = -model.bond_damping_rotation[fibre * segments + k]
+        denom = loads.scratch_c[i] - lower * previous_c
+        previous_c = upper / denom
+        previous_d = (loads.scratch_d[i] - lower * previous_d) / denom
+        loads.scratch_c[i] = previous_c
+        loads.scratch_d[i] = previous_d
+    w_next = wp.vec3(0.0)  # back substitution
+    for kk in range(start, npf):
+        i = base + npf - 1 - kk + start
+        w = loads.scratch_d[i] - loads.scratch_c[i] * w_next  # scratch_c = 0 on the last node
+        state.node_angular_velocity[i] = w
+        w_next = w
+
+
+@wp.func
+def node_orientation_drift(state: FibreState, dt: float, i: int):
+    """q_i <- exp(w_i dt) q_i through the rotation residual (folded into the stored
+    orientation, normalised, once it exceeds ROTATION_FOLD)."""
+    r = state.node_rotation_residual[i] + state.node_angular_velocity[i] * dt
+    if wp.length(r) > ROTATION_FOLD:
+        state.node_orientation[i] = wp.normalize(quat_exp(r) * state.node_orientation[i])
+        r = wp.vec3(0.0)
+    state.node_rotation_residual[i] = r
+
+
+@wp.func
+def root_torque_and_clamp(
+    model: FibreModel,
+    state: FibreState,
+    loads: FibreLoads,
+    carrier_origin: wp.vec3,
+    carrier_axis: wp.vec3,
+    root_omega: wp.vec3,
+    angle_end: float,
+    fibre: int,
+) -> wp.float64:
+    """Drive torque of clamped fibre ``fibre`` after its rotation solve, T = -axis . ((x_0 - o)
+    x F_0 + tau_0 + c_root (w_1 - w_root)) [N m] (float64), then its root set to the clamp pose
+    at ``angle_end`` [rad] (or the rest pose if not carried)."""
+    npf = model.nodes_per_fibre
+    base = fibre * npf
+    c_root = model.bond_damping_rotation[fibre * (npf - 1)]
+    w_rel = state.node_angular_velocity[base + 1] - root_omega
+    tau = loads.node_torque[base] + c_root * w_rel
+    arm = state.node_position[base] - carrier_origin
+    torque = -wp.float64(wp.dot(carrier_axis, wp.cross(arm, loads.node_force[base]) + tau))
+    if model.fibre_carried[fibre] != 0:  # clamp pose at the end of the step
+        rotation = wp.quat_from_axis_angle(carrier_axis, angle_end)
+        p = carrier_point(carrier_origin, rotation, model.node_rest_position[base])
+        state.node_position[base] = p
+        state.node_position_residual[base] = wp.vec3(0.0)
+        state.node_rotation_residual[base] = wp.vec3(0.0)
+        state.node_orientation[base] = wp.normalize(rotation * model.node_rest_orientation[base])
+        state.node_velocity[base] = wp.cross(root_omega, p - carrier_origin)
+        state.node_angular_velocity[base] = root_omega
+    else:
+        state.node_position[base] = model.node_rest_position[base]
+        state.node_position_residual[base] = wp.vec3(0.0)
+        state.node_rotation_residual[base] = wp.vec3(0.0)
+        state.node_orientation[base] = model.node_rest_orientation[base]
+        state.node_velocity[base] = wp.vec3(0.0)
+        state.node_angular_velocity[base] = wp.vec3(0.0)
+    return torque
+
+
+@wp.func
 def fibre_rotate(
     model: FibreModel,
     state: FibreState,
@@ -372,75 +496,25 @@ def fibre_rotate(
     fibre: int,
 ) -> wp.float64:
     """The rotation half of :func:`fibre_integrate` for fibre ``fibre`` (its translations
-    already advanced): implicit-damping Thomas solve, orientation drift, drive torque and the
-    clamp pose at ``angle_end`` [rad]; returns the drive torque [N m] (float64)."""
+    already advanced): implicit-damping Thomas solve (:func:`rotation_row`,
+    :func:`rotation_solve`), orientation drift (:func:`node_orientation_drift`), drive torque
+    and the clamp pose at ``angle_end`` [rad] (:func:`root_torque_and_clamp`); returns the
+    drive torque [N m] (float64). The per-block kernel (kernels/fibre_parallel.py) runs the
+    same pieces, the rows and the drift one thread per node."""
     npf = model.nodes_per_fibre
     base = fibre * npf
-    segments = npf - 1
     start = model.fibre_clamped[fibre]  # 1: node 0 is kinematic
-    root_omega = wp.vec3(0.0)
-    if model.fibre_carried[fibre] != 0:
-        root_omega = carrier_omega * carrier_axis
-    previous_c = float(0.0)  # rotation: Thomas forward sweep
-    previous_d = wp.vec3(0.0)
+    root_omega = root_spin(model, carrier_axis, carrier_omega, fibre)
     for k in range(start, npf):
-        i = base + k
-        diag = model.node_inertia[i] / dt
-        rhs = diag * state.node_angular_velocity[i] + loads.node_torque[i]
-        lower = float(0.0)
-        upper = float(0.0)
-        if k > 0:
-            c_left = model.bond_damping_rotation[fibre * segments + k - 1]
-            diag = diag + c_left
-            if k == start:
-                rhs = rhs + c_left * root_omega  # kinematic neighbour
-            else:
-                lower = -c_left
-        if k < segments:
-            c_right = model.bond_damping_rotation[fibre * segments + k]
-            diag = diag + c_right
-            upper = -c_right
-        denom = diag - lower * previous_c
-        previous_c = upper / denom
-        previous_d = (rhs - lower * previous_d) / denom
-        loads.scratch_c[i] = previous_c
-        loads.scratch_d[i] = previous_d
-    w_next = wp.vec3(0.0)  # back substitution and orientation drift
-    for kk in range(start, npf):
-        i = base + npf - 1 - kk + start
-        w = loads.scratch_d[i] - loads.scratch_c[i] * w_next  # scratch_c = 0 on the last node
-        state.node_angular_velocity[i] = w
-        r = state.node_rotation_residual[i] + w * dt
-        if wp.length(r) > ROTATION_FOLD:
-            state.node_orientation[i] = wp.normalize(quat_exp(r) * state.node_orientation[i])
-            r = wp.vec3(0.0)
-        state.node_rotation_residual[i] = r
-        w_next = w
+        rotation_row(model, state, loads, root_omega, dt, fibre, k)
+    rotation_solve(model, state, loads, fibre)
+    for k in range(start, npf):
+        node_orientation_drift(state, dt, base + k)
     torque = wp.float64(0.0)
     if start == 1:
-        c_root = model.bond_damping_rotation[fibre * segments]
-        w_rel = state.node_angular_velocity[base + 1] - root_omega
-        tau = loads.node_torque[base] + c_root * w_rel
-        arm = state.node_position[base] - carrier_origin
-        torque = -wp.float64(wp.dot(carrier_axis, wp.cross(arm, loads.node_force[base]) + tau))
-        if model.fibre_carried[fibre] != 0:  # clamp pose at the end of the step
-            rotation = wp.quat_from_axis_angle(carrier_axis, angle_end)
-            p = carrier_point(carrier_origin, rotation, model.node_rest_position[base])
-            state.node_position[base] = p
-            state.node_position_residual[base] = wp.vec3(0.0)
-            state.node_rotation_residual[base] = wp.vec3(0.0)
-            state.node_orientation[base] = wp.normalize(
-                rotation * model.node_rest_orientation[base]
-            )
-            state.node_velocity[base] = wp.cross(root_omega, p - carrier_origin)
-            state.node_angular_velocity[base] = root_omega
-        else:
-            state.node_position[base] = model.node_rest_position[base]
-            state.node_position_residual[base] = wp.vec3(0.0)
-            state.node_rotation_residual[base] = wp.vec3(0.0)
-            state.node_orientation[base] = model.node_rest_orientation[base]
-            state.node_velocity[base] = wp.vec3(0.0)
-            state.node_angular_velocity[base] = wp.vec3(0.0)
+        torque = root_torque_and_clamp(
+            model, state, loads, carrier_origin, carrier_axis, root_omega, angle_end, fibre
+        )
     return torque
 
 

@@ -21,9 +21,11 @@ graph and replays it (``settings.cuda_graphs``); the carrier's angle and rate th
 device array (``carrier_motion``: (1,) vec2 [rad, rad/s] at the start of the outer step),
 written before each replay, instead of kernel arguments frozen into the graph.
 
-``settings.fibre_kernel = "per_block"`` (:func:`block_kernel`) runs the same three phases for
-all inner steps of an outer step in *one* launch: a CUDA block per fibre, one thread per node,
-``__syncthreads()`` between the phases (:func:`block_barrier`). Even replayed from a graph, the
+``settings.fibre_kernel = "per_block"`` (:func:`block_kernel`) runs the same work for all inner
+steps of an outer step in *one* launch: a CUDA block per fibre, one thread per node,
+``__syncthreads()`` between the phases (:func:`block_barrier`). It also splits the fibre's
+rotation: the rows of the tridiagonal system and the orientation drift (quaternion exponential
+and normalisation) one thread per node, only the Thomas recurrences on lane 0. Even replayed from a graph, the
 45 per-node launches of an outer step cost a few microseconds each in launch latency; the block
 kernel pays that once (benchmarks/README.md, session 7).
 """
@@ -40,9 +42,14 @@ from warpscrew.kernels.fibre import (
     bond_load_of,
     bond_node_a,
     fibre_rotate,
+    node_orientation_drift,
     node_quat,
     node_translate,
     node_wall_contact,
+    root_spin,
+    root_torque_and_clamp,
+    rotation_row,
+    rotation_solve,
 )
 
 wp.set_module_options({"enable_backward": False})
@@ -201,9 +208,12 @@ def block_kernel(with_wall: bool):
         Thread t serves fibre t / threads_per_fibre and its lanes (bond and node numbers
         within the fibre) l0 .. l0 + lanes_per_thread - 1, l0 = (t % threads_per_fibre)
         lanes_per_thread. On CUDA a block is one fibre (threads_per_fibre = block size >=
-        nodes per fibre, one lane per thread) and :func:`block_barrier` separates the three
-        phases of each inner step: bonds (:func:`bond_phase`), nodes (:func:`node_phase`) and
-        the fibre's rotation (``fibre_rotate``, lane 0). On the CPU one thread takes all lanes
+        nodes per fibre, one lane per thread) and :func:`block_barrier` separates the four
+        phases of each inner step: bonds (:func:`bond_phase`); nodes (:func:`node_phase`) with
+        their rows of the rotation system (``rotation_row``); lane 0's sequential Thomas solve
+        (``rotation_solve``), drive torque and clamp (``root_torque_and_clamp``); the nodes'
+        orientation drift (``node_orientation_drift``): the pieces of ``fibre_rotate``, the
+        independent ones one thread per node. On the CPU one thread takes all lanes
         (threads_per_fibre = 1). Either way each phase reads only what the previous phases
         wrote, as in the three per-node launches, so the result is bitwise theirs
         (tests/verification/test_fibre_kernel.py). fibre_root_torque [N m] <- the sum over the
@@ -216,23 +226,34 @@ def block_kernel(with_wall: bool):
         segments = npf - 1
         motion = carrier_motion[0]
         total = wp.float64(0.0)
+        start = model.fibre_clamped[fibre]
+        root_omega = root_spin(model, carrier.axis, motion[1], fibre)
         for s in range(steps):
             for offset in range(lanes_per_thread):
                 k = first_lane + offset
                 if k < segments:
                     bond_phase(model, state, bond_loads, fibre * segments + k)
             block_barrier()
-            for offset in range(lanes_per_thread):
+            for offset in range(lanes_per_thread):  # node loads, translation, rotation rows
                 k = first_lane + offset
                 if k < npf:
                     phase(model, state, loads, carrier, wall, bond_loads, dt, fibre * npf + k)
+                    if k >= start:
+                        rotation_row(model, state, loads, root_omega, dt, fibre, k)
             block_barrier()
-            if first_lane == 0:
-                angle_end = motion[0] + motion[1] * dt * float(s + 1)
-                total = total + fibre_rotate(
-                    model, state, loads, carrier.origin, carrier.axis, motion[1], dt, angle_end,
-                    fibre,
-                )  # fmt: skip
+            if first_lane == 0:  # the sequential Thomas solve, then the root
+                rotation_solve(model, state, loads, fibre)
+                if start == 1:
+                    angle_end = motion[0] + motion[1] * dt * float(s + 1)
+                    total = total + root_torque_and_clamp(
+                        model, state, loads, carrier.origin, carrier.axis, root_omega, angle_end,
+                        fibre,
+                    )  # fmt: skip
+            block_barrier()
+            for offset in range(lanes_per_thread):
+                k = first_lane + offset
+                if k >= start and k < npf:
+                    node_orientation_drift(state, dt, fibre * npf + k)
             block_barrier()
         if first_lane == 0:
             fibre_root_torque[fibre] = total
