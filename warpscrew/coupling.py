@@ -363,8 +363,6 @@ class FibreCoupling:
         when the flag is clear: the same lists either way. A list overflow grows the capacity
         and rebuilds: read at once where host reads are free (check_interval 1, the CPU),
         else at the next host check."""
-        from .kernels.fibre_coupling import fibre_node_snapshot
-
         fs, cl = self.system, self.candidates
         st, md = sim.state, sim.model
         n = md.particle_count
@@ -400,18 +398,13 @@ class FibreCoupling:
                 )
             cl.overflow.zero_()
             cl.resize(min(MAX_FIBRE_CANDIDATES, max(need, 2 * cl.capacity)))
-        run(
-            fibre_node_snapshot,
-            nodes,
-            [cl.rebuild, fs.node_position, cl.node_at_build, cl.build_count],
-        )
-        cl.rebuild.zero_()
         return cl
 
     def _build_candidates(self, sim: Simulation) -> None:
         """Segment midpoints, their hash grid and the candidate lists (kernels/fibre_coupling.py
-        ``fibre_candidates``, which builds only where ``rebuild`` is set)."""
-        from .kernels.fibre_coupling import segment_midpoints
+        ``fibre_candidates``), then the fibre nodes' positions at this build; each kernel
+        acts only where ``rebuild`` is set, which is cleared last."""
+        from .kernels.fibre_coupling import fibre_node_snapshot, segment_midpoints
 
         fs, cl = self.system, self.candidates
         st, md = sim.state, sim.model
@@ -438,6 +431,12 @@ class FibreCoupling:
             ],
             outputs=[cl.candidate, cl.candidate_count, cl.position_at_build, cl.overflow],
         )
+        sim.launcher.run(
+            fibre_node_snapshot,
+            fs.node_position.shape[0],
+            [cl.rebuild, fs.node_position, cl.node_at_build, cl.build_count],
+        )
+        cl.rebuild.zero_()
 
     def _carrier_motion(self, sim: Simulation) -> tuple[float, float]:
         """Carrier angle at the start of the particle step [rad] and its rate at mid-step
