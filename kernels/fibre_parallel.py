@@ -25,9 +25,9 @@ written before each replay, instead of kernel arguments frozen into the graph.
 steps of an outer step in *one* launch: a CUDA block per fibre, one thread per node,
 ``__syncthreads()`` between the phases (:func:`block_barrier`). It also splits the fibre's
 rotation: the rows of the tridiagonal system and the orientation drift (quaternion exponential
-and normalisation) one thread per node, only the Thomas recurrences on lane 0. Even replayed from a graph, the
-45 per-node launches of an outer step cost a few microseconds each in launch latency; the block
-kernel pays that once (benchmarks/README.md, session 7).
+and normalisation) one thread per node, only the Thomas recurrences on lane 0. Even replayed
+from a graph, the 45 per-node launches of an outer step cost a few microseconds each in launch
+latency; the block kernel pays that once (benchmarks/README.md, session 7).
 """
 
 import functools

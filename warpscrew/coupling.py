@@ -378,7 +378,9 @@ class FibreCoupling:
         run(self._k_node_moved, nodes, [fs.node_position, cl.node_at_build, half_skin, cl.rebuild])
         device = wp.get_device(sim.device)
         while True:
-            if device.is_cuda and not device.is_capturing:
+            # CUDA without a capture, or without conditional graph nodes (CUDA < 12.4):
+            # launch the build every step rather than read the flag (a synchronisation)
+            if device.is_cuda and not (device.is_capturing and wp.is_conditional_graph_supported()):
                 self._build_candidates(sim)
             else:
                 wp.capture_if(cl.rebuild, on_true=self._build_candidates, sim=sim)
