@@ -378,9 +378,11 @@ class FibreCoupling:
         run(self._k_node_moved, nodes, [fs.node_position, cl.node_at_build, half_skin, cl.rebuild])
         device = wp.get_device(sim.device)
         while True:
-            # CUDA without a capture, or without conditional graph nodes (CUDA < 12.4):
-            # launch the build every step rather than read the flag (a synchronisation)
-            if device.is_cuda and not (device.is_capturing and wp.is_conditional_graph_supported()):
+            # CUDA: launched every step (reading the flag would synchronise). A conditional
+            # graph node around it captured, but the H200 refused to instantiate that step
+            # graph (cudaGraphInstantiate: invalid argument; the hash grid's sort and
+            # memsets inside the body, session 7), so the conditional is CPU-only for now
+            if device.is_cuda:
                 self._build_candidates(sim)
             else:
                 wp.capture_if(cl.rebuild, on_true=self._build_candidates, sim=sim)
