@@ -27,7 +27,8 @@ steps of an outer step in *one* launch: a CUDA block per fibre, one thread per n
 rotation: the rows of the tridiagonal system and the orientation drift (quaternion exponential
 and normalisation) one thread per node, only the Thomas recurrences on lane 0. Even replayed
 from a graph, the 45 per-node launches of an outer step cost a few microseconds each in launch
-latency; the block kernel pays that once (benchmarks/README.md, session 7).
+latency; the block kernel pays that once: the default screw on an H200 ran 0.402 against 0.806
+ms/step, bitwise the same (benchmarks/README.md, session 7), so ``"auto"`` picks it on CUDA.
 """
 
 import functools

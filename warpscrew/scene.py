@@ -472,7 +472,7 @@ class Settings:
     step, one thread per bond / node / fibre, captured in a CUDA graph: the GPU's; bitwise the
     same result), ``"per_block"`` (the per-node phases of all inner steps in one launch, a
     CUDA block per fibre synchronised between phases; on the CPU one thread per fibre; bitwise
-    the same again) or ``"auto"`` (per_node on CUDA where it applies: substep and axial_scaled
+    the same again) or ``"auto"`` (per_block on CUDA where it applies: substep and axial_scaled
     without fibre-fibre contact). ``fibre_list_skin`` [fraction of the largest particle radius]:
     the skin of the particle-fibre Verlet list, rebuilt when a particle or a fibre node moved
     half of it (complete at any value: a cost knob; the fibre tips sweep about 16 um per step

@@ -127,11 +127,12 @@ class Simulation:
         from .feed import attach_feed  # open feed: capacity-sized arrays, inlet/outlet events
 
         self.feed = attach_feed(self)
-        # CUDA: overlap_streams = True advances the fibres on their own stream beside the
-        # particle forces (_step_launches), bitwise the one-stream order (the two write
-        # disjoint arrays). Opt-in until a GPU run measures it: gpu_suite's screw variants
-        # "per_node:on" against "per_node:on:one_stream" (benchmarks/README.md, session 6)
-        self.overlap_streams = False
+        # CUDA: overlap_streams advances the fibres on their own stream beside the particle
+        # forces (_step_launches), bitwise the one-stream order (the two write disjoint
+        # arrays; gpu_check on the H200). On by default since session 7: the default screw
+        # with the per-block fibre kernel, H200, 0.402 against 0.425 ms/step on one stream
+        # (benchmarks/README.md); a no-op without fibres or on the CPU
+        self.overlap_streams = True
         self._fibre_stream_cache = None
         # CUDA graphs of whole steps (_step_graph_key)
         self._step_graphs: dict[tuple, Any] = {}
@@ -222,9 +223,12 @@ class Simulation:
             uniform=self.model.uniform_particles,
         )
         # full list: the wall and pair kernels fused into one pass over the spheres, bitwise
-        # the two launches (tests/verification/test_pair_list.py). Opt-in (True) until a GPU
-        # run measures it: `gpu_suite --fuse on,off` (benchmarks/README.md, session 6)
-        self.fuse_wall_pairs = False
+        # the two launches (tests/verification/test_pair_list.py; gpu_check on the H200).
+        # On by default on CUDA for scenes without fibres since session 7 (H200, dense bed,
+        # fused against apart: 1.57e8/1.23e8 at 10k, 9.31e8/8.79e8 at 100k, 1.487e9/1.356e9 and
+        # 1.417e9/1.383e9 at 1M); the default screw measured 0.425 fused against 0.402 ms/step
+        # apart, so scenes with fibres keep the two launches
+        self.fuse_wall_pairs = wp.get_device(self.device).is_cuda and self.fibres is None
         self._k_wall_pairs = None if self.half_list else self.wall_pair_kernel()
         from .kernels.integrate import kick_drift_kernel, period_vectors_f64
         from .kernels.neighbours import displacement_kernel
