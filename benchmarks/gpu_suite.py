@@ -43,6 +43,7 @@ def settling_bed(
     skin: float | None = None,
     fuse: str = "on",
     registers: int = 0,
+    block_dim: int = 0,
 ) -> dict:
     """The peer benchmark's dense bed (benchmarks/peers/bed.py, same scene and dt as the
     LIGGGHTS deck): ``warmup`` untimed steps (settling), then ``steps`` timed ones; ``graphs``
@@ -50,7 +51,8 @@ def settling_bed(
     ``layout``: the contact list's ``settings.neighbour_layout``; ``skin``: its
     ``settings.neighbour_skin`` [fraction of the radius] (None: the default); ``fuse``
     "on"/"off": the full list's wall and pair kernels fused or apart; ``registers``: a CUDA
-    register cap for the fused kernel (0: none)."""
+    register cap for the fused kernel (0: none); ``block_dim``: CUDA threads per block of the
+    pair / fused kernel (0: Warp's default, 256)."""
     import warpscrew as ws
     from benchmarks import settling_bed as sb
     from benchmarks.peers import bed as bedmod
@@ -72,6 +74,7 @@ def settling_bed(
     sim.fuse_wall_pairs = fuse == "on"
     if registers and sim._k_wall_pairs is not None:
         sim._k_wall_pairs = sim.wall_pair_kernel(cuda_max_registers=registers)
+    sim.pair_block_dim = block_dim or None
     sim.step(max(warmup, 50))
     sim.synchronize()
     t0 = time.perf_counter()
@@ -85,7 +88,8 @@ def settling_bed(
     nbytes = bytes_per_sphere_step(entries, touching, 5)
     rate = bed.n * steps / wall
     return {
-        "case": f"bed_{pair_list}_g{graphs}_{layout[:4]}_fuse{fuse}_r{registers}",
+        "case": f"bed_{pair_list}_g{graphs}_{layout[:4]}_fuse{fuse}_r{registers}_b{block_dim}",
+        "block_dim": block_dim,
         "layout": layout,
         "fused": bool(sim.fuse_wall_pairs and sim._k_wall_pairs is not None),
         "registers": registers,
@@ -251,6 +255,7 @@ def main() -> None:
     p.add_argument("--skins", default="", help="bed: settings.neighbour_skin values")
     p.add_argument("--fuse", default="on", help="bed: on,off (wall + pair kernels fused)")
     p.add_argument("--registers", default="0", help="bed: CUDA register caps, 0 = none")
+    p.add_argument("--block-dims", default="0", help="bed: pair kernel block sizes, 0 = 256")
     a = p.parse_args()
     import warp as wp
 
@@ -261,15 +266,16 @@ def main() -> None:
         for pl in a.pair_lists.split(","):
             for g in a.graphs.split(","):
                 combos = [
-                    (lay, sk, fu, int(rg))
+                    (lay, sk, fu, int(rg), int(bd))
                     for lay in a.layouts.split(",")
                     for sk in skins
                     for fu in a.fuse.split(",")
                     for rg in a.registers.split(",")
+                    for bd in a.block_dims.split(",")
                 ]
-                for lay, sk, fu, rg in combos:
+                for lay, sk, fu, rg, bd in combos:
                     rows.append(
-                        settling_bed(n, a.device, a.steps, a.warmup, pl, g, lay, sk, fu, rg)
+                        settling_bed(n, a.device, a.steps, a.warmup, pl, g, lay, sk, fu, rg, bd)
                     )
                     print(rows[-1], flush=True)
     if a.screw_steps:

@@ -148,12 +148,13 @@ class Launcher:
         inputs: list,
         outputs: list | None = None,
         min_chunk: int = MIN_CHUNK,
+        block_dim: int | None = None,
     ) -> None:
         """``kernel`` over indices 0..dim-1; ``first`` is appended as its last argument, after
         ``outputs``. Ranges of at least ``min_chunk`` indices (lower it for kernels with much
-        work per index)."""
+        work per index); ``block_dim``: CUDA threads per block (None: Warp's default)."""
         args = [*inputs, *(outputs or [])]
-        self.launch_each(kernel, dim, lambda _chunk: args, min_chunk)
+        self.launch_each(kernel, dim, lambda _chunk: args, min_chunk, block_dim=block_dim)
 
     def launch_each(
         self,
@@ -162,6 +163,7 @@ class Launcher:
         args: Callable[[int], list],
         min_chunk: int = MIN_CHUNK,
         before_first: Callable[[], None] | None = None,
+        block_dim: int | None = None,
     ) -> int:
         """Like :meth:`launch`, with the arguments of range k given by ``args(k)`` (kernels that
         scatter write into per-range buffers); returns the number of ranges used.
@@ -172,7 +174,7 @@ class Launcher:
         if len(parts) == 1:
             if before_first is not None:
                 before_first()
-            self.run(kernel, dim, [*args(0), 0])
+            self.run(kernel, dim, [*args(0), 0], block_dim)
             return 1
         if id(kernel) not in self._loaded:  # compile once, before threads race to do it
             wp.load_module(kernel.module, device=self.device)

@@ -229,6 +229,9 @@ class Simulation:
         # 1.417e9/1.383e9 at 1M); the default screw measured 0.425 fused against 0.402 ms/step
         # apart, so scenes with fibres keep the two launches
         self.fuse_wall_pairs = wp.get_device(self.device).is_cuda and self.fibres is None
+        # CUDA threads per block of the pair and fused kernels (None: Warp's 256); a tuning
+        # knob measured by gpu_suite --block-dims (benchmarks/README.md, session 7)
+        self.pair_block_dim: int | None = None
         self._k_wall_pairs = None if self.half_list else self.wall_pair_kernel()
         from .kernels.integrate import kick_drift_kernel, period_vectors_f64
         from .kernels.neighbours import displacement_kernel
@@ -463,7 +466,9 @@ class Simulation:
         n = md.particle_count
         if n and self.fuse_wall_pairs and self._k_wall_pairs is not None:
             inputs, outputs = self._wall_pair_arguments(dt)
-            self.launcher.launch(self._k_wall_pairs, n, inputs=inputs, outputs=outputs)
+            self.launcher.launch(
+                self._k_wall_pairs, n, inputs=inputs, outputs=outputs, block_dim=self.pair_block_dim
+            )
             return
 
         def walls(min_chunk: int = MIN_CHUNK) -> None:
@@ -554,7 +559,14 @@ class Simulation:
         ranges = self.launcher.ranges(n, chunk)
         if not self.half_list or ranges == 1:
             walls()
-            self.launcher.launch(self._k_pairs, n, inputs=common, outputs=main, min_chunk=chunk)
+            self.launcher.launch(
+                self._k_pairs,
+                n,
+                inputs=common,
+                outputs=main,
+                min_chunk=chunk,
+                block_dim=self.pair_block_dim,
+            )
             return
         if len(self._scatter) != ranges - 1 or self._scatter[0][0].shape[0] != n:
             self._scatter = [

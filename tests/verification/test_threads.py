@@ -75,9 +75,9 @@ def test_walls_beside_the_pair_ranges_are_bitwise_the_split_walls(monkeypatch) -
     calls = []
     each = beside.launcher.launch_each
 
-    def spy(kernel, dim, args, min_chunk=32768, before_first=None):
+    def spy(kernel, dim, args, min_chunk=32768, before_first=None, block_dim=None):
         calls.append(before_first is not None)
-        return each(kernel, dim, args, min_chunk, before_first)
+        return each(kernel, dim, args, min_chunk, before_first, block_dim)
 
     beside.launcher.launch_each = spy
     both_split.step(200)
