@@ -444,42 +444,62 @@ def node_orientation_drift(state: FibreState, dt: float, i: int):
 
 
 @wp.func
+def node_carrier_pose(
+    model: FibreModel,
+    state: FibreState,
+    carrier_origin: wp.vec3,
+    carrier_axis: wp.vec3,
+    carrier_omega: float,
+    angle: float,
+    i: int,
+):
+    """Node i at its rest pose carried to the carrier angle ``angle`` [rad] about
+    ``carrier_axis`` through ``carrier_origin``, moving with the carrier's rate
+    ``carrier_omega`` [rad/s]; at its rest pose, at rest, if its fibre is not carried. The
+    clamped root of every fibre and every node of a rigid fibre are set this way."""
+    if model.fibre_carried[i / model.nodes_per_fibre] == 0:
+        state.node_position[i] = model.node_rest_position[i]
+        state.node_position_residual[i] = wp.vec3(0.0)
+        state.node_rotation_residual[i] = wp.vec3(0.0)
+        state.node_orientation[i] = model.node_rest_orientation[i]
+        state.node_velocity[i] = wp.vec3(0.0)
+        state.node_angular_velocity[i] = wp.vec3(0.0)
+    else:
+        rotation = wp.quat_from_axis_angle(carrier_axis, angle)
+        p = carrier_point(carrier_origin, rotation, model.node_rest_position[i])
+        omega = carrier_omega * carrier_axis
+        state.node_position[i] = p
+        state.node_position_residual[i] = wp.vec3(0.0)
+        state.node_rotation_residual[i] = wp.vec3(0.0)
+        state.node_orientation[i] = wp.normalize(rotation * model.node_rest_orientation[i])
+        state.node_velocity[i] = wp.cross(omega, p - carrier_origin)
+        state.node_angular_velocity[i] = omega
+
+
+@wp.func
 def root_torque_and_clamp(
     model: FibreModel,
     state: FibreState,
     loads: FibreLoads,
     carrier_origin: wp.vec3,
     carrier_axis: wp.vec3,
-    root_omega: wp.vec3,
+    carrier_omega: float,
     angle_end: float,
     fibre: int,
 ) -> wp.float64:
     """Drive torque of clamped fibre ``fibre`` after its rotation solve, T = -axis . ((x_0 - o)
     x F_0 + tau_0 + c_root (w_1 - w_root)) [N m] (float64), then its root set to the clamp pose
-    at ``angle_end`` [rad] (or the rest pose if not carried)."""
+    at ``angle_end`` [rad] (:func:`node_carrier_pose`)."""
     npf = model.nodes_per_fibre
     base = fibre * npf
     c_root = model.bond_damping_rotation[fibre * (npf - 1)]
-    w_rel = state.node_angular_velocity[base + 1] - root_omega
+    w_rel = state.node_angular_velocity[base + 1] - root_spin(
+        model, carrier_axis, carrier_omega, fibre
+    )
     tau = loads.node_torque[base] + c_root * w_rel
     arm = state.node_position[base] - carrier_origin
     torque = -wp.float64(wp.dot(carrier_axis, wp.cross(arm, loads.node_force[base]) + tau))
-    if model.fibre_carried[fibre] != 0:  # clamp pose at the end of the step
-        rotation = wp.quat_from_axis_angle(carrier_axis, angle_end)
-        p = carrier_point(carrier_origin, rotation, model.node_rest_position[base])
-        state.node_position[base] = p
-        state.node_position_residual[base] = wp.vec3(0.0)
-        state.node_rotation_residual[base] = wp.vec3(0.0)
-        state.node_orientation[base] = wp.normalize(rotation * model.node_rest_orientation[base])
-        state.node_velocity[base] = wp.cross(root_omega, p - carrier_origin)
-        state.node_angular_velocity[base] = root_omega
-    else:
-        state.node_position[base] = model.node_rest_position[base]
-        state.node_position_residual[base] = wp.vec3(0.0)
-        state.node_rotation_residual[base] = wp.vec3(0.0)
-        state.node_orientation[base] = model.node_rest_orientation[base]
-        state.node_velocity[base] = wp.vec3(0.0)
-        state.node_angular_velocity[base] = wp.vec3(0.0)
+    node_carrier_pose(model, state, carrier_origin, carrier_axis, carrier_omega, angle_end, base)
     return torque
 
 
@@ -513,7 +533,7 @@ def fibre_rotate(
     torque = wp.float64(0.0)
     if start == 1:
         torque = root_torque_and_clamp(
-            model, state, loads, carrier_origin, carrier_axis, root_omega, angle_end, fibre
+            model, state, loads, carrier_origin, carrier_axis, carrier_omega, angle_end, fibre
         )
     return torque
 
@@ -551,23 +571,7 @@ def fibre_integrate(
 @wp.func
 def fibre_rigid_pose(model: FibreModel, state: FibreState, carrier: Carrier, angle: float, i: int):
     """Rigid fibres: node i follows the carrier at ``angle`` (stays at rest if not carried)."""
-    if model.fibre_carried[i / model.nodes_per_fibre] == 0:
-        state.node_position[i] = model.node_rest_position[i]
-        state.node_position_residual[i] = wp.vec3(0.0)
-        state.node_rotation_residual[i] = wp.vec3(0.0)
-        state.node_orientation[i] = model.node_rest_orientation[i]
-        state.node_velocity[i] = wp.vec3(0.0)
-        state.node_angular_velocity[i] = wp.vec3(0.0)
-    else:
-        rotation = wp.quat_from_axis_angle(carrier.axis, angle)
-        p = carrier_point(carrier.origin, rotation, model.node_rest_position[i])
-        omega = carrier.omega * carrier.axis
-        state.node_position[i] = p
-        state.node_position_residual[i] = wp.vec3(0.0)
-        state.node_rotation_residual[i] = wp.vec3(0.0)
-        state.node_orientation[i] = wp.normalize(rotation * model.node_rest_orientation[i])
-        state.node_velocity[i] = wp.cross(omega, p - carrier.origin)
-        state.node_angular_velocity[i] = omega
+    node_carrier_pose(model, state, carrier.origin, carrier.axis, carrier.omega, angle, i)
 
 
 # --------------------------------------------------------------------------------------------

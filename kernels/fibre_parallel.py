@@ -247,7 +247,7 @@ def block_kernel(with_wall: bool):
                 if start == 1:
                     angle_end = motion[0] + motion[1] * dt * float(s + 1)
                     total = total + root_torque_and_clamp(
-                        model, state, loads, carrier.origin, carrier.axis, root_omega, angle_end,
+                        model, state, loads, carrier.origin, carrier.axis, motion[1], angle_end,
                         fibre,
                     )  # fmt: skip
             block_barrier()

@@ -354,15 +354,13 @@ class FibreCoupling:
     def _update_candidates(self, sim: Simulation) -> FibreCandidates:
         """Rebuild the Verlet list of fibre segments where the device says so: the flag is set
         when a particle or a fibre node moved more than skin/2 since the last build (or at
-        the first coupling, or after a resize). The build (segment midpoints, their hash
-        grid, the candidate kernel) runs under ``wp.capture_if`` on that flag: inside a CUDA
-        step graph a conditional node, so the steps between builds launch none of it (the
-        grid build alone is several launches: hash, sort, cell ranges); on the CPU the flag
-        is read directly. On CUDA outside a capture the build is launched every step
-        instead (reading the flag would synchronise) and the candidate kernel returns at once
-        when the flag is clear: the same lists either way. A list overflow grows the capacity
-        and rebuilds: read at once where host reads are free (check_interval 1, the CPU),
-        else at the next host check."""
+        the first coupling, or after a resize). On the CPU the build (:meth:`_build_candidates`:
+        segment midpoints, their hash grid, the candidate kernel, the node snapshot) runs
+        under ``wp.capture_if`` on that flag, read directly, so the steps between builds
+        launch none of it. On CUDA it is launched every step (reading the flag would
+        synchronise) and each of its kernels acts only where the flag is set: the same lists
+        either way. A list overflow grows the capacity and rebuilds: read at once where host
+        reads are free (check_interval 1, the CPU), else at the next host check."""
         fs, cl = self.system, self.candidates
         st, md = sim.state, sim.model
         n = md.particle_count

@@ -736,9 +736,7 @@ class FibreSystem:
         # per_block: the per-node phases of all inner steps in one launch (a block per fibre);
         # "auto" on CUDA since session 7: the default screw on the H200, 0.402 against 0.806
         # ms/step for per_node with graphs, bitwise the same (benchmarks/README.md)
-        self.per_block = self.per_node and (
-            choice == "per_block" or (choice == "auto" and self.device.is_cuda)
-        )
+        self.per_block = self.per_node and choice != "per_node"
         self._graphs: dict = {}
         self._graphs_seen: set = set()
         self.capturing = False  # inside a step graph's capture (Simulation._step_graphed)

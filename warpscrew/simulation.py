@@ -471,11 +471,10 @@ class Simulation:
             )
             return
 
-        def walls(min_chunk: int = MIN_CHUNK) -> None:
+        def walls() -> None:
             self.launcher.launch(
                 self._k_force,
                 n,
-                min_chunk=min_chunk,
                 inputs=[
                     md.particle_radius,
                     md.particle_mass,
@@ -542,7 +541,7 @@ class Simulation:
         ]
         return inputs, [st.wall_spring, common[12], *loads, st.shaft_torque, st.guard]
 
-    def _launch_pairs(self, dt: float, walls: Callable[..., None]) -> None:
+    def _launch_pairs(self, dt: float, walls: Callable[[], None]) -> None:
         """``walls()`` (the wall kernel, which starts the load sums), then the pair kernel over
         the neighbour list. On a half list with several CPU threads, range k > 0 scatters into
         its own zeroed load arrays, added to the main ones after (kernels/particle_pairs.py:
