@@ -10,6 +10,8 @@ WARPSCREW_CPU_GRAPHS=1; this runs them on CUDA, where graphs are captured for re
   the two launches: bitwise;
 * the same box with the slot-major contact list (settings.neighbour_layout) against the
   particle-major one, both replayed from graphs: bitwise (only the addresses differ);
+* the same box with the kick fused into the next kick-drift and the rebuild statistics into
+  the kick-drift (Simulation.fuse_kicks, fuse_displacement_stats) against separate launches;
 * a small screw section (particle-fibre loads are scattered with atomics, so only close):
   per_fibre/plain against per_node/graphs, largest node and particle differences; and
   per_node/graphs with the fibres on their own CUDA stream (Simulation.overlap_streams)
@@ -128,6 +130,33 @@ def fused_walls(device: str) -> dict:
     }
 
 
+def fused_kicks(device: str) -> dict:
+    """The kick fused into the next kick-drift and the rebuild statistics fused into the
+    kick-drift (Simulation.fuse_kicks, fuse_displacement_stats) against the separate
+    launches, all replayed from step graphs: bitwise on the CPU; here the CUDA compiler
+    could contract the two kicks differently, so this says whether it did."""
+    sys.path.insert(0, "tests/verification")
+    from test_pair_list import packed_box
+
+    import warpscrew as ws
+
+    runs = {}
+    for fused in (False, True):
+        sim = ws.Simulation(packed_box("full"), device=device, check_interval=16)
+        sim.fuse_kicks = fused
+        sim.fuse_displacement_stats = fused
+        sim.step(400)
+        runs[fused] = (sim.positions(), sim.velocities(), sim.rebuild_count)
+    a, b = runs[False], runs[True]
+    return {
+        "case": "packed box, kicks and rebuild statistics apart vs fused (graphs)",
+        "bitwise": bool(np.array_equal(a[0], b[0]) and np.array_equal(a[1], b[1])),
+        "max_position_diff_m": float(np.abs(a[0] - b[0]).max()),
+        "max_velocity_diff_m_s": float(np.abs(a[1] - b[1]).max()),
+        "rebuilds": (a[2], b[2]),
+    }
+
+
 def small_screw(device: str) -> dict:
     import warpscrew as ws
 
@@ -186,7 +215,7 @@ def main() -> None:
     p.add_argument("--out", default="gpu_check.json")
     a = p.parse_args()
     rows = []
-    for fn in (fibres_alone, packed_bed, list_layouts, fused_walls, small_screw):
+    for fn in (fused_kicks, fibres_alone, packed_bed, list_layouts, fused_walls, small_screw):
         try:
             rows.append(fn(a.device))
         except Exception as err:  # noqa: BLE001 - report every check, keep going

@@ -37,7 +37,7 @@ run_stage() {
       python3 -m benchmarks.gpu_suite --device cuda:0 --sizes "${SIZES:-1000,10000,100000,1000000,4000000}" \
         --steps "${STEPS:-500}" --warmup "${WARMUP:-2000}" --pair-lists "${PAIR_LISTS:-full,half}" \
         --graphs "${GRAPHS:-on,off}" --layouts "${SUITE_LAYOUTS:-particle_major,slot_major}" \
-        --skins "${SKINS:-}" --fuse "${FUSE:-on}" --registers "${REGISTERS:-0}" --block-dims "${BLOCK_DIMS:-0}" --screw-steps 0 --bandwidth --out "$OUT/suite${SUITE_TAG:-}.json" 2>&1 | tee "$OUT/suite${SUITE_TAG:-}.log" ;;
+        --skins "${SKINS:-}" --fuse "${FUSE:-on}" --registers "${REGISTERS:-0}" --block-dims "${BLOCK_DIMS:-0}" --orders "${ORDERS:-lattice}" --kicks "${KICKS:-on}" --sorts "${SORTS:-auto}" --kicks "${KICKS:-on}" --sorts "${SORTS:-auto}" --screw-steps 0 --bandwidth --out "$OUT/suite${SUITE_TAG:-}.json" 2>&1 | tee "$OUT/suite${SUITE_TAG:-}.log" ;;
     profile)
       for fk in ${FIBRE_KERNELS:-per_node per_fibre}; do
         python3 -m benchmarks.gpu_profile --device cuda:0 --fibre-kernel "$fk" \

@@ -44,6 +44,9 @@ def settling_bed(
     fuse: str = "on",
     registers: int = 0,
     block_dim: int = 0,
+    order: str = "lattice",
+    kicks: str = "on",
+    sort: str = "auto",
 ) -> dict:
     """The peer benchmark's dense bed (benchmarks/peers/bed.py, same scene and dt as the
     LIGGGHTS deck): ``warmup`` untimed steps (settling), then ``steps`` timed ones; ``graphs``
@@ -52,18 +55,23 @@ def settling_bed(
     ``settings.neighbour_skin`` [fraction of the radius] (None: the default); ``fuse``
     "on"/"off": the full list's wall and pair kernels fused or apart; ``registers``: a CUDA
     register cap for the fused kernel (0: none); ``block_dim``: CUDA threads per block of the
-    pair / fused kernel (0: Warp's default, 256)."""
+    pair / fused kernel (0: Warp's default, 256); ``order``: the spheres' numbering
+    (benchmarks/peers/bed.py ``reorder``: lattice, morton or shuffled); ``kicks`` "on"/"off":
+    the second half kick fused into the next kick-drift and the rebuild statistics into the
+    kick-drift (Simulation.fuse_kicks, fuse_displacement_stats) or apart; ``sort``:
+    ``settings.particle_sort`` (auto, off, cells, morton)."""
     import warpscrew as ws
     from benchmarks import settling_bed as sb
     from benchmarks.peers import bed as bedmod
 
-    bed = bedmod.make_bed(n)
+    bed = bedmod.reorder(bedmod.make_bed(n), order)
     scene = sb.build_scene(bed).with_overrides(
         {
             "settings.pair_list": pair_list,
             "output.every_steps": 10**9,
             "settings.cuda_graphs": graphs == "on",
             "settings.neighbour_layout": layout,
+            "settings.particle_sort": sort,
         }
     )
     if skin is not None:
@@ -72,6 +80,9 @@ def settling_bed(
     sim = ws.Simulation(scene, device=device)
     t_init = time.perf_counter() - t_init
     sim.fuse_wall_pairs = fuse == "on"
+    if kicks == "off":
+        sim.fuse_kicks = False
+        sim.fuse_displacement_stats = False
     if registers and sim._k_wall_pairs is not None:
         sim._k_wall_pairs = sim.wall_pair_kernel(cuda_max_registers=registers)
     sim.pair_block_dim = block_dim or None
@@ -88,7 +99,12 @@ def settling_bed(
     nbytes = bytes_per_sphere_step(entries, touching, 5)
     rate = bed.n * steps / wall
     return {
-        "case": f"bed_{pair_list}_g{graphs}_{layout[:4]}_fuse{fuse}_r{registers}_b{block_dim}",
+        "case": f"bed_{pair_list}_g{graphs}_{layout[:4]}_fuse{fuse}_r{registers}_b{block_dim}"
+        f"_{order[:3]}_k{kicks}_s{sort[:3]}",
+        "order": order,
+        "fused_kicks": kicks == "on",
+        "particle_sort": sim.particle_sort,
+        "sorts": sim.sort_count,
         "block_dim": block_dim,
         "layout": layout,
         "fused": bool(sim.fuse_wall_pairs and sim._k_wall_pairs is not None),
@@ -134,14 +150,18 @@ def screw(
     """The default screw from rest: ``warmup`` untimed steps, then ``steps`` timed ones;
     ``variant`` "fibre_kernel:graphs[:extra...]", extras a softening factor, "one_stream"
     (fibres and particle forces in order on one CUDA stream, Simulation.overlap_streams off)
-    or "fused" (the wall + pair kernel, Simulation.fuse_wall_pairs);
+    or "fused" (the wall + pair kernel, Simulation.fuse_wall_pairs) or "apart_kicks" (the
+    kick and the rebuild statistics in their own launches: Simulation.fuse_kicks and
+    fuse_displacement_stats off, the session-7 path);
     ``layout``: the contact list's ``settings.neighbour_layout``."""
     import warpscrew as ws
 
     parts = variant.split(":")
     one_stream = "one_stream" in parts[2:]
     fused = "fused" in parts[2:]
-    parts = parts[:2] + [x for x in parts[2:] if x not in ("one_stream", "fused")]
+    apart_kicks = "apart_kicks" in parts[2:]
+    flags = ("one_stream", "fused", "apart_kicks")
+    parts = parts[:2] + [x for x in parts[2:] if x not in flags]
     over = {
         "output.every_steps": 100,
         "settings.fibre_kernel": parts[0],
@@ -154,6 +174,9 @@ def screw(
     sim = ws.Simulation(scene, device=device)
     sim.overlap_streams = not one_stream
     sim.fuse_wall_pairs = fused
+    if apart_kicks:
+        sim.fuse_kicks = False
+        sim.fuse_displacement_stats = False
     sim.step(warmup)
     sim.synchronize()
     frames0 = len(sim.results.series.get("drive_torque", []))
@@ -256,6 +279,9 @@ def main() -> None:
     p.add_argument("--fuse", default="on", help="bed: on,off (wall + pair kernels fused)")
     p.add_argument("--registers", default="0", help="bed: CUDA register caps, 0 = none")
     p.add_argument("--block-dims", default="0", help="bed: pair kernel block sizes, 0 = 256")
+    p.add_argument("--orders", default="lattice", help="bed: lattice,morton,shuffled numbering")
+    p.add_argument("--kicks", default="on", help="bed: on,off (kicks and statistics fused)")
+    p.add_argument("--sorts", default="auto", help="bed: settings.particle_sort values")
     a = p.parse_args()
     import warp as wp
 
@@ -266,17 +292,18 @@ def main() -> None:
         for pl in a.pair_lists.split(","):
             for g in a.graphs.split(","):
                 combos = [
-                    (lay, sk, fu, int(rg), int(bd))
+                    (lay, sk, fu, int(rg), int(bd), od, kk, so)
                     for lay in a.layouts.split(",")
                     for sk in skins
                     for fu in a.fuse.split(",")
                     for rg in a.registers.split(",")
                     for bd in a.block_dims.split(",")
+                    for od in a.orders.split(",")
+                    for kk in a.kicks.split(",")
+                    for so in a.sorts.split(",")
                 ]
-                for lay, sk, fu, rg, bd in combos:
-                    rows.append(
-                        settling_bed(n, a.device, a.steps, a.warmup, pl, g, lay, sk, fu, rg, bd)
-                    )
+                for combo in combos:
+                    rows.append(settling_bed(n, a.device, a.steps, a.warmup, pl, g, *combo))
                     print(rows[-1], flush=True)
     if a.screw_steps:
         first = None
@@ -322,14 +349,14 @@ def main() -> None:
                 f"{r.get('physics_agrees')}), dt {r['dt']:.3e}, graphs {r['step_graphs']}"
             )
     print(
-        f"\n{'case':16s} {'N':>9s} {'steps':>6s} {'sphere-steps/s':>15s} {'s/sim-s':>9s} "
+        f"\n{'case':40s} {'N':>9s} {'steps':>6s} {'sphere-steps/s':>15s} {'s/sim-s':>9s} "
         f"{'B/sphere-step':>13s} {'bw frac':>8s} {'mean z':>10s}"
     )
     for r in rows:
         if "n" not in r:
             continue
         print(
-            f"{r['case']:22s} {r['n']:9d} {r['steps']:6d} {r['sphere_steps_per_s']:15.3e} "
+            f"{r['case']:40s} {r['n']:9d} {r['steps']:6d} {r['sphere_steps_per_s']:15.3e} "
             f"{r.get('wall_s_per_simulated_s', float('nan')):9.1f} "
             f"{r.get('bytes_per_sphere_step', float('nan')):13.0f} "
             f"{r.get('bandwidth_fraction', float('nan')):8.3f} "

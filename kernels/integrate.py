@@ -48,20 +48,45 @@ def drift(x: wp.vec3d, step: wp.vec3) -> wp.vec3d:  # noqa: F811
     return x + wp.vec3d(step)
 
 
+@wp.func
+def velocity_half_kick(
+    velocity: wp.vec3, force: wp.vec3, mass: float, gravity: wp.vec3, half_dt: float
+) -> wp.vec3:
+    """v + (dt/2) (F/m + g) [m/s]: one half kick of velocity Verlet."""
+    return velocity + half_dt * (force / mass + gravity)
+
+
 _KICK_DRIFT_KERNELS = {}
 
 
-def kick_drift_kernel(precision: str):
+def kick_drift_kernel(precision: str, pending_kick: bool = False, displacement_stats: bool = False):
     """The first half kick and drift for ``precision`` (``"float32"`` or ``"float64"``),
-    cached; a float32 scene never compiles the float64 variant (``module="unique"``)."""
-    if precision not in _KICK_DRIFT_KERNELS:
-        _KICK_DRIFT_KERNELS[precision] = _make_kick_drift(
-            wp.vec3d if precision == "float64" else wp.vec3
+    cached per variant; a float32 scene never compiles the float64 variant
+    (``module="unique"``).
+
+    ``pending_kick``: the previous step's second half kick (:func:`particle_kick`) is applied
+    first, in the same thread, with the same force arrays (they are not written between the
+    two): v_n = v_{n-1/2} + (dt/2) a_n, then v_{n+1/2} = v_n + (dt/2) a_n -- velocity Verlet's
+    two kicks of one force evaluation, the same operations in the same order as the two
+    launches, so bitwise the same on the CPU (tests/verification/test_fused_steps.py) and
+    compared on the GPU by benchmarks/gpu_check.py. It saves the kick's pass over the spheres
+    (84 B of m, I, F, T, rolling, v, w per sphere-step) and a launch on every step whose
+    velocities nobody reads at the full step (Simulation.step).
+
+    ``displacement_stats``: the rebuild test with statistics of
+    kernels/neighbours.py ``displacement_stats`` is done here, on the new position and
+    velocity still in registers, instead of in its own launch that reads them again (CUDA
+    with host checks every K > 1 steps; on the CPU the split ranges of several threads would
+    race on the plain read-modify-write of ``atomic_max``, so the CPU keeps the launch)."""
+    key = (precision, pending_kick, displacement_stats)
+    if key not in _KICK_DRIFT_KERNELS:
+        _KICK_DRIFT_KERNELS[key] = _make_kick_drift(
+            wp.vec3d if precision == "float64" else wp.vec3, pending_kick, displacement_stats
         )
-    return _KICK_DRIFT_KERNELS[precision]
+    return _KICK_DRIFT_KERNELS[key]
 
 
-def _make_kick_drift(position_vec):
+def _make_kick_drift(position_vec, pending_kick: bool, displacement_stats: bool):
     @wp.kernel(module="unique")
     def particle_kick_drift(
         # model
@@ -72,32 +97,43 @@ def _make_kick_drift(position_vec):
         particle_force: wp.array(dtype=wp.vec3),
         particle_torque: wp.array(dtype=wp.vec3),
         particle_rolling: wp.array(dtype=float),
+        particle_position_at_build: wp.array(dtype=position_vec),
         # parameters
         gravity: wp.vec3,
         dt: float,
         max_step_fraction: float,
+        half_skin: float,
         # outputs (updated in place)
         particle_position: wp.array(dtype=position_vec),
         particle_velocity: wp.array(dtype=wp.vec3),
         particle_angular_velocity: wp.array(dtype=wp.vec3),
         guard: wp.array(dtype=int),
+        rebuild_exceeded: wp.array(dtype=int),
+        displacement_max: wp.array(dtype=float),
         first: int,
     ):
-        """First half kick and drift. Guard: a non-finite state or a particle moving more
-        than ``max_step_fraction`` of its radius in one step (tunnelling risk) sets ``guard``
-        = (code, particle); two CPU threads tripping at once may pair one's code with the
-        other's particle, both of them failing. ``first``: the first particle of this launch
-        (warpscrew/parallel.py)."""
+        """First half kick and drift [m, m/s, rad/s]. Guard: a non-finite state or a particle
+        moving more than ``max_step_fraction`` of its radius in one step (tunnelling risk)
+        sets ``guard`` = (code, particle); two CPU threads tripping at once may pair one's
+        code with the other's particle, both of them failing. ``first``: the first particle
+        of this launch (warpscrew/parallel.py). The position at build, ``half_skin`` [m],
+        ``rebuild_exceeded`` (1) and ``displacement_max`` (2: max |x - x_build|^2, max |v
+        dt|^2 [m^2]) are read and written only by the ``displacement_stats`` variant (see
+        :func:`kick_drift_kernel`)."""
         i = wp.tid() + first
         half = 0.5 * dt
-        v = particle_velocity[i] + half * (particle_force[i] / particle_mass[i] + gravity)
-        particle_angular_velocity[i] = spin_half_kick(
-            particle_angular_velocity[i],
-            particle_torque[i],
-            particle_rolling[i],
-            particle_inertia[i],
-            half,
-        )
+        force = particle_force[i]
+        torque = particle_torque[i]
+        rolling = particle_rolling[i]
+        mass = particle_mass[i]
+        inertia = particle_inertia[i]
+        v = particle_velocity[i]
+        w = particle_angular_velocity[i]
+        if wp.static(pending_kick):  # the previous step's second half kick
+            v = velocity_half_kick(v, force, mass, gravity, half)
+            w = spin_half_kick(w, torque, rolling, inertia, half)
+        v = velocity_half_kick(v, force, mass, gravity, half)
+        particle_angular_velocity[i] = spin_half_kick(w, torque, rolling, inertia, half)
         step = v * dt
         x = drift(particle_position[i], step)
         particle_velocity[i] = v
@@ -109,6 +145,13 @@ def _make_kick_drift(position_vec):
             if guard[0] == 0:
                 guard[0] = GUARD_FAST
                 guard[1] = i
+        if wp.static(displacement_stats):  # as kernels/neighbours.py displacement_stats
+            d = wp.vec3(x - particle_position_at_build[i])
+            dd = wp.dot(d, d)
+            if dd > half_skin * half_skin:
+                rebuild_exceeded[0] = 1
+            wp.atomic_max(displacement_max, 0, dd)
+            wp.atomic_max(displacement_max, 1, wp.dot(step, step))
 
     return particle_kick_drift
 
@@ -134,8 +177,8 @@ def particle_kick(
     of this launch, warpscrew/parallel.py)."""
     i = wp.tid() + first
     half = 0.5 * dt
-    particle_velocity[i] = particle_velocity[i] + half * (
-        particle_force[i] / particle_mass[i] + gravity
+    particle_velocity[i] = velocity_half_kick(
+        particle_velocity[i], particle_force[i], particle_mass[i], gravity, half
     )
     particle_angular_velocity[i] = spin_half_kick(
         particle_angular_velocity[i],

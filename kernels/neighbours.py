@@ -20,6 +20,8 @@ the hash grid are float64 (Warp's ``HashGrid(dtype=wp.float64)``), so the distan
 candidate is a float64 difference; the grid still only returns candidates.
 """
 
+import functools
+
 import warp as wp
 from warpscrew.kernels.precision import as_vec3, image_shift, position_vector
 
@@ -134,37 +136,56 @@ def make_neighbour_build_kernel(periodic: bool, half: bool = False, precision: s
     return neighbour_build
 
 
-@wp.kernel
-def neighbour_carry_history(
-    # state in (the previous list)
-    old_index: wp.array(dtype=int),
-    old_count: wp.array(dtype=int),
-    old_spring: wp.array(dtype=wp.vec3),
-    old_stride: wp.vec2i,
-    # the new list
-    new_index: wp.array(dtype=int),
-    new_count: wp.array(dtype=int),
-    new_stride: wp.vec2i,
-    # outputs
-    new_spring: wp.array(dtype=wp.vec3),
-):
-    """Copy each surviving contact's tangential spring into its slot in the new list
-    (O(K^2) per particle, K small); new contacts start with a zero spring. Entries match by
-    partner j alone, not by periodic image: the section is longer than twice the reach (the
-    simulation checks), so j appears at most once in i's list, and a partner wrapped across
-    a seam at this rebuild keeps its spring. The two lists may differ in capacity (the new one
-    grew) and so in ``slot_stride``."""
-    i = wp.tid()
-    n_old = old_count[i]
-    for k in range(new_count[i]):
-        slot = list_slot(i, k, new_stride)
-        j = new_index[slot] // 3
-        spring = wp.vec3(0.0)
-        for m in range(n_old):
-            old_slot = list_slot(i, m, old_stride)
-            if old_index[old_slot] // 3 == j:
-                spring = old_spring[old_slot]
-        new_spring[slot] = spring
+@functools.cache
+def make_carry_history_kernel(half: bool):
+    """The kernel that carries the tangential springs into a new list (cached per variant):
+    see :func:`neighbour_carry_history` below. ``half``: on a half list a pair lives in the
+    list of its lower index, and after a spatial sort (kernels/particle_sort.py) that may be
+    the other particle: a contact not found in i's old row is looked up in j's, where the
+    spring is j's displacement relative to i, so i's is its negative (the tangential law is
+    odd in the relative motion)."""
+
+    @wp.kernel(module="unique")
+    def neighbour_carry_history(
+        # state in (the previous list)
+        old_index: wp.array(dtype=int),
+        old_count: wp.array(dtype=int),
+        old_spring: wp.array(dtype=wp.vec3),
+        old_stride: wp.vec2i,
+        # the new list
+        new_index: wp.array(dtype=int),
+        new_count: wp.array(dtype=int),
+        new_stride: wp.vec2i,
+        # outputs
+        new_spring: wp.array(dtype=wp.vec3),
+    ):
+        """Copy each surviving contact's tangential spring into its slot in the new list
+        (O(K^2) per particle, K small); new contacts start with a zero spring. Entries match
+        by partner j alone, not by periodic image: the section is longer than twice the reach
+        (the simulation checks), so j appears at most once in i's list, and a partner wrapped
+        across a seam at this rebuild keeps its spring. The two lists may differ in capacity
+        (the new one grew) and so in ``slot_stride``."""
+        i = wp.tid()
+        n_old = old_count[i]
+        for k in range(new_count[i]):
+            slot = list_slot(i, k, new_stride)
+            j = new_index[slot] // 3
+            spring = wp.vec3(0.0)
+            found = bool(False)
+            for m in range(n_old):
+                old_slot = list_slot(i, m, old_stride)
+                if old_index[old_slot] // 3 == j:
+                    spring = old_spring[old_slot]
+                    found = True
+            if wp.static(half):
+                if not found and j != i:
+                    for m in range(old_count[j]):
+                        old_slot = list_slot(j, m, old_stride)
+                        if old_index[old_slot] // 3 == i:
+                            spring = -old_spring[old_slot]
+            new_spring[slot] = spring
+
+    return neighbour_carry_history
 
 
 @wp.kernel

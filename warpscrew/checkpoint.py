@@ -248,6 +248,14 @@ def save(sim: Simulation, path: str | os.PathLike[str]) -> None:
             "substeps_done": int(fs._substeps_done),
             "wall_radius": float(fs.wall_radius),
         }
+    # the spatial sort (Simulation._sort_particles): the state arrays are in the sorted
+    # order; the model is rebuilt from the scene in the original one and put in this order
+    header["particle_sort"] = {
+        "last_sort_step": -1 if sim._last_sort_step is None else int(sim._last_sort_step),
+        "sort_count": int(sim.sort_count),
+    }
+    if sim._particle_id_host is not None:
+        arrays["sort/particle_id"] = np.asarray(sim._particle_id_host)
     pr, res = sim.probes, sim.results
     header["probes"] = {
         "frame": int(pr.frame),
@@ -467,6 +475,18 @@ def load(
         fs._substeps_done = int(meta["substeps_done"])
         if fs.tube is not None and float(meta["wall_radius"]) != fs.wall_radius:
             fs.set_wall_radius(float(meta["wall_radius"]))
+    order = arrays.get("sort/particle_id")
+    n = sim.model.particle_count
+    if order is not None and sorted(order.tolist()) != list(range(n)):
+        raise CheckpointError(
+            f"checkpoint {p}: sort/particle_id is not a permutation of the {n} particles "
+            f"(corrupt file)"
+        )
+    sim._set_particle_order(None if order is None else np.asarray(order, dtype=np.int32))
+    sort_meta = header.get("particle_sort")  # absent in checkpoints of earlier versions
+    last = -1 if sort_meta is None else int(sort_meta["last_sort_step"])
+    sim._last_sort_step = None if last < 0 else last
+    sim.sort_count = 0 if sort_meta is None else int(sort_meta["sort_count"])
     sim.time = float(header["time"])
     sim.step_count = int(header["step_count"])
     sim.rebuild_count = int(header["rebuild_count"])

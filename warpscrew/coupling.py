@@ -330,6 +330,7 @@ class FibreCoupling:
             self.overflow.zero_()
         if over:
             x = st.particle_position.numpy()[who]
+            who = sim.particle_index(who)
             raise CapacityError(
                 f"particle-fibre contact list overflow at t = {sim.time:.6g} s (step "
                 f"{sim.step_count}): particle {who} at {x.tolist()} touches at least {over} "

@@ -90,7 +90,7 @@ from .scene import (
     _non_negative,
     _positive,
 )
-from .state import list_flat, list_rows
+from .state import list_flat, list_rows, particle_rows
 
 if TYPE_CHECKING:
     from .model import Model, ParticleInit
@@ -468,34 +468,8 @@ class OpenFeed:
     # ------------------------------------------------------------------------------------
     def _slots(self) -> list[tuple[str, Any, Any, int, int]]:
         """(name, owner, attribute or list index, rows per particle, fill value) of every
-        per-particle array."""
-        sim = self.sim
-        md, st = sim.model, sim.state
-        out: list[tuple[str, Any, Any, int, int]] = [
-            (f"model/{k}", md, k, 1, 0)
-            for k in ("particle_radius", "particle_mass", "particle_inertia", "particle_material")
-        ]
-        out += [
-            (k, st, k, 1, 0)
-            for k in (
-                "particle_position",
-                "particle_velocity",
-                "particle_angular_velocity",
-                "particle_force",
-                "particle_torque",
-                "particle_rolling",
-                "particle_contacts",
-                "position_at_build",
-            )
-        ]
-        out.append(("wall_spring", st, "wall_spring", md.walls.slot_count, 0))
-        out.append(("shaft_torque", st, "shaft_torque", max(md.walls.shaft_count, 1), 0))
-        cp = sim.fibres
-        if cp is not None:
-            for k in range(2):
-                out.append((f"coupling/slot_segment_{k}", cp.slot_segment, k, cp.capacity, -1))
-                out.append((f"coupling/spring_{k}", cp.spring, k, cp.capacity, 0))
-        return out
+        per-particle array (warpscrew/state.py particle_rows)."""
+        return particle_rows(self.sim)
 
     def _lattice(self) -> np.ndarray:
         """Lattice points (world) of the inlet zone with room for a particle (before jitter)."""

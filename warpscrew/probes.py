@@ -121,9 +121,14 @@ class Probes:
         self.speed_edges = np.linspace(0.0, out.speed_max, out.speed_bins + 1)
 
     # ------------------------------------------------------------------------------------
+    def frame_due(self, step_count: int) -> bool:
+        """Whether a frame is sampled after the step that ends at ``step_count`` (it reads
+        the full-step state, so that step's kick must not be deferred: Simulation.step)."""
+        return step_count % self.every_steps == 0
+
     def after_step(self) -> None:
         self._steps_since += 1
-        if self.sim.step_count % self.every_steps == 0:
+        if self.frame_due(self.sim.step_count):
             self.sample()
 
     def _drive_torque(self) -> float:

@@ -479,7 +479,12 @@ class Settings:
     at 400 rpm, so the neighbour list's 0.3 rebuilt it every 2 steps, 1.2 every ~16).
     ``cuda_graphs``: capture repeated launch sequences in CUDA
     graphs (no effect on the CPU; off only to measure what they save).
-    ``coarse_graining`` factor >= 1.
+    ``coarse_graining`` factor >= 1. ``particle_sort``: renumber the particles along the cells
+    at a neighbour rebuild at least ``particle_sort_interval`` steps after the last sort (as
+    LIGGGHTS' ``atom_modify sort``; kernels/particle_sort.py): ``"cells"`` (rows of cells, x
+    fastest), ``"morton"`` (Z-order), ``"off"``, or ``"auto"`` (cells from 65 536 particles
+    without an open feed, else off); outputs keep the particles' own numbering; it changes only
+    the order of float sums.
     """
 
     tangential_model: str = "mindlin"
@@ -499,6 +504,8 @@ class Settings:
     fibre_list_skin: float = 1.2
     cuda_graphs: bool = True
     coarse_graining: float = 1.0
+    particle_sort: str = "auto"
+    particle_sort_interval: int = 1000
 
     def validate(self) -> None:
         ent = "settings"
@@ -549,6 +556,8 @@ class Settings:
         _in_range(
             ent, "coarse_graining", self.coarse_graining, 1.0, 100.0, lo_open=False, hi_open=False
         )
+        _choice(ent, "particle_sort", self.particle_sort, ("auto", "off", "cells", "morton"))
+        _int_at_least(ent, "particle_sort_interval", self.particle_sort_interval, 1)
 
 
 @dataclass(frozen=True)

@@ -39,6 +39,13 @@ def _init_warp() -> None:
     wp.init()
 
 
+# run(): the most steps one step() call takes, so that a signal waits at most this long
+RUN_BLOCK_STEPS = 32
+# settings.particle_sort = "auto" sorts from this many particles (below, the particle arrays
+# fit the caches whatever the order)
+SORT_MIN_PARTICLES = 65536
+
+
 class Simulation:
     """A DEM run of one scene on one device.
 
@@ -127,6 +134,12 @@ class Simulation:
         from .feed import attach_feed  # open feed: capacity-sized arrays, inlet/outlet events
 
         self.feed = attach_feed(self)
+        # spatial sort of the particles at rebuilds (settings.particle_sort, _sort_particles)
+        self.particle_sort = self._resolve_particle_sort()
+        self.sort_count = 0
+        self._last_sort_step: int | None = None
+        self.particle_id: wp.array | None = None  # original index of each slot; None: identity
+        self._particle_id_host: np.ndarray | None = None
         # CUDA: overlap_streams advances the fibres on their own stream beside the particle
         # forces (_step_launches), bitwise the one-stream order (the two write disjoint
         # arrays; gpu_check on the H200). On by default since session 7: the default screw
@@ -153,6 +166,39 @@ class Simulation:
             self._compute_forces(history_dt=0.0)
 
     # ------------------------------------------------------------------------------------
+    @property
+    def fuse_displacement_stats(self) -> bool:
+        """Whether the kick-drift also does the rebuild statistics of host checks every K > 1
+        steps (kernels/integrate.py kick_drift_kernel): the default on CUDA with K > 1; the
+        CPU launches them apart (its split ranges would race on them)."""
+        return self._stats_in_kick_drift
+
+    @fuse_displacement_stats.setter
+    def fuse_displacement_stats(self, on: bool) -> None:
+        from .kernels.integrate import kick_drift_kernel
+
+        prec = self.scene.settings.precision
+        self._stats_in_kick_drift = bool(on)
+        self._k_kick_drift = {
+            pending: kick_drift_kernel(prec, pending, bool(on)) for pending in (False, True)
+        }
+
+    def _resolve_particle_sort(self) -> str:
+        """settings.particle_sort for this run: "cells", "morton" or "off"."""
+        choice = self.scene.settings.particle_sort
+        if choice == "auto":
+            big = self.model.particle_count >= SORT_MIN_PARTICLES
+            return "cells" if big and self.feed is None else "off"
+        if choice != "off" and self.feed is not None:
+            raise SceneError(
+                "settings",
+                "particle_sort",
+                choice,
+                "'off' or 'auto' in a scene with an open feed (its insertion and removal "
+                "events renumber the particles themselves)",
+            )
+        return choice
+
     def _resolve_check_interval(self, value: int | None) -> int:
         if value is None:  # host reads are free on the CPU, a synchronisation on the GPU
             return DEFAULT_GPU_CHECK_INTERVAL if wp.get_device(self.device).is_cuda else 1
@@ -233,16 +279,26 @@ class Simulation:
         # knob measured by gpu_suite --block-dims (benchmarks/README.md, session 7)
         self.pair_block_dim: int | None = None
         self._k_wall_pairs = None if self.half_list else self.wall_pair_kernel()
-        from .kernels.integrate import kick_drift_kernel, period_vectors_f64
+        from .kernels.integrate import period_vectors_f64
         from .kernels.neighbours import displacement_kernel
 
-        # settings.precision: float64 positions (kernels/precision.py)
-        self._k_kick_drift = kick_drift_kernel(s.precision)
+        # settings.precision: float64 positions (kernels/precision.py); the variants of the
+        # kick-drift: with the previous step's kick fused in (fuse_kicks, step()) and, on
+        # CUDA with host checks every K > 1 steps, with the rebuild statistics fused in
+        # (kernels/integrate.py kick_drift_kernel)
+        self.fuse_displacement_stats = cuda and self.check_interval > 1
         self._k_displacement = displacement_kernel(s.precision)
         from .kernels.neighbours import displacement_stats_kernel
 
         self._k_displacement_stats = displacement_stats_kernel(s.precision)
         self._neighbour_stats = wp.zeros(2, dtype=float, device=self.device)
+        # velocity Verlet's second half kick of a step is fused into the next step's
+        # kick-drift when nothing reads the velocities in between (step(): not the last step
+        # of a call, no probe frame due, no open feed); bitwise the separate launches on the
+        # CPU (tests/verification/test_fused_steps.py). False: every step launches its kick
+        self.fuse_kicks = True
+        self._kick_pending = False  # the last step's kick is still to do (fused into the next)
+        self._defer_kick = False  # this step leaves its kick to the next one
         if self.periodic:
             a = np.asarray(self.screw.axis, dtype=np.float32)
             self.period = wp.vec3(*(a * self.screw.length))
@@ -277,7 +333,7 @@ class Simulation:
 
     # ------------------------------------------------------------------------------------
     def _rebuild_neighbours(self) -> None:
-        from .kernels.neighbours import neighbour_carry_history
+        from .kernels.neighbours import make_carry_history_kernel
 
         st, md = self.state, self.model
         n = md.particle_count
@@ -309,6 +365,11 @@ class Simulation:
                 outputs=[st.particle_position],
                 device=self.device,
             )
+        if self.particle_sort != "off" and (
+            self._last_sort_step is None
+            or self.step_count - self._last_sort_step >= self.scene.settings.particle_sort_interval
+        ):
+            self._sort_particles()
         self._grid.build(st.particle_position, self._cell)
         old_index, old_count, old_spring, old_cap = (
             st.neighbour_index,
@@ -341,6 +402,7 @@ class Simulation:
                 break
             if need > MAX_CAPACITY:
                 x = st.particle_position.numpy()[who]
+                who = self.particle_index(who)
                 self.probes.flush()
                 raise CapacityError(
                     f"particle contact list overflow at t = {self.time:.6g} s (step "
@@ -353,7 +415,7 @@ class Simulation:
                 )
             cap = min(MAX_CAPACITY, max(need, 2 * cap))  # grow, never drop contacts
         wp.launch(
-            neighbour_carry_history,
+            make_carry_history_kernel(self.half_list),
             n,
             inputs=[
                 old_index,
@@ -378,6 +440,119 @@ class Simulation:
         self._list_spare = (old_index, old_count, old_spring, old_cap, n)
         wp.copy(st.position_at_build, st.particle_position)
         self.rebuild_count += 1
+
+    def _sort_particles(self) -> None:
+        """Renumber the particles along the cells (kernels/particle_sort.py): a stable radix
+        sort of their cell keys gives old_of_new, and every per-particle array
+        (state.particle_rows), the contact list (partners renamed, springs kept) and the
+        original index ``particle_id`` are gathered in the new order, in place (captured step
+        graphs hold the arrays' addresses). The fibre list is rebuilt at the next coupling.
+        Outputs (positions() ...) are put back in the original numbering."""
+        from warp.utils import radix_sort_pairs
+
+        from .feed import _get
+        from .kernels.particle_sort import (
+            SORT_KEY_BITS,
+            gather_contact_list,
+            invert_permutation,
+            make_row_gather_kernel,
+            make_sort_key_kernel,
+        )
+        from .state import particle_rows
+
+        st, md, dev = self.state, self.model, self.device
+        n = md.particle_count
+        keys = wp.empty(2 * n, dtype=int, device=dev)
+        old_of_new = wp.empty(2 * n, dtype=int, device=dev)
+        wp.launch(
+            make_sort_key_kernel(md.position_vec, self.particle_sort == "morton"),
+            n,
+            inputs=[st.particle_position, 2.0 * md.particle_radius_max],
+            outputs=[keys, old_of_new],
+            device=dev,
+        )
+        radix_sort_pairs(keys, old_of_new, n, end_bit=SORT_KEY_BITS)
+        new_of_old = wp.empty(n, dtype=int, device=dev)
+        wp.launch(invert_permutation, n, inputs=[old_of_new], outputs=[new_of_old], device=dev)
+        if self.particle_id is None:
+            self.particle_id = wp.array(np.arange(n, dtype=np.int32), device=dev)
+        rows = [(a, stride) for _n, o, k, stride, _f in particle_rows(self) for a in [_get(o, k)]]
+        for a, stride in rows + [(self.particle_id, 1)]:
+            m = n * stride
+            moved = wp.empty(m, dtype=a.dtype, device=dev)
+            wp.launch(
+                make_row_gather_kernel(a.dtype),
+                m,
+                inputs=[a, old_of_new, stride],
+                outputs=[moved],
+                device=dev,
+            )
+            wp.copy(a, moved, count=m)
+        cap = st.capacity
+        lists = (st.neighbour_index, st.neighbour_count, st.neighbour_spring)
+        moved_lists = [wp.empty_like(a) for a in lists]
+        wp.launch(
+            gather_contact_list,
+            n,
+            inputs=[*lists, old_of_new, new_of_old, self._slot_stride(cap), cap],
+            outputs=moved_lists,
+            device=dev,
+        )
+        for a, moved in zip(lists, moved_lists, strict=True):
+            wp.copy(a, moved)
+        if self.fibres is not None:
+            self.fibres.candidates.rebuild.fill_(1)  # its rows are per particle
+        self._particle_id_host = self.particle_id.numpy()
+        self._last_sort_step = self.step_count
+        self.sort_count += 1
+
+    def _set_particle_order(self, order: np.ndarray | None) -> None:
+        """Put the model's per-particle arrays in the order ``order`` (the original index of
+        each slot; None: the original order), as a checkpoint's state arrays are: they were
+        built from the scene and perhaps sorted at construction."""
+        from .feed import _get
+        from .kernels.particle_sort import make_row_gather_kernel
+
+        n, dev = self.model.particle_count, self.device
+        current = self._particle_id_host
+        if current is None and order is None:
+            return
+        now = np.arange(n) if current is None else current
+        target = np.arange(n, dtype=np.int32) if order is None else order
+        where = np.empty(n, dtype=np.int64)
+        where[now] = np.arange(n)  # slot of each original particle now
+        old_of_new = wp.array(where[target].astype(np.int32), device=dev)
+        md = self.model
+        for k in ("particle_radius", "particle_mass", "particle_inertia", "particle_material"):
+            a = _get(md, k)
+            moved = wp.empty(n, dtype=a.dtype, device=dev)
+            wp.launch(
+                make_row_gather_kernel(a.dtype),
+                n,
+                inputs=[a, old_of_new, 1],
+                outputs=[moved],
+                device=dev,
+            )
+            wp.copy(a, moved, count=n)
+        if order is None:
+            self.particle_id, self._particle_id_host = None, None
+        else:
+            self.particle_id = wp.array(target, dtype=int, device=dev)
+            self._particle_id_host = target.copy()
+
+    def _id_order(self, rows: np.ndarray) -> np.ndarray:
+        """Per-particle rows in the particles' original numbering (undo the spatial sort)."""
+        ids = self._particle_id_host
+        if ids is None:
+            return rows
+        out = np.empty_like(rows)
+        out[ids] = rows
+        return out
+
+    def particle_index(self, slot: int) -> int:
+        """The original index of the particle stored at ``slot`` (the same number unless the
+        particles were sorted): what messages and outputs call the particle."""
+        return int(slot if self._particle_id_host is None else self._particle_id_host[slot])
 
     def _slot_stride(self, capacity: int) -> wp.vec2i:
         """The slot stride of a contact list of the current particles with ``capacity``
@@ -606,7 +781,12 @@ class Simulation:
         if not self._step_graphs_on or self._steps_to_check <= 1:
             return None
         st = self.state
-        key: tuple = (st.neighbour_index.ptr, st.neighbour_count.ptr, st.neighbour_spring.ptr)
+        key: tuple = (
+            st.neighbour_index.ptr,
+            st.neighbour_count.ptr,
+            st.neighbour_spring.ptr,
+            self._kick_pending,  # which kick-drift variant (the kick itself: _end_step_kick)
+        )
         fib = self.fibres
         if fib is not None:
             cl = fib.candidates
@@ -632,7 +812,8 @@ class Simulation:
             if key not in self._step_graphs_seen:
                 self._step_graphs_seen.add(key)
                 return False
-            if len(self._step_graphs) >= 8:  # list arrays moved more often than expected
+            # two list-array sets x two fibre spring parities x two kick-drift variants
+            if len(self._step_graphs) >= 16:  # list arrays moved more often than expected
                 self._step_graphs.clear()
             if fib is not None:
                 fib.set_carrier_motion(self)
@@ -676,29 +857,58 @@ class Simulation:
         """The host-side state one step changes (see _step_graphed)."""
         fib = self.fibres
         extra = () if fib is None else (fib.current, fib._torque_steps, fib.system._substeps_done)
-        return (self._steps_to_check, self._host_check_due, self.step_count, self.time) + extra
+        base = (self._steps_to_check, self._host_check_due, self.step_count, self.time)
+        return base + (self._kick_pending,) + extra
 
     def _restore_bookkeeping(self, saved: tuple) -> None:
         self._steps_to_check, self._host_check_due, self.step_count, self.time = saved[:4]
+        self._kick_pending = saved[4]
         if self.fibres is not None:
             fib = self.fibres
-            fib.current, fib._torque_steps, fib.system._substeps_done = saved[4:]
+            fib.current, fib._torque_steps, fib.system._substeps_done = saved[5:]
 
     def _step_once(self) -> None:
         key = self._step_graph_key()
-        if key is not None and self._step_graphed(key):
-            return
-        self._step_launches()
+        if key is None or not self._step_graphed(key):
+            self._step_launches()
+        self._end_step_kick()
+
+    def _end_step_kick(self) -> None:
+        """The step's second half kick, or its deferral into the next kick-drift
+        (``fuse_kicks``). Launched here, outside any step graph, so that a graph holds the
+        same launches whether or not its kick is deferred: graphs differ only by the
+        kick-drift variant."""
+        from .kernels.integrate import particle_kick
+
+        st, md = self.state, self.model
+        n = md.particle_count
+        # the kick-drift just run (launched or replayed) did any pending kick
+        self._kick_pending = bool(n and self._defer_kick)
+        if n and not self._defer_kick:
+            self.launcher.launch(
+                particle_kick,
+                n,
+                inputs=[
+                    md.particle_mass,
+                    md.particle_inertia,
+                    st.particle_force,
+                    st.particle_torque,
+                    st.particle_rolling,
+                    wp.vec3(*self.scene.gravity),
+                    self.dt,
+                ],
+                outputs=[st.particle_velocity, st.particle_angular_velocity],
+            )
 
     def _step_launches(self) -> None:
-        from .kernels.integrate import advance_time, particle_kick
+        from .kernels.integrate import advance_time
 
         st, md = self.state, self.model
         n = md.particle_count
         g = wp.vec3(*self.scene.gravity)
         if n:
             self.launcher.launch(
-                self._k_kick_drift,
+                self._k_kick_drift[self._kick_pending],
                 n,
                 inputs=[
                     md.particle_mass,
@@ -707,17 +917,22 @@ class Simulation:
                     st.particle_force,
                     st.particle_torque,
                     st.particle_rolling,
+                    st.position_at_build,
                     g,
                     self.dt,
                     MAX_STEP_FRACTION,
+                    0.5 * self.skin,
                 ],
                 outputs=[
                     st.particle_position,
                     st.particle_velocity,
                     st.particle_angular_velocity,
                     st.guard,
+                    st.rebuild_flag,
+                    self._neighbour_stats,
                 ],
             )
+            self._kick_pending = False
             if self.check_interval == 1:
                 st.rebuild_flag.zero_()
                 self.launcher.run(
@@ -761,21 +976,6 @@ class Simulation:
                 self.fibres.advance(self)
             if n:
                 self._compute_forces()
-        if n:
-            self.launcher.launch(
-                particle_kick,
-                n,
-                inputs=[
-                    md.particle_mass,
-                    md.particle_inertia,
-                    st.particle_force,
-                    st.particle_torque,
-                    st.particle_rolling,
-                    g,
-                    self.dt,
-                ],
-                outputs=[st.particle_velocity, st.particle_angular_velocity],
-            )
         self.step_count += 1
         self.time = self.step_count * self.dt
 
@@ -791,19 +991,20 @@ class Simulation:
         already outrun (the sticky ``exceeded``) is counted in ``stale_list_steps``, warned
         about, and halves K. Returns whether to rebuild now."""
         st = self.state
-        wp.launch(
-            self._k_displacement_stats,
-            self.model.particle_count,
-            inputs=[
-                st.particle_position,
-                st.position_at_build,
-                st.particle_velocity,
-                0.5 * self.skin,
-                self.dt,
-            ],
-            outputs=[st.rebuild_flag, self._neighbour_stats],
-            device=self.device,
-        )
+        if not self._stats_in_kick_drift:
+            wp.launch(
+                self._k_displacement_stats,
+                self.model.particle_count,
+                inputs=[
+                    st.particle_position,
+                    st.position_at_build,
+                    st.particle_velocity,
+                    0.5 * self.skin,
+                    self.dt,
+                ],
+                outputs=[st.rebuild_flag, self._neighbour_stats],
+                device=self.device,
+            )
         self._steps_to_check -= 1
         self._host_check_due = self._steps_to_check <= 0
         if not self._host_check_due:
@@ -840,6 +1041,7 @@ class Simulation:
     def _raise_guard(self, code: int, particle: int) -> None:
         x = self.state.particle_position.numpy()[particle]
         v = self.state.particle_velocity.numpy()[particle]
+        particle = self.particle_index(particle)
         self.probes.flush()
         when = f"t = {self.time:.6g} s (step {self.step_count})"
         if self.check_interval > 1:  # the flag is sticky: it tripped since the last check
@@ -874,8 +1076,17 @@ class Simulation:
 
     # ------------------------------------------------------------------------------------
     def step(self, n: int = 1) -> None:
-        """Advance ``n`` steps of ``dt``, sampling probes at the scene's cadence."""
-        for _ in range(int(n)):
+        """Advance ``n`` steps of ``dt``, sampling probes at the scene's cadence. On return
+        the state is at the full step (velocities too: a step whose kick was fused into the
+        next kick-drift is never the last one of a call, see ``fuse_kicks``)."""
+        n = int(n)
+        for k in range(n):
+            self._defer_kick = (
+                self.fuse_kicks
+                and k < n - 1
+                and self.feed is None
+                and not self.probes.frame_due(self.step_count + 1)
+            )
             self._step_once()
             if self.feed is not None:
                 self.feed.after_step()  # open-feed insertion/removal events (feed.py)
@@ -954,15 +1165,21 @@ class Simulation:
             chunk = max(1, steps // 200)
             while done < steps and not caught:
                 k = min(chunk, steps - done)
-                for _ in range(k):
-                    self.step(1)
-                    done += 1
+                left = k
+                while left and not caught:
+                    # steps in blocks of at most RUN_BLOCK_STEPS: within a block the kicks
+                    # are fused into the next kick-drift (step()), and a signal or a due
+                    # checkpoint is handled between blocks, ending at a full step
+                    m = min(left, RUN_BLOCK_STEPS)
+                    if every:
+                        m = min(m, every - self.step_count % every)
+                    self.step(m)
+                    done += m
+                    left -= m
                     if every and self.step_count % every == 0:
                         self.save_checkpoint(checkpoint)
-                    if caught:
-                        break
                 if bar is not None:
-                    bar.update(k)
+                    bar.update(k - left)
                     bar.set_postfix_str(self.probes.postfix(), refresh=False)
         finally:
             for sig, handler in previous.items():
@@ -999,16 +1216,16 @@ class Simulation:
 
     # ---- numpy accessors (copies, SI) ----------------------------------------------------
     def positions(self) -> np.ndarray:
-        """Particle centres (N, 3) [m]."""
-        return self.state.particle_position.numpy().astype(np.float64)
+        """Particle centres (N, 3) [m], in the scene's particle order."""
+        return self._id_order(self.state.particle_position.numpy().astype(np.float64))
 
     def velocities(self) -> np.ndarray:
-        """Particle velocities (N, 3) [m/s]."""
-        return self.state.particle_velocity.numpy().astype(np.float64)
+        """Particle velocities (N, 3) [m/s], in the scene's particle order."""
+        return self._id_order(self.state.particle_velocity.numpy().astype(np.float64))
 
     def angular_velocities(self) -> np.ndarray:
-        """Particle angular velocities (N, 3) [rad/s]."""
-        return self.state.particle_angular_velocity.numpy().astype(np.float64)
+        """Particle angular velocities (N, 3) [rad/s], in the scene's particle order."""
+        return self._id_order(self.state.particle_angular_velocity.numpy().astype(np.float64))
 
     def radii(self) -> np.ndarray:
         """Particle radii (N,) [m]."""

@@ -15,6 +15,8 @@ time (1,) float32 [s] (device copy for ramps; the host keeps the exact float64 t
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 import warp as wp
 
@@ -75,3 +77,36 @@ class State:
     def arrays(self) -> dict[str, wp.array]:
         """All state arrays by name (for checkpoints)."""
         return {k: v for k, v in vars(self).items() if isinstance(v, wp.array)}
+
+
+def particle_rows(sim: Any) -> list[tuple[str, Any, Any, int, int]]:
+    """(name, owner, attribute or list index, rows per particle, fill value) of every array
+    with a fixed number of entries per particle, in particle order: what an open feed's
+    compaction (warpscrew/feed.py) and a spatial sort (Simulation._sort_particles) must move
+    with the particles. The contact list (its partners are renamed too) is handled apart."""
+    md, st = sim.model, sim.state
+    out: list[tuple[str, Any, Any, int, int]] = [
+        (f"model/{k}", md, k, 1, 0)
+        for k in ("particle_radius", "particle_mass", "particle_inertia", "particle_material")
+    ]
+    out += [
+        (k, st, k, 1, 0)
+        for k in (
+            "particle_position",
+            "particle_velocity",
+            "particle_angular_velocity",
+            "particle_force",
+            "particle_torque",
+            "particle_rolling",
+            "particle_contacts",
+            "position_at_build",
+        )
+    ]
+    out.append(("wall_spring", st, "wall_spring", md.walls.slot_count, 0))
+    out.append(("shaft_torque", st, "shaft_torque", max(md.walls.shaft_count, 1), 0))
+    cp = sim.fibres
+    if cp is not None:
+        for k in range(2):
+            out.append((f"coupling/slot_segment_{k}", cp.slot_segment, k, cp.capacity, -1))
+            out.append((f"coupling/spring_{k}", cp.spring, k, cp.capacity, 0))
+    return out

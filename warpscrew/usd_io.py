@@ -150,6 +150,8 @@ _SETTINGS_FIELDS: tuple[_FieldSpec, ...] = (
     ("fibre_list_skin", "settings:fibreListSkin", "double", _ONE),
     ("cuda_graphs", "settings:cudaGraphs", "bool", _ONE),
     ("coarse_graining", "settings:coarseGraining", "double", _ONE),
+    ("particle_sort", "settings:particleSort", "token", _ONE),
+    ("particle_sort_interval", "settings:particleSortInterval", "int", _ONE),
 )
 _OUTPUT_FIELDS: tuple[_FieldSpec, ...] = (
     ("every_time", "output:everyTime", "double", _ONE),

@@ -105,6 +105,34 @@ def make_bed(n: int, *, jitter: float = JITTER, seed: int = SEED) -> Bed:
     return Bed((nx, ny, nz), (nx * a, ny * a, (nz + 2) * a), pos)
 
 
+def morton_key(cells: np.ndarray) -> np.ndarray:
+    """Morton (Z-order) keys of integer cell coordinates (N, 3), 21 bits per axis: the bits of
+    x, y and z interleaved, so spheres close in space get close keys (and indices, once sorted)."""
+    key = np.zeros(cells.shape[0], dtype=np.uint64)
+    c = cells.astype(np.uint64)
+    for bit in range(21):
+        for axis in range(3):
+            key |= ((c[:, axis] >> np.uint64(bit)) & np.uint64(1)) << np.uint64(3 * bit + axis)
+    return key
+
+
+def reorder(bed: Bed, order: str, *, seed: int = SEED) -> Bed:
+    """The same bed with its spheres renumbered: ``"lattice"`` (as built: x fastest, then y,
+    then z), ``"morton"`` (Z-order of the lattice sites: neighbours in space are neighbours in
+    memory along all three axes) or ``"shuffled"`` (a random permutation: the worst case, as a
+    randomly filled scene). The positions are the same set, so the physics is the same bed up
+    to the order of float sums."""
+    if order == "lattice":
+        return bed
+    if order == "morton":
+        perm = np.argsort(morton_key(np.floor(bed.positions / SPACING).astype(np.int64)))
+    elif order == "shuffled":
+        perm = np.random.default_rng(seed + 1).permutation(bed.n)
+    else:
+        raise ValueError(f"settling bed: order = {order!r}, expected lattice, morton or shuffled")
+    return Bed(bed.dims, bed.box_hi, bed.positions[perm])
+
+
 def pair_contacts(positions: np.ndarray, radius: float = RADIUS) -> int:
     """Sphere-sphere contacts (pairs with centre distance < 2R, each pair once), from positions.
 

@@ -152,6 +152,8 @@ def full_scene() -> ws.Scene:
         fibre_list_skin=2.5,
         cuda_graphs=False,
         coarse_graining=2.5,
+        particle_sort="morton",
+        particle_sort_interval=250,
     )
     b.set_output(every_time=0.001, every_steps=50, flow_plane=0.75, speed_bins=40, speed_max=2.0)
     return b.build()
@@ -336,6 +338,8 @@ def random_scene(draw) -> ws.Scene:
         fibre_list_skin=draw(st.floats(0.0, 10.0)),
         neighbour_layout=draw(st.sampled_from(["auto", "particle_major", "slot_major"])),
         coarse_graining=draw(st.floats(1.0, 100.0)),
+        particle_sort=draw(st.sampled_from(["auto", "off", "cells", "morton"])),
+        particle_sort_interval=draw(st.integers(1, 10**6)),
     )
     b.set_output(
         every_time=draw(pos),

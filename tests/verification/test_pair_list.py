@@ -9,8 +9,12 @@ import numpy as np
 import warpscrew as ws
 
 
-def packed_box(pair_list: str, n: int = 300, gravity=(0.0, 0.0, -9.81)) -> ws.Scene:
-    """Random spheres (r = 0.8-1.2 mm) dropped into a box, friction and rolling on."""
+def packed_box(
+    pair_list: str, n: int = 300, gravity=(0.0, 0.0, -9.81), shuffle: bool = False, **settings
+) -> ws.Scene:
+    """Random spheres (r = 0.8-1.2 mm) dropped into a box, friction and rolling on;
+    ``shuffle``: numbered at random instead of along the lattice they start on; ``settings``:
+    more ``settings.*`` values."""
     rng = np.random.default_rng(7)
     side = 0.02
     b = ws.SceneBuilder(gravity=gravity)
@@ -21,9 +25,13 @@ def packed_box(pair_list: str, n: int = 300, gravity=(0.0, 0.0, -9.81)) -> ws.Sc
     grid = np.stack([idx % k, (idx // k) % k, idx // (k * k)], 1) * 0.0026 + 0.002
     pos = grid + rng.uniform(-2e-4, 2e-4, size=grid.shape)
     vel = rng.normal(0.0, 0.2, size=grid.shape)
-    b.add_spheres(positions=pos, radii=rng.uniform(8e-4, 1.2e-3, n), velocities=vel, material="m")
+    radii = rng.uniform(8e-4, 1.2e-3, n)
+    if shuffle:
+        perm = np.random.default_rng(11).permutation(n)
+        pos, radii, vel = pos[perm], radii[perm], vel[perm]
+    b.add_spheres(positions=pos, radii=radii, velocities=vel, material="m")
     b.add_box(lo=(0, 0, 0), hi=(side, side, 0.05), material="m")
-    b.set_settings(pair_list=pair_list)
+    b.set_settings(pair_list=pair_list, **settings)
     return b.build()
 
 

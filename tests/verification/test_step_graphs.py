@@ -64,9 +64,11 @@ def test_screw_steps_from_graphs_are_bitwise_the_plain_steps(cpu_graphs, kernel)
     assert not plain._step_graphs_on and graphed._step_graphs_on
     plain.step(1500)
     graphed.step(1500)
-    # graphs were replayed through rebuilds: two list-array sets x two spring parities
+    # graphs were replayed through rebuilds: two list-array sets x two spring parities x
+    # the two kick-drift variants (the first step of a step() call or after a probe frame
+    # has no pending kick, the others fuse the previous step's kick: Simulation.fuse_kicks)
     assert graphed.rebuild_count == plain.rebuild_count > 20
-    assert 2 <= len(graphed._step_graphs) <= 4
+    assert 2 <= len(graphed._step_graphs) <= 8
     assert graphed.step_count == 1500 and graphed.time == plain.time
     assert_bitwise(snapshot(plain), snapshot(graphed))
     assert np.abs(plain.results.series["drive_torque"]).max() > 0.0  # fibres on the wall
