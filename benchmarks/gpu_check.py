@@ -213,9 +213,15 @@ def main() -> None:
     p = argparse.ArgumentParser()
     p.add_argument("--device", default="cuda:0")
     p.add_argument("--out", default="gpu_check.json")
+    checks = (fused_kicks, fibres_alone, packed_bed, list_layouts, fused_walls, small_screw)
+    p.add_argument("--cases", default="", help="comma-separated check names (default: all of them)")
     a = p.parse_args()
+    chosen = [c for c in a.cases.split(",") if c]
+    unknown = sorted(set(chosen) - {fn.__name__ for fn in checks})
+    if unknown:
+        p.error(f"--cases: unknown {unknown}; expected {[fn.__name__ for fn in checks]}")
     rows = []
-    for fn in (fused_kicks, fibres_alone, packed_bed, list_layouts, fused_walls, small_screw):
+    for fn in [fn for fn in checks if not chosen or fn.__name__ in chosen]:
         try:
             rows.append(fn(a.device))
         except Exception as err:  # noqa: BLE001 - report every check, keep going

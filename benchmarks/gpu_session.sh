@@ -28,7 +28,7 @@ run_stage() {
   echo "=== $stage $(date -u +%H:%M:%S)"
   case "$stage" in
     check)
-      python3 -m benchmarks.gpu_check --device cuda:0 --out "$OUT/check.json" 2>&1 | tee "$OUT/check.log" ;;
+      python3 -m benchmarks.gpu_check --device cuda:0 --cases "${CHECKS:-}" --out "$OUT/check.json" 2>&1 | tee "$OUT/check.log" ;;
     screw)
       python3 -m benchmarks.gpu_suite --device cuda:0 --sizes "" --screw-steps "${SCREW_STEPS:-3000}" \
         --layouts "${SUITE_LAYOUTS:-particle_major,slot_major}" ${SCREW_VARIANTS:+--screw-variants "$SCREW_VARIANTS"} \
