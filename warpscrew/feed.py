@@ -90,7 +90,7 @@ from .scene import (
     _non_negative,
     _positive,
 )
-from .state import list_flat, list_rows, particle_rows
+from .state import list_flat, list_rows, particle_rows, row_array
 
 if TYPE_CHECKING:
     from .model import Model, ParticleInit
@@ -389,8 +389,7 @@ def attach_feed(sim: Simulation) -> OpenFeed | None:
     return OpenFeed(sim) if spec is not None else None
 
 
-def _get(owner: Any, key: Any) -> Any:
-    return owner[key] if isinstance(owner, list) else getattr(owner, key)
+_get = row_array
 
 
 def _set(owner: Any, key: Any, value: Any) -> None:

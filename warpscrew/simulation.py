@@ -450,7 +450,6 @@ class Simulation:
         Outputs (positions() ...) are put back in the original numbering."""
         from warp.utils import radix_sort_pairs
 
-        from .feed import _get
         from .kernels.particle_sort import (
             SORT_KEY_BITS,
             gather_contact_list,
@@ -458,7 +457,7 @@ class Simulation:
             make_row_gather_kernel,
             make_sort_key_kernel,
         )
-        from .state import particle_rows
+        from .state import particle_rows, row_array
 
         st, md, dev = self.state, self.model, self.device
         n = md.particle_count
@@ -476,7 +475,7 @@ class Simulation:
         wp.launch(invert_permutation, n, inputs=[old_of_new], outputs=[new_of_old], device=dev)
         if self.particle_id is None:
             self.particle_id = wp.array(np.arange(n, dtype=np.int32), device=dev)
-        rows = [(a, stride) for _n, o, k, stride, _f in particle_rows(self) for a in [_get(o, k)]]
+        rows = [(row_array(o, k), stride) for _n, o, k, stride, _f in particle_rows(self)]
         for a, stride in rows + [(self.particle_id, 1)]:
             m = n * stride
             moved = wp.empty(m, dtype=a.dtype, device=dev)
@@ -510,7 +509,6 @@ class Simulation:
         """Put the model's per-particle arrays in the order ``order`` (the original index of
         each slot; None: the original order), as a checkpoint's state arrays are: they were
         built from the scene and perhaps sorted at construction."""
-        from .feed import _get
         from .kernels.particle_sort import make_row_gather_kernel
 
         n, dev = self.model.particle_count, self.device
@@ -524,7 +522,7 @@ class Simulation:
         old_of_new = wp.array(where[target].astype(np.int32), device=dev)
         md = self.model
         for k in ("particle_radius", "particle_mass", "particle_inertia", "particle_material"):
-            a = _get(md, k)
+            a = getattr(md, k)
             moved = wp.empty(n, dtype=a.dtype, device=dev)
             wp.launch(
                 make_row_gather_kernel(a.dtype),

@@ -79,6 +79,12 @@ class State:
         return {k: v for k, v in vars(self).items() if isinstance(v, wp.array)}
 
 
+def row_array(owner: Any, key: Any) -> Any:
+    """The array a :func:`particle_rows` entry names: ``owner[key]`` for a list owner (the
+    fibre coupling's double buffers), else ``getattr(owner, key)``."""
+    return owner[key] if isinstance(owner, list) else getattr(owner, key)
+
+
 def particle_rows(sim: Any) -> list[tuple[str, Any, Any, int, int]]:
     """(name, owner, attribute or list index, rows per particle, fill value) of every array
     with a fixed number of entries per particle, in particle order: what an open feed's
