@@ -11,7 +11,7 @@ WARPSCREW_CPU_GRAPHS=1; this runs them on CUDA, where graphs are captured for re
 * the same box with the slot-major contact list (settings.neighbour_layout) against the
   particle-major one, both replayed from graphs: bitwise (only the addresses differ);
 * the same box with the kick fused into the next kick-drift and the rebuild statistics into
-  the kick-drift (Simulation.fuse_kicks, fuse_displacement_stats) against separate launches;
+  the kick-drift (Simulation.fuse_kicks, fuse_rebuild_test) against separate launches;
 * a small screw section (particle-fibre loads are scattered with atomics, so only close):
   per_fibre/plain against per_node/graphs, largest node and particle differences; and
   per_node/graphs with the fibres on their own CUDA stream (Simulation.overlap_streams)
@@ -132,7 +132,7 @@ def fused_walls(device: str) -> dict:
 
 def fused_kicks(device: str) -> dict:
     """The kick fused into the next kick-drift and the rebuild statistics fused into the
-    kick-drift (Simulation.fuse_kicks, fuse_displacement_stats) against the separate
+    kick-drift (Simulation.fuse_kicks, fuse_rebuild_test) against the separate
     launches, all replayed from step graphs: bitwise on the CPU; here the CUDA compiler
     could contract the two kicks differently, so this says whether it did."""
     sys.path.insert(0, "tests/verification")
@@ -144,7 +144,7 @@ def fused_kicks(device: str) -> dict:
     for fused in (False, True):
         sim = ws.Simulation(packed_box("full"), device=device, check_interval=16)
         sim.fuse_kicks = fused
-        sim.fuse_displacement_stats = fused
+        sim.fuse_rebuild_test = fused
         sim.step(400)
         runs[fused] = (sim.positions(), sim.velocities(), sim.rebuild_count)
     a, b = runs[False], runs[True]

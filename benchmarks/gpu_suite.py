@@ -58,7 +58,7 @@ def settling_bed(
     pair / fused kernel (0: Warp's default, 256); ``order``: the spheres' numbering
     (benchmarks/peers/bed.py ``reorder``: lattice, morton or shuffled); ``kicks`` "on"/"off":
     the second half kick fused into the next kick-drift and the rebuild statistics into the
-    kick-drift (Simulation.fuse_kicks, fuse_displacement_stats) or apart; ``sort``:
+    kick-drift (Simulation.fuse_kicks, fuse_rebuild_test) or apart; ``sort``:
     ``settings.particle_sort`` (auto, off, cells, morton)."""
     import warpscrew as ws
     from benchmarks import settling_bed as sb
@@ -82,7 +82,7 @@ def settling_bed(
     sim.fuse_wall_pairs = fuse == "on"
     if kicks == "off":
         sim.fuse_kicks = False
-        sim.fuse_displacement_stats = False
+        sim.fuse_rebuild_test = False
     if registers and sim._k_wall_pairs is not None:
         sim._k_wall_pairs = sim.wall_pair_kernel(cuda_max_registers=registers)
     sim.pair_block_dim = block_dim or None
@@ -152,7 +152,7 @@ def screw(
     (fibres and particle forces in order on one CUDA stream, Simulation.overlap_streams off)
     or "fused" (the wall + pair kernel, Simulation.fuse_wall_pairs) or "apart_kicks" (the
     kick and the rebuild statistics in their own launches: Simulation.fuse_kicks and
-    fuse_displacement_stats off, the session-7 path);
+    fuse_rebuild_test off, the session-7 path);
     ``layout``: the contact list's ``settings.neighbour_layout``."""
     import warpscrew as ws
 
@@ -176,7 +176,7 @@ def screw(
     sim.fuse_wall_pairs = fused
     if apart_kicks:
         sim.fuse_kicks = False
-        sim.fuse_displacement_stats = False
+        sim.fuse_rebuild_test = False
     sim.step(warmup)
     sim.synchronize()
     frames0 = len(sim.results.series.get("drive_torque", []))

@@ -59,7 +59,7 @@ def velocity_half_kick(
 _KICK_DRIFT_KERNELS = {}
 
 
-def kick_drift_kernel(precision: str, pending_kick: bool = False, displacement_stats: bool = False):
+def kick_drift_kernel(precision: str, pending_kick: bool = False, rebuild_test: str = "none"):
     """The first half kick and drift for ``precision`` (``"float32"`` or ``"float64"``),
     cached per variant; a float32 scene never compiles the float64 variant
     (``module="unique"``).
@@ -73,20 +73,27 @@ def kick_drift_kernel(precision: str, pending_kick: bool = False, displacement_s
     (84 B of m, I, F, T, rolling, v, w per sphere-step) and a launch on every step whose
     velocities nobody reads at the full step (Simulation.step).
 
-    ``displacement_stats``: the rebuild test with statistics of
-    kernels/neighbours.py ``displacement_stats`` is done here, on the new position and
-    velocity still in registers, instead of in its own launch that reads them again (CUDA
-    with host checks every K > 1 steps; on the CPU the split ranges of several threads would
-    race on the plain read-modify-write of ``atomic_max``, so the CPU keeps the launch)."""
-    key = (precision, pending_kick, displacement_stats)
+    ``rebuild_test``: the neighbour list's rebuild test done here, on the new position still
+    in registers, instead of in its own launch that reads the positions again: ``"flag"``
+    sets ``rebuild_exceeded`` as kernels/neighbours.py ``displacement_since_build`` (host
+    checks every step; several CPU threads writing the same 1 is a benign race), ``"stats"``
+    also keeps the statistics of ``displacement_stats`` (host checks every K > 1 steps; CUDA
+    only, since the split ranges of several CPU threads would race on the plain
+    read-modify-write of the CPU's ``atomic_max``), ``"none"`` leaves it to those kernels."""
+    if rebuild_test not in ("none", "flag", "stats"):
+        raise ValueError(f"rebuild_test = {rebuild_test!r}; expected none, flag or stats")
+    key = (precision, pending_kick, rebuild_test)
     if key not in _KICK_DRIFT_KERNELS:
         _KICK_DRIFT_KERNELS[key] = _make_kick_drift(
-            wp.vec3d if precision == "float64" else wp.vec3, pending_kick, displacement_stats
+            wp.vec3d if precision == "float64" else wp.vec3, pending_kick, rebuild_test
         )
     return _KICK_DRIFT_KERNELS[key]
 
 
-def _make_kick_drift(position_vec, pending_kick: bool, displacement_stats: bool):
+def _make_kick_drift(position_vec, pending_kick: bool, rebuild_test: str):
+    test_flag = rebuild_test != "none"
+    test_stats = rebuild_test == "stats"
+
     @wp.kernel(module="unique")
     def particle_kick_drift(
         # model
@@ -118,7 +125,7 @@ def _make_kick_drift(position_vec, pending_kick: bool, displacement_stats: bool)
         code with the other's particle, both of them failing. ``first``: the first particle
         of this launch (warpscrew/parallel.py). The position at build, ``half_skin`` [m],
         ``rebuild_exceeded`` (1) and ``displacement_max`` (2: max |x - x_build|^2, max |v
-        dt|^2 [m^2]) are read and written only by the ``displacement_stats`` variant (see
+        dt|^2 [m^2]) are read and written only by the variants with a rebuild test (see
         :func:`kick_drift_kernel`)."""
         i = wp.tid() + first
         half = 0.5 * dt
@@ -145,13 +152,14 @@ def _make_kick_drift(position_vec, pending_kick: bool, displacement_stats: bool)
             if guard[0] == 0:
                 guard[0] = GUARD_FAST
                 guard[1] = i
-        if wp.static(displacement_stats):  # as kernels/neighbours.py displacement_stats
+        if wp.static(test_flag):  # as kernels/neighbours.py displacement_since_build
             d = wp.vec3(x - particle_position_at_build[i])
             dd = wp.dot(d, d)
             if dd > half_skin * half_skin:
                 rebuild_exceeded[0] = 1
-            wp.atomic_max(displacement_max, 0, dd)
-            wp.atomic_max(displacement_max, 1, wp.dot(step, step))
+            if wp.static(test_stats):  # as kernels/neighbours.py displacement_stats
+                wp.atomic_max(displacement_max, 0, dd)
+                wp.atomic_max(displacement_max, 1, wp.dot(step, step))
 
     return particle_kick_drift
 

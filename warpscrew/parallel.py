@@ -132,6 +132,7 @@ class Launcher:
         self._records: OrderedDict[tuple, _Record] = OrderedDict()
         self._records_lock = threading.Lock()
         self.replayed = 0  # launches replayed (a statistic for tests and benchmarks)
+        self.launched = 0  # launches through run(), replayed or not
 
     def chunks(self, dim: int, min_chunk: int = MIN_CHUNK) -> list[tuple[int, int]]:
         """The (first, count) ranges a launch of ``dim`` indices is split into (at least
@@ -219,6 +220,7 @@ class Launcher:
         same (tests/verification/test_launch_replay.py). ``block_dim``: threads per CUDA block
         (Warp's default when None); ``part``: the index range of a split launch (ranges of
         equal size launch with the same dim and arrays, so each keeps its own record)."""
+        self.launched += 1
         if not self.replay or dim == 0:
             wp.launch(kernel, dim, inputs=args, device=self.device, block_dim=block_dim)
             return

@@ -167,20 +167,23 @@ class Simulation:
 
     # ------------------------------------------------------------------------------------
     @property
-    def fuse_displacement_stats(self) -> bool:
-        """Whether the kick-drift also does the rebuild statistics of host checks every K > 1
-        steps (kernels/integrate.py kick_drift_kernel): the default on CUDA with K > 1; the
-        CPU launches them apart (its split ranges would race on them)."""
-        return self._stats_in_kick_drift
+    def fuse_rebuild_test(self) -> bool:
+        """Whether the kick-drift does the neighbour list's rebuild test (kernels/integrate.py
+        kick_drift_kernel ``rebuild_test``) instead of its own launch: the flag alone with
+        host checks every step, the flag and the statistics with checks every K > 1 steps.
+        The default everywhere except the CPU with K > 1, whose split ranges would race on
+        the statistics."""
+        return self._rebuild_test != "none"
 
-    @fuse_displacement_stats.setter
-    def fuse_displacement_stats(self, on: bool) -> None:
+    @fuse_rebuild_test.setter
+    def fuse_rebuild_test(self, on: bool) -> None:
         from .kernels.integrate import kick_drift_kernel
 
         prec = self.scene.settings.precision
-        self._stats_in_kick_drift = bool(on)
+        self._rebuild_test = ("stats" if self.check_interval > 1 else "flag") if on else "none"
         self._k_kick_drift = {
-            pending: kick_drift_kernel(prec, pending, bool(on)) for pending in (False, True)
+            pending: kick_drift_kernel(prec, pending, self._rebuild_test)
+            for pending in (False, True)
         }
 
     def _resolve_particle_sort(self) -> str:
@@ -286,7 +289,7 @@ class Simulation:
         # kick-drift: with the previous step's kick fused in (fuse_kicks, step()) and, on
         # CUDA with host checks every K > 1 steps, with the rebuild statistics fused in
         # (kernels/integrate.py kick_drift_kernel)
-        self.fuse_displacement_stats = cuda and self.check_interval > 1
+        self.fuse_rebuild_test = cuda or self.check_interval == 1
         self._k_displacement = displacement_kernel(s.precision)
         from .kernels.neighbours import displacement_stats_kernel
 
@@ -905,6 +908,11 @@ class Simulation:
         n = md.particle_count
         g = wp.vec3(*self.scene.gravity)
         if n:
+            # host checks every step: the flag is read after this step's test (a K > 1 run
+            # clears it at its checks: _deferred_check)
+            fused_test = self._rebuild_test != "none"
+            if self.check_interval == 1 and fused_test:
+                st.rebuild_flag.zero_()
             self.launcher.launch(
                 self._k_kick_drift[self._kick_pending],
                 n,
@@ -932,12 +940,18 @@ class Simulation:
             )
             self._kick_pending = False
             if self.check_interval == 1:
-                st.rebuild_flag.zero_()
-                self.launcher.run(
-                    self._k_displacement,
-                    n,
-                    [st.particle_position, st.position_at_build, 0.5 * self.skin, st.rebuild_flag],
-                )
+                if not fused_test:
+                    st.rebuild_flag.zero_()
+                    self.launcher.run(
+                        self._k_displacement,
+                        n,
+                        [
+                            st.particle_position,
+                            st.position_at_build,
+                            0.5 * self.skin,
+                            st.rebuild_flag,
+                        ],
+                    )
                 flags = np.concatenate([st.rebuild_flag.numpy(), st.guard.numpy()])
                 if flags[1]:
                     self._raise_guard(int(flags[1]), int(flags[2]))
@@ -989,7 +1003,7 @@ class Simulation:
         already outrun (the sticky ``exceeded``) is counted in ``stale_list_steps``, warned
         about, and halves K. Returns whether to rebuild now."""
         st = self.state
-        if not self._stats_in_kick_drift:
+        if self._rebuild_test != "stats":
             wp.launch(
                 self._k_displacement_stats,
                 self.model.particle_count,

@@ -1,5 +1,6 @@
 """Velocity Verlet's second half kick fused into the next step's kick-drift
-(``Simulation.fuse_kicks``, kernels/integrate.py ``kick_drift_kernel``).
+(``Simulation.fuse_kicks``, kernels/integrate.py ``kick_drift_kernel``), and the neighbour
+list's rebuild test done by the kick-drift (``Simulation.fuse_rebuild_test``).
 
 Step n ends with v_n = v_{n-1/2} + (dt/2) a_n and step n + 1 starts with v_{n+1/2} = v_n +
 (dt/2) a_n: the same force arrays, nothing written in between. Done in one thread of one
@@ -39,7 +40,8 @@ def _pair(scene: ws.Scene) -> tuple[ws.Simulation, ws.Simulation]:
     fused = ws.Simulation(scene, threads=1)
     apart = ws.Simulation(scene, threads=1)
     apart.fuse_kicks = False
-    assert fused.fuse_kicks
+    apart.fuse_rebuild_test = False  # the rebuild test in its own launch too
+    assert fused.fuse_kicks and fused.fuse_rebuild_test  # the CPU defaults (K = 1)
     return fused, apart
 
 
@@ -61,6 +63,7 @@ def test_fused_kicks_are_bitwise_the_separate_kicks_on_a_dense_packing() -> None
         _assert_bitwise(fused, apart)
     assert sum(launches) == 3 * 99  # every step but the last of each call fused its kick
     assert fused.contact_count() > 0
+    assert fused.rebuild_count == apart.rebuild_count > 1  # the fused test flags the same
 
 
 def test_probe_frames_see_the_full_step() -> None:
@@ -109,8 +112,9 @@ def test_rebuild_statistics_in_the_kick_drift_are_bitwise_their_own_launch() -> 
     scene = packed_box("full").with_overrides({"output.every_steps": 10**6})
     fused = ws.Simulation(scene, threads=1, check_interval=16)
     apart = ws.Simulation(scene, threads=1, check_interval=16)
-    assert not fused.fuse_displacement_stats  # the CPU default: their own launch
-    fused.fuse_displacement_stats = True
+    assert not fused.fuse_rebuild_test  # the CPU default with K > 1: their own launch
+    fused.fuse_rebuild_test = True
+    assert fused._rebuild_test == "stats"
     for _ in range(3):
         fused.step(100)
         apart.step(100)

@@ -37,7 +37,11 @@ def test_screw_replayed_is_bitwise_plain(kernel: str) -> None:
     plain = run(small_screw(kernel), False, 300)
     replayed = run(small_screw(kernel), True, 300)
     assert plain.launcher.replayed == 0
-    assert replayed.launcher.replayed > 10 * 300  # most launches of most steps
+    assert plain.launcher.launched == replayed.launcher.launched > 8 * 300  # the same launches
+    # most launches were replays: recorded instead are the first of each kernel, dim and
+    # arrays, those after a list rebuild, and those whose scalars changed (the per-node
+    # kernels' carrier angle of each inner step)
+    assert replayed.launcher.replayed > 0.5 * replayed.launcher.launched
     assert replayed.rebuild_count > 0  # the list arrays alternated
     for name, a in plain.state.arrays().items():
         assert np.array_equal(a.numpy(), getattr(replayed.state, name).numpy()), name

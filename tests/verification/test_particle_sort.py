@@ -149,8 +149,13 @@ def open_feed_scene(sort: str) -> ws.Scene:
     )
 
 
-def test_auto_sorts_only_large_scenes_and_a_feed_refuses_a_sort() -> None:
+def test_auto_sorts_only_large_scenes_and_a_feed_refuses_a_sort(monkeypatch) -> None:
+    import warpscrew.simulation as simulation
+
     assert ws.Simulation(shuffled_box(sort="auto"), threads=1).particle_sort == "off"
+    monkeypatch.setattr(simulation, "SORT_MIN_PARTICLES", 300)  # the box holds 300 spheres
+    big = ws.Simulation(shuffled_box(sort="auto"), threads=1)
+    assert big.particle_sort == "cells" and big.sort_count == 1
     assert ws.Simulation(open_feed_scene("auto")).particle_sort == "off"
     with pytest.raises(ws.SceneError, match="particle_sort"):
         ws.Simulation(open_feed_scene("cells"))
