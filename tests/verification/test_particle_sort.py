@@ -103,6 +103,18 @@ def test_sorted_runs_follow_the_unsorted_physics(pair_list: str, sort: str) -> N
         assert np.allclose(a, b, rtol=1e-4, atol=0.0), key
 
 
+def test_float64_positions_sort_too() -> None:
+    """settings.precision = float64: the keys and the gathers take vec3d positions."""
+    over = {"settings.precision": "float64"}
+    plain = ws.Simulation(shuffled_box("half", "off").with_overrides(over), threads=1)
+    srt = ws.Simulation(shuffled_box("half", "morton", 40).with_overrides(over), threads=1)
+    plain.step(200)
+    srt.step(200)
+    assert srt.sort_count > 1
+    assert srt.state.particle_position.numpy().dtype == np.float64
+    assert np.abs(plain.positions() - srt.positions()).max() < 1e-9  # [m], as above
+
+
 def test_a_sorted_run_resumes_bitwise(tmp_path) -> None:
     scene = shuffled_box("half", "cells", interval=40)
     whole = ws.Simulation(scene, threads=1)
