@@ -48,7 +48,9 @@ def spread_bits(v: int) -> int:
 @functools.cache
 def make_sort_key_kernel(position_vec, morton: bool):
     """The kernel that writes each sphere's sort key and its current index (the values the
-    radix sort carries), for float32 (``wp.vec3``) or float64 (``wp.vec3d``) positions."""
+    radix sort carries), for float32 (``wp.vec3``) or float64 (``wp.vec3d``) positions [m];
+    ``cell`` [m] is the key's cell edge; ``sort_key`` and ``sort_index`` are (2N,) int, of
+    which the kernel fills the first N (radix_sort_pairs needs the second half as scratch)."""
 
     @wp.kernel(module="unique")
     def particle_sort_key(
@@ -123,8 +125,10 @@ def gather_contact_list(
     sorted_spring: wp.array(dtype=wp.vec3),
 ):
     """Row i of the new list is row old_of_new[i] of the old one, each entry's partner renamed
-    (code 3 j + image -> 3 new_of_old[j] + image) with its tangential spring, so the history
-    carried into the next build (kernels/neighbours.py ``neighbour_carry_history``) is kept."""
+    (code 3 j + image -> 3 new_of_old[j] + image) with its tangential spring [m], so the
+    history carried into the next build (kernels/neighbours.py ``neighbour_carry_history``)
+    is kept. Shapes: index and spring (N K,) in the list's layout, count (N,), both
+    permutations (N,); one thread per particle."""
     i = wp.tid()
     o = old_of_new[i]
     count = neighbour_count[o]
