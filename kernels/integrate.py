@@ -19,6 +19,7 @@ reads no position and serves both.
 
 import numpy as np
 import warp as wp
+from warpscrew.kernels.neighbours import displacement_exceeds, record_displacement_stats
 
 GUARD_NONFINITE = wp.constant(1)
 GUARD_FAST = wp.constant(2)
@@ -152,14 +153,11 @@ def _make_kick_drift(position_vec, pending_kick: bool, rebuild_test: str):
             if guard[0] == 0:
                 guard[0] = GUARD_FAST
                 guard[1] = i
-        if wp.static(test_flag):  # as kernels/neighbours.py displacement_since_build
+        if wp.static(test_flag):  # the kernels/neighbours.py rebuild test, in registers
             d = wp.vec3(x - particle_position_at_build[i])
-            dd = wp.dot(d, d)
-            if dd > half_skin * half_skin:
-                rebuild_exceeded[0] = 1
-            if wp.static(test_stats):  # as kernels/neighbours.py displacement_stats
-                wp.atomic_max(displacement_max, 0, dd)
-                wp.atomic_max(displacement_max, 1, wp.dot(step, step))
+            dd = displacement_exceeds(d, half_skin, rebuild_exceeded)
+            if wp.static(test_stats):
+                record_displacement_stats(dd, step, displacement_max)
 
     return particle_kick_drift
 

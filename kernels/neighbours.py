@@ -188,6 +188,27 @@ def make_carry_history_kernel(half: bool):
     return neighbour_carry_history
 
 
+@wp.func
+def displacement_exceeds(
+    displacement: wp.vec3, threshold: float, exceeded: wp.array(dtype=int)
+) -> float:
+    """The rebuild test of one particle: ``exceeded[0] = 1`` when its ``displacement`` since
+    the last build [m] is longer than ``threshold`` (half the skin) [m], for then a pair could
+    have closed the skin gap unseen. Returns |displacement|^2 [m^2] (for the statistics)."""
+    dd = wp.dot(displacement, displacement)
+    if dd > threshold * threshold:
+        exceeded[0] = 1
+    return dd
+
+
+@wp.func
+def record_displacement_stats(dd: float, step: wp.vec3, stats: wp.array(dtype=float)):
+    """stats[0] = max(stats[0], dd), stats[1] = max(stats[1], |step|^2) [m^2]: the sticky
+    statistics of host checks every K > 1 steps (see :func:`_make_displacement_stats`)."""
+    wp.atomic_max(stats, 0, dd)
+    wp.atomic_max(stats, 1, wp.dot(step, step))
+
+
 @wp.kernel
 def displacement_since_build(
     particle_position: wp.array(dtype=wp.vec3),
@@ -195,12 +216,9 @@ def displacement_since_build(
     threshold: float,
     exceeded: wp.array(dtype=int),
 ):
-    """Flag a rebuild when any particle moved more than ``threshold`` (half the skin) since
-    the last build: then a pair could have closed the skin gap unseen."""
+    """The rebuild test (:func:`displacement_exceeds`) of every particle."""
     i = wp.tid()
-    d = particle_position[i] - particle_position_at_build[i]
-    if wp.dot(d, d) > threshold * threshold:
-        exceeded[0] = 1
+    displacement_exceeds(particle_position[i] - particle_position_at_build[i], threshold, exceeded)
 
 
 @wp.kernel(module="unique")
@@ -212,9 +230,9 @@ def displacement_since_build_f64(
 ):
     """:func:`displacement_since_build` for float64 positions."""
     i = wp.tid()
-    d = wp.vec3(particle_position[i] - particle_position_at_build[i])
-    if wp.dot(d, d) > threshold * threshold:
-        exceeded[0] = 1
+    displacement_exceeds(
+        wp.vec3(particle_position[i] - particle_position_at_build[i]), threshold, exceeded
+    )
 
 
 def displacement_kernel(precision: str):
@@ -256,11 +274,7 @@ def _make_displacement_stats(precision: str):
         ``exceeded`` then means a step ran on a list that may have missed a pair."""
         i = wp.tid()
         d = wp.vec3(particle_position[i] - particle_position_at_build[i])
-        dd = wp.dot(d, d)
-        if dd > threshold * threshold:
-            exceeded[0] = 1
-        wp.atomic_max(stats, 0, dd)
-        s = particle_velocity[i] * dt
-        wp.atomic_max(stats, 1, wp.dot(s, s))
+        dd = displacement_exceeds(d, threshold, exceeded)
+        record_displacement_stats(dd, particle_velocity[i] * dt, stats)
 
     return displacement_stats

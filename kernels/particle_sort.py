@@ -24,6 +24,7 @@ which costs locality, never correctness: any permutation is a valid numbering.
 import functools
 
 import warp as wp
+from warpscrew.kernels.neighbours import list_slot
 
 SORT_KEY_BITS = 30
 
@@ -134,9 +135,9 @@ def gather_contact_list(
     count = neighbour_count[o]
     sorted_count[i] = count
     for k in range(capacity):
-        new_slot = i * slot_stride[0] + k * slot_stride[1]
+        new_slot = list_slot(i, k, slot_stride)
         if k < count:
-            old_slot = o * slot_stride[0] + k * slot_stride[1]
+            old_slot = list_slot(o, k, slot_stride)
             code = neighbour_index[old_slot]
             j = code // 3
             sorted_index[new_slot] = 3 * new_of_old[j] + (code - 3 * j)

@@ -477,7 +477,7 @@ def load(
             fs.set_wall_radius(float(meta["wall_radius"]))
     order = arrays.get("sort/particle_id")
     n = sim.model.particle_count
-    if order is not None and sorted(order.tolist()) != list(range(n)):
+    if order is not None and not np.array_equal(np.sort(order), np.arange(n)):
         raise CheckpointError(
             f"checkpoint {p}: sort/particle_id is not a permutation of the {n} particles "
             f"(corrupt file)"

@@ -389,9 +389,6 @@ def attach_feed(sim: Simulation) -> OpenFeed | None:
     return OpenFeed(sim) if spec is not None else None
 
 
-_get = row_array
-
-
 def _set(owner: Any, key: Any, value: Any) -> None:
     if isinstance(owner, list):
         owner[key] = value
@@ -444,7 +441,7 @@ class OpenFeed:
         n = sim.model.particle_count
         self.buffers: dict[str, Any] = {}
         for name, owner, key, stride, fill in self._slots():
-            cur = _get(owner, key)
+            cur = row_array(owner, key)
             host = cur.numpy()[: n * stride]
             if fill:
                 buf = wp.full(spec.capacity * stride, fill, dtype=cur.dtype, device=sim.device)
@@ -667,7 +664,7 @@ class OpenFeed:
         self.inserted_count += k
         gathered: dict[str, np.ndarray] = {}
         for name, owner, key, stride, _fill in self._slots():
-            host = _get(owner, key).numpy()[: n_old * stride]
+            host = row_array(owner, key).numpy()[: n_old * stride]
             shape = host.shape[1:]
             rows = host.reshape((n_old, stride) + shape)
             new_rows = self._new_rows(name, k, stride, shape, host.dtype, new_x, new_r, new_m)

@@ -286,9 +286,9 @@ class Simulation:
         from .kernels.neighbours import displacement_kernel
 
         # settings.precision: float64 positions (kernels/precision.py); the variants of the
-        # kick-drift: with the previous step's kick fused in (fuse_kicks, step()) and, on
-        # CUDA with host checks every K > 1 steps, with the rebuild statistics fused in
-        # (kernels/integrate.py kick_drift_kernel)
+        # kick-drift: with the previous step's kick fused in (fuse_kicks, step()) and with the
+        # rebuild test fused in (fuse_rebuild_test: the flag with host checks every step, the
+        # statistics too on CUDA with K > 1; kernels/integrate.py kick_drift_kernel)
         self.fuse_rebuild_test = cuda or self.check_interval == 1
         self._k_displacement = displacement_kernel(s.precision)
         from .kernels.neighbours import displacement_stats_kernel
@@ -457,7 +457,6 @@ class Simulation:
             SORT_KEY_BITS,
             gather_contact_list,
             invert_permutation,
-            make_row_gather_kernel,
             make_sort_key_kernel,
         )
         from .state import particle_rows, row_array
@@ -480,16 +479,7 @@ class Simulation:
             self.particle_id = wp.array(np.arange(n, dtype=np.int32), device=dev)
         rows = [(row_array(o, k), stride) for _n, o, k, stride, _f in particle_rows(self)]
         for a, stride in rows + [(self.particle_id, 1)]:
-            m = n * stride
-            moved = wp.empty(m, dtype=a.dtype, device=dev)
-            wp.launch(
-                make_row_gather_kernel(a.dtype),
-                m,
-                inputs=[a, old_of_new, stride],
-                outputs=[moved],
-                device=dev,
-            )
-            wp.copy(a, moved, count=m)
+            self._gather_rows_in_place(a, stride, old_of_new)
         cap = st.capacity
         lists = (st.neighbour_index, st.neighbour_count, st.neighbour_spring)
         moved_lists = [wp.empty_like(a) for a in lists]
@@ -508,11 +498,27 @@ class Simulation:
         self._last_sort_step = self.step_count
         self.sort_count += 1
 
+    def _gather_rows_in_place(self, a: wp.array, stride: int, old_of_new: wp.array) -> None:
+        """Rows of ``stride`` entries per particle of ``a`` put in the new order (row i <- row
+        old_of_new[i]) through a scratch copy: ``a`` keeps its address (step graphs)."""
+        from .kernels.particle_sort import make_row_gather_kernel
+
+        m = self.model.particle_count * stride
+        moved = wp.empty(m, dtype=a.dtype, device=self.device)
+        wp.launch(
+            make_row_gather_kernel(a.dtype),
+            m,
+            inputs=[a, old_of_new, stride],
+            outputs=[moved],
+            device=self.device,
+        )
+        wp.copy(a, moved, count=m)
+
     def _set_particle_order(self, order: np.ndarray | None) -> None:
         """Put the model's per-particle arrays in the order ``order`` (the original index of
         each slot; None: the original order), as a checkpoint's state arrays are: they were
         built from the scene and perhaps sorted at construction."""
-        from .kernels.particle_sort import make_row_gather_kernel
+        from .state import particle_rows
 
         n, dev = self.model.particle_count, self.device
         current = self._particle_id_host
@@ -523,18 +529,9 @@ class Simulation:
         where = np.empty(n, dtype=np.int64)
         where[now] = np.arange(n)  # slot of each original particle now
         old_of_new = wp.array(where[target].astype(np.int32), device=dev)
-        md = self.model
-        for k in ("particle_radius", "particle_mass", "particle_inertia", "particle_material"):
-            a = getattr(md, k)
-            moved = wp.empty(n, dtype=a.dtype, device=dev)
-            wp.launch(
-                make_row_gather_kernel(a.dtype),
-                n,
-                inputs=[a, old_of_new, 1],
-                outputs=[moved],
-                device=dev,
-            )
-            wp.copy(a, moved, count=n)
+        for name, owner, key, stride, _fill in particle_rows(self):
+            if name.startswith("model/"):  # the state comes from the checkpoint
+                self._gather_rows_in_place(getattr(owner, key), stride, old_of_new)
         if order is None:
             self.particle_id, self._particle_id_host = None, None
         else:
