@@ -13,7 +13,7 @@ measures the speed.
 
 Kernels: the dense bed's pair kernel (full list, uniform), the same without ``uniform``, its
 wall kernel, the fused wall + pair kernel, each with register caps 64 and 96, and the default
-screw's fibre kernels (per-node bond kernel and the per-block kernel).
+screw's fibre kernels (per-node bond kernel, the per-block and the per-warp kernel).
 """
 
 from __future__ import annotations
@@ -106,6 +106,7 @@ def kernels() -> dict[str, object]:
     out["screw fibre bonds (per_node)"] = kp.fibre_bond_kernel
     out["screw fibre nodes (per_node)"] = kp.node_kernel(True)
     out["screw fibre advance (per_block)"] = kp.block_kernel(True)
+    out["screw fibre advance (per_warp)"] = kp.warp_kernel(True)
     return out
 
 

@@ -12,6 +12,8 @@ WARPSCREW_CPU_GRAPHS=1; this runs them on CUDA, where graphs are captured for re
   particle-major one, both replayed from graphs: bitwise (only the addresses differ);
 * the same box with the kick fused into the next kick-drift and the rebuild statistics into
   the kick-drift (Simulation.fuse_kicks, fuse_rebuild_test) against separate launches;
+* the per-warp fibre kernel (lanes trade values through shuffles) against the per-block one,
+  alone (bitwise against the per-fibre kernel) and in the screw section (bitwise per_block);
 * a small screw section (particle-fibre loads are scattered with atomics, so only close):
   per_fibre/plain against per_node/graphs, largest node and particle differences; and
   per_node/graphs with the fibres on their own CUDA stream (Simulation.overlap_streams)
@@ -40,6 +42,8 @@ def fibres_alone(device: str) -> dict:
         ("per_node", True),
         ("per_block", False),
         ("per_block", True),
+        ("per_warp", False),
+        ("per_warp", True),
     ):
         scene = base.with_overrides(
             {"settings.fibre_kernel": kernel, "settings.cuda_graphs": graphs}
@@ -54,7 +58,7 @@ def fibres_alone(device: str) -> dict:
             len(fs._graphs),
         )
     a = out[("per_fibre", False)]
-    row = {"case": "fibres alone, per_fibre vs per_node+graphs, per_block plain and graphs"}
+    row = {"case": "fibres alone, per_fibre vs per_node+graphs, per_block and per_warp"}
     for key, b in out.items():
         if key == ("per_fibre", False):
             continue
@@ -169,6 +173,7 @@ def small_screw(device: str) -> dict:
         ("per_node", True, True),
         ("per_block", True, False),
         ("per_block", True, True),
+        ("per_warp", True, True),
     ):
         scene = base.with_overrides(
             {
@@ -206,6 +211,14 @@ def small_screw(device: str) -> dict:
             np.array_equal(x, y) for x, y in zip(c[:3], runs[("per_block", True)][:3], strict=True)
         ),
         "per_block_max_particle_diff_m": float(np.abs(b[0] - runs[("per_block", False)][0]).max()),
+        # per_warp against per_block, both on two streams: bitwise by construction
+        "per_warp_bitwise_per_block": all(
+            np.array_equal(x, y)
+            for x, y in zip(runs[("per_warp", True)][:3], runs[("per_block", True)][:3], strict=True)
+        ),
+        "per_warp_max_node_diff_m": float(
+            np.abs(runs[("per_warp", True)][1] - runs[("per_block", True)][1]).max()
+        ),
     }
 
 

@@ -21,7 +21,7 @@ from __future__ import annotations
 import argparse
 import json
 import time
-from typing import Callable
+from collections.abc import Callable
 
 
 def _replay_ms(wp, device: str, body: Callable[[], None], replays: int) -> float:
@@ -48,14 +48,18 @@ def main() -> None:
     p.add_argument("--warmup", type=int, default=300)
     p.add_argument("--steps", type=int, default=1000)
     p.add_argument("--replays", type=int, default=1000)
-    p.add_argument("--variant", action="append", default=[],
-                   help="key=value scene override (e.g. settings.fibre_kernel=per_node)")  # fmt: skip
+    p.add_argument(
+        "--variant",
+        action="append",
+        default=[],
+        help="key=value scene override (e.g. settings.fibre_kernel=per_node)",
+    )
     p.add_argument("--out", default="gpu_screw_parts.json")
     a = p.parse_args()
     import warp as wp
+    from warpscrew.kernels.integrate import advance_time
 
     import warpscrew as ws
-    from warpscrew.kernels.integrate import advance_time
     from warpscrew.simulation import MAX_STEP_FRACTION
 
     overrides = {"output.every_steps": 10**9}

@@ -490,12 +490,30 @@ def root_torque_and_clamp(
     """Drive torque of clamped fibre ``fibre`` after its rotation solve, T = -axis . ((x_0 - o)
     x F_0 + tau_0 + c_root (w_1 - w_root)) [N m] (float64), then its root set to the clamp pose
     at ``angle_end`` [rad] (:func:`node_carrier_pose`)."""
+    w_1 = state.node_angular_velocity[fibre * model.nodes_per_fibre + 1]
+    return root_torque_and_clamp_with(
+        model, state, loads, carrier_origin, carrier_axis, carrier_omega, angle_end, fibre, w_1
+    )
+
+
+@wp.func
+def root_torque_and_clamp_with(
+    model: FibreModel,
+    state: FibreState,
+    loads: FibreLoads,
+    carrier_origin: wp.vec3,
+    carrier_axis: wp.vec3,
+    carrier_omega: float,
+    angle_end: float,
+    fibre: int,
+    w_1: wp.vec3,
+) -> wp.float64:
+    """:func:`root_torque_and_clamp` given node 1's angular velocity w_1 [rad/s] (the per-warp
+    kernel passes it from lane 1's register)."""
     npf = model.nodes_per_fibre
     base = fibre * npf
     c_root = model.bond_damping_rotation[fibre * (npf - 1)]
-    w_rel = state.node_angular_velocity[base + 1] - root_spin(
-        model, carrier_axis, carrier_omega, fibre
-    )
+    w_rel = w_1 - root_spin(model, carrier_axis, carrier_omega, fibre)
     tau = loads.node_torque[base] + c_root * w_rel
     arm = state.node_position[base] - carrier_origin
     torque = -wp.float64(wp.dot(carrier_axis, wp.cross(arm, loads.node_force[base]) + tau))

@@ -49,6 +49,7 @@ from warpscrew.kernels.fibre import (
     node_wall_contact,
     root_spin,
     root_torque_and_clamp,
+    root_torque_and_clamp_with,
     rotation_row,
     rotation_solve,
 )
@@ -83,9 +84,56 @@ def fibre_bond_kernel(model: FibreModel, state: FibreState, bond_loads: BondLoad
 
 
 @functools.cache
+def node_phase_with_bonds(with_wall: bool):
+    """The node phase given its two bonds' loads as values (one ``wp.func`` per value of
+    ``with_wall``, cached): :func:`node_phase` reads them from the bond arrays, the per-warp
+    kernel from the neighbouring lane's registers. The same additions in the same order."""
+
+    @wp.func
+    def fibre_node_phase_with_bonds(
+        model: FibreModel,
+        state: FibreState,
+        loads: FibreLoads,
+        carrier: Carrier,
+        wall: Wall,
+        dt: float,
+        i: int,
+        left_force: wp.vec3,
+        left_torque_b: wp.vec3,
+        right_force: wp.vec3,
+        right_torque_a: wp.vec3,
+    ):
+        """Node i's loads F = F_ext - F_left + F_right + m g (+ wall), tau likewise [N, N m],
+        then v += dt F/m, x += dt v if it is free (dt [s]); F_left, tau_b of its left bond
+        (unused on a fibre's first node), F_right, tau_a of its right bond (unused on its
+        last)."""
+        npf = model.nodes_per_fibre
+        fibre = i / npf
+        k = i % npf
+        segments = npf - 1
+        force = loads.node_external_force[i]
+        torque = loads.node_external_torque[i]
+        if k > 0:  # node b of its left bond
+            force = force - left_force
+            torque = torque + left_torque_b
+        if k < segments:  # node a of its right bond
+            force = force + right_force
+            torque = torque + right_torque_a
+        loads.node_force[i] = force + model.node_mass[i] * carrier.gravity
+        loads.node_torque[i] = torque
+        if wp.static(with_wall):
+            node_wall_contact(model, state, loads, wall, dt, i)
+        if k >= model.fibre_clamped[fibre]:
+            node_translate(model, state, loads, dt, i)
+
+    return fibre_node_phase_with_bonds
+
+
+@functools.cache
 def node_phase(with_wall: bool):
     """The node phase (one ``wp.func`` per value, cached): tube-wall contact compiled in or
     out."""
+    core = node_phase_with_bonds(with_wall)
 
     @wp.func
     def fibre_node_phase(
@@ -98,26 +146,26 @@ def node_phase(with_wall: bool):
         dt: float,
         i: int,
     ):
-        """Node i's loads F = F_ext - F_left + F_right + m g (+ wall), tau likewise [N, N m],
-        then v += dt F/m, x += dt v if it is free (dt [s])."""
+        """Node i's loads and translation (:func:`node_phase_with_bonds`), its bonds' loads
+        read from ``bond_loads`` (dt [s])."""
         npf = model.nodes_per_fibre
         fibre = i / npf
         k = i % npf
         segments = npf - 1
-        force = loads.node_external_force[i]
-        torque = loads.node_external_torque[i]
-        if k > 0:  # node b of its left bond
-            force = force - bond_loads.force[fibre * segments + k - 1]
-            torque = torque + bond_loads.torque_b[fibre * segments + k - 1]
-        if k < segments:  # node a of its right bond
-            force = force + bond_loads.force[fibre * segments + k]
-            torque = torque + bond_loads.torque_a[fibre * segments + k]
-        loads.node_force[i] = force + model.node_mass[i] * carrier.gravity
-        loads.node_torque[i] = torque
-        if wp.static(with_wall):
-            node_wall_contact(model, state, loads, wall, dt, i)
-        if k >= model.fibre_clamped[fibre]:
-            node_translate(model, state, loads, dt, i)
+        left_force = wp.vec3(0.0)
+        left_torque_b = wp.vec3(0.0)
+        right_force = wp.vec3(0.0)
+        right_torque_a = wp.vec3(0.0)
+        if k > 0:
+            left_force = bond_loads.force[fibre * segments + k - 1]
+            left_torque_b = bond_loads.torque_b[fibre * segments + k - 1]
+        if k < segments:
+            right_force = bond_loads.force[fibre * segments + k]
+            right_torque_a = bond_loads.torque_a[fibre * segments + k]
+        core(
+            model, state, loads, carrier, wall, dt, i,
+            left_force, left_torque_b, right_force, right_torque_a,
+        )  # fmt: skip
 
     return fibre_node_phase
 
@@ -268,3 +316,149 @@ def block_threads(nodes_per_fibre: int, is_cuda: bool) -> tuple[int, int]:
     if not is_cuda:
         return 1, int(nodes_per_fibre)
     return 32 * ((int(nodes_per_fibre) + 31) // 32), 1
+
+
+# --------------------------------------------------------------------------------------------
+# per warp: one CUDA warp per fibre, the lanes trade values through shuffles, not memory
+# --------------------------------------------------------------------------------------------
+
+WARP_LANES = 32  # a fibre per warp: at most 32 nodes (FibreSystem checks)
+
+
+@wp.func_native(
+    "#if defined(__CUDA_ARCH__)\nreturn __shfl_sync(0xffffffffu, value, src_lane);\n"
+    "#else\nreturn value;\n#endif\n"
+)
+def lane_shuffle(value: float, src_lane: int) -> float:
+    """``value`` as held by lane ``src_lane`` (mod 32) of this warp (CUDA ``__shfl_sync``, every
+    lane must take part: call it outside divergent branches). On the CPU (never used there,
+    the per-warp kernel is CUDA-only) the caller's own value."""
+    ...
+
+
+@wp.func
+def lane_shuffle_vec3(value: wp.vec3, src_lane: int) -> wp.vec3:
+    """:func:`lane_shuffle` of each component of ``value``."""
+    return wp.vec3(
+        lane_shuffle(value[0], src_lane),
+        lane_shuffle(value[1], src_lane),
+        lane_shuffle(value[2], src_lane),
+    )
+
+
+@functools.cache
+def warp_kernel(with_wall: bool):
+    """The per-warp kernel variant (one per value, cached): tube-wall contact compiled in or
+    out."""
+    core = node_phase_with_bonds(with_wall)
+
+    @wp.kernel(module="unique")
+    def fibre_warp_kernel(
+        model: FibreModel,
+        state: FibreState,
+        loads: FibreLoads,
+        carrier: Carrier,
+        wall: Wall,
+        carrier_motion: wp.array(dtype=wp.vec2),
+        dt: float,
+        steps: int,
+        fibre_root_torque: wp.array(dtype=wp.float64),
+    ):
+        """``steps`` inner steps of length dt [s] of :func:`block_kernel`'s phases, a warp per
+        fibre (launch fibres x 32 threads in blocks of 32; CUDA only), lane k = node k and bond
+        k. What the block kernel passes through global memory and ``__syncthreads()`` the
+        lanes pass here in registers through ``__shfl_sync``:
+
+        - the left bond's loads F_(k-1), tau_b(k-1) from lane k - 1 to the node phase;
+        - the Thomas solve of the implicit rotational damping (``rotation_solve``) as a
+          relay: in the forward sweep lane j takes (c_(j-1), d_(j-1)) from lane j - 1, forms
+          den_j = diag_j - lower_j c_(j-1), c_j = upper_j / den_j, d_j = (rhs_j - lower_j
+          d_(j-1)) / den_j; back substitution w_j = d_j - c_j w_(j+1) from lane j + 1. The same
+          operations on the same values in the same order as lane 0's loops, one lane at a
+          time, without lane 0's dependent loads and stores;
+        - w_1 from lane 1 to lane 0's drive torque and clamp (``root_torque_and_clamp_with``),
+          which then runs beside the other lanes' orientation drift (disjoint nodes).
+
+        One ``__syncthreads()`` per inner step remains, at its end: the next bond phase reads
+        the neighbour's node. The result is bitwise the block kernel's
+        (benchmarks/gpu_check.py ``fibres_alone``, ``small_screw``). fibre_root_torque [N m]
+        <- the sum over the steps of the drive torque; carrier_motion[0] = (angle [rad], rate
+        [rad/s]) at the start of the outer step."""
+        tid = wp.tid()
+        fibre = tid / WARP_LANES
+        k = tid % WARP_LANES
+        npf = model.nodes_per_fibre
+        segments = npf - 1
+        i = fibre * npf + k
+        bond = fibre * segments + k
+        motion = carrier_motion[0]
+        total = wp.float64(0.0)
+        start = model.fibre_clamped[fibre]
+        root_omega = root_spin(model, carrier.axis, motion[1], fibre)
+        solved = k >= start and k < npf  # lanes with a row in the rotation system
+        lower = float(0.0)
+        upper = float(0.0)
+        if solved and k > start:
+            lower = -model.bond_damping_rotation[bond - 1]
+        if solved and k < segments:
+            upper = -model.bond_damping_rotation[bond]
+        for s in range(steps):
+            bond_force = wp.vec3(0.0)
+            bond_torque_a = wp.vec3(0.0)
+            bond_torque_b = wp.vec3(0.0)
+            if k < segments:
+                q_a = node_quat(state, i)
+                load = bond_load_of(model, state, bond, i, q_a, node_quat(state, i + 1))
+                bond_force = load.force
+                bond_torque_a = load.torque_a
+                bond_torque_b = load.torque_b
+            left_force = lane_shuffle_vec3(bond_force, k - 1)
+            left_torque_b = lane_shuffle_vec3(bond_torque_b, k - 1)
+            diag = float(0.0)
+            rhs = wp.vec3(0.0)
+            if k < npf:
+                core(
+                    model, state, loads, carrier, wall, dt, i,
+                    left_force, left_torque_b, bond_force, bond_torque_a,
+                )  # fmt: skip
+                if solved:
+                    rotation_row(model, state, loads, root_omega, dt, fibre, k)
+                    diag = loads.scratch_c[i]
+                    rhs = loads.scratch_d[i]
+            c = float(0.0)  # forward sweep, lane j in round j
+            d = wp.vec3(0.0)
+            for j in range(start, npf):
+                previous_c = lane_shuffle(c, j - 1)
+                previous_d = lane_shuffle_vec3(d, j - 1)
+                if k == j:
+                    if j == start:
+                        previous_c = 0.0
+                        previous_d = wp.vec3(0.0)
+                    denom = diag - lower * previous_c
+                    c = upper / denom
+                    d = (rhs - lower * previous_d) / denom
+            w = wp.vec3(0.0)  # back substitution, lane j in round npf - 1 - j + start
+            for jj in range(start, npf):
+                j = npf - 1 - jj + start
+                w_next = lane_shuffle_vec3(w, j + 1)
+                if k == j:
+                    if j == npf - 1:
+                        w_next = wp.vec3(0.0)
+                    w = d - c * w_next  # c = 0 on the last node
+                    loads.scratch_c[i] = c
+                    loads.scratch_d[i] = d
+                    state.node_angular_velocity[i] = w
+            w_1 = lane_shuffle_vec3(w, 1)
+            if k == 0 and start == 1:
+                angle_end = motion[0] + motion[1] * dt * float(s + 1)
+                total = total + root_torque_and_clamp_with(
+                    model, state, loads, carrier.origin, carrier.axis, motion[1], angle_end,
+                    fibre, w_1,
+                )  # fmt: skip
+            if solved:
+                node_orientation_drift(state, dt, i)
+            block_barrier()
+        if k == 0:
+            fibre_root_torque[fibre] = total
+
+    return fibre_warp_kernel

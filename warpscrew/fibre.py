@@ -30,6 +30,7 @@ import warp as wp
 
 from .errors import CapacityError, SceneError, StabilityError
 from .kernels import fibre as kf
+from .kernels import fibre_parallel as kp
 from .parallel import Launcher
 from .scene import Fibre, Material, Settings, Tube
 
@@ -712,15 +713,30 @@ class FibreSystem:
         fibre-fibre contact; the per-fibre kernel otherwise). Its inner steps are captured in
         a CUDA graph (``settings.cuda_graphs``), replayed every outer step; a graph bakes in
         the struct arguments, so every rebuild of the structs drops the captured graphs."""
-        from .kernels import fibre_parallel as kp
-
         choice = self.settings.fibre_kernel
         supported = (
             self.treatment in ("substep", "axial_scaled")
             and self._contact is None
             and self._qs is None
         )
-        if choice in ("per_node", "per_block") and not supported:
+        if choice == "per_warp" and not self.device.is_cuda:
+            raise SceneError(
+                "settings",
+                "fibre_kernel",
+                choice,
+                f"'auto', 'per_fibre', 'per_node' or 'per_block' on {self.device} (the per_warp "
+                "kernel trades values between CUDA lanes: CUDA devices only)",
+            )
+        if choice == "per_warp" and self.nodes_per_fibre > kp.WARP_LANES:
+            raise SceneError(
+                "settings",
+                "fibre_kernel",
+                choice,
+                f"at most {kp.WARP_LANES} nodes per fibre for the per_warp kernel (a warp per "
+                f"fibre, a lane per node); this screw has {self.nodes_per_fibre}: use "
+                "'per_block'",
+            )
+        if choice in ("per_node", "per_block", "per_warp") and not supported:
             raise SceneError(
                 "settings",
                 "fibre_kernel",
@@ -731,12 +747,15 @@ class FibreSystem:
                 "fibre-fibre contact)",
             )
         self.per_node = supported and (
-            choice in ("per_node", "per_block") or (choice == "auto" and self.device.is_cuda)
+            choice in ("per_node", "per_block", "per_warp")
+            or (choice == "auto" and self.device.is_cuda)
         )
         # per_block: the per-node phases of all inner steps in one launch (a block per fibre);
         # "auto" on CUDA since session 7: the default screw on the H200, 0.402 against 0.806
         # ms/step for per_node with graphs, bitwise the same (benchmarks/README.md)
         self.per_block = self.per_node and choice != "per_node"
+        # per_warp: the per-block phases with the lanes trading values through shuffles
+        self.per_warp = self.per_block and choice == "per_warp"
         self._graphs: dict = {}
         self._graphs_seen: set = set()
         self.capturing = False  # inside a step graph's capture (Simulation._step_graphed)
@@ -751,7 +770,9 @@ class FibreSystem:
         self._bond_loads = bl
         self._carrier_motion = wp.zeros(1, dtype=wp.vec2, device=self.device)
         self._node_kernel = kp.node_kernel(bool(self.tube is not None))
-        if self.per_block:
+        if self.per_warp:
+            self._block_kernel = kp.warp_kernel(bool(self.tube is not None))
+        elif self.per_block:
             self._block_kernel = kp.block_kernel(bool(self.tube is not None))
             self._block_threads = kp.block_threads(self.nodes_per_fibre, self.device.is_cuda)
         from .parallel import graphs_supported
@@ -761,11 +782,15 @@ class FibreSystem:
     def _launch_per_node(self, h: float, steps: int) -> None:
         """The ``steps`` inner steps of length h [s] as 3 launches each (per bond, per node,
         per fibre); the carrier motion is read from ``_carrier_motion``."""
-        from .kernels import fibre_parallel as kp
-
         nbonds = self.fibre_count * self.segments
         nodes = self.fibre_count * self.nodes_per_fibre
         m, st, ld = self._model, self._state, self._loads
+        if self.per_warp:  # all inner steps in one launch, a warp per fibre
+            args = [m, st, ld, self._carrier, self._wall, self._carrier_motion, float(h)]
+            args += [int(steps), self.fibre_root_torque]
+            lanes = kp.WARP_LANES
+            self.launcher.run(self._block_kernel, self.fibre_count * lanes, args, lanes)
+            return
         if self.per_block:  # all inner steps in one launch, a block per fibre on CUDA
             threads, lanes = self._block_threads
             args = [m, st, ld, self._carrier, self._wall, self._bond_loads, self._carrier_motion]

@@ -472,7 +472,10 @@ class Settings:
     step, one thread per bond / node / fibre, captured in a CUDA graph: the GPU's; bitwise the
     same result), ``"per_block"`` (the per-node phases of all inner steps in one launch, a
     CUDA block per fibre synchronised between phases; on the CPU one thread per fibre; bitwise
-    the same again) or ``"auto"`` (per_block on CUDA where it applies: substep and axial_scaled
+    the same again), ``"per_warp"`` (CUDA only, at most 32 nodes per fibre: the per-block
+    phases with a warp per fibre, its lanes trading bond loads and the tridiagonal solve's
+    relay through shuffles instead of memory and barriers; bitwise per_block) or ``"auto"``
+    (per_block on CUDA where it applies: substep and axial_scaled
     without fibre-fibre contact). ``fibre_list_skin`` [fraction of the largest particle radius]:
     the skin of the particle-fibre Verlet list, rebuilt when a particle or a fibre node moved
     half of it (complete at any value: a cost knob; the fibre tips sweep about 16 um per step
@@ -546,7 +549,10 @@ class Settings:
         if not isinstance(self.fibre_fibre_contact, bool):
             raise SceneError(ent, "fibre_fibre_contact", self.fibre_fibre_contact, "true or false")
         _choice(
-            ent, "fibre_kernel", self.fibre_kernel, ("auto", "per_fibre", "per_node", "per_block")
+            ent,
+            "fibre_kernel",
+            self.fibre_kernel,
+            ("auto", "per_fibre", "per_node", "per_block", "per_warp"),
         )
         _in_range(
             ent, "fibre_list_skin", self.fibre_list_skin, 0.0, 10.0, lo_open=False, hi_open=False

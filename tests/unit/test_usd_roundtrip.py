@@ -333,7 +333,9 @@ def random_scene(draw) -> ws.Scene:
         contacts_per_particle=draw(st.integers(1, 64)),
         fibre_axial_stiffness_scale=draw(st.floats(1e-3, 1.0)),
         fibre_fibre_contact=draw(st.booleans()),
-        fibre_kernel=draw(st.sampled_from(["auto", "per_fibre", "per_node", "per_block"])),
+        fibre_kernel=draw(
+            st.sampled_from(["auto", "per_fibre", "per_node", "per_block", "per_warp"])
+        ),
         cuda_graphs=draw(st.booleans()),
         fibre_list_skin=draw(st.floats(0.0, 10.0)),
         neighbour_layout=draw(st.sampled_from(["auto", "particle_major", "slot_major"])),

@@ -144,6 +144,24 @@ def test_per_node_refuses_treatments_it_does_not_implement():
     assert not fs.per_node
 
 
+def test_per_warp_is_refused_off_cuda_and_past_a_warp_of_nodes():
+    """The per-warp kernel trades values between the 32 lanes of a CUDA warp: a CPU device, or
+    a fibre of more than 32 nodes, is refused with the setting named (its arithmetic is checked
+    on a GPU by benchmarks/gpu_check.py, bitwise against per_block)."""
+    fibre = Fibre(root=(0, 0, 0), direction=(1, 0, 0), length=0.026, diameter=1e-3,
+                  material="nylon")  # fmt: skip
+    settings = Settings(fibre_kernel="per_warp")
+    settings.validate()
+    if not wp.get_device(DEVICE).is_cuda:
+        with pytest.raises(SceneError, match="per_warp.*CUDA devices only"):
+            FibreSystem.from_fibres([fibre], {"nylon": NYLON}, device=DEVICE, settings=settings)
+        return
+    long_fibre = Fibre(root=(0, 0, 0), direction=(1, 0, 0), length=0.026, diameter=1e-3,
+                       material="nylon", segments=40)  # fmt: skip
+    with pytest.raises(SceneError, match="at most 32 nodes per fibre"):
+        FibreSystem.from_fibres([long_fibre], {"nylon": NYLON}, device=DEVICE, settings=settings)
+
+
 def test_fibre_kernel_setting_is_validated_and_not_hashed():
     with pytest.raises(SceneError, match="fibre_kernel"):
         Settings(fibre_kernel="gpu").validate()
