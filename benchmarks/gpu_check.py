@@ -195,6 +195,7 @@ def small_screw(device: str) -> dict:
             len(sim._step_graphs),
         )
     a, b, c = runs[("per_fibre", False)], runs[("per_node", False)], runs[("per_node", True)]
+    w, c2 = runs[("per_warp", True)], runs[("per_block", True)]
     return {
         "case": "screw pitch, per_fibre/plain vs per_node/graphs (one stream, then two)",
         "max_particle_diff_m": float(np.abs(a[0] - b[0]).max()),
@@ -213,12 +214,9 @@ def small_screw(device: str) -> dict:
         "per_block_max_particle_diff_m": float(np.abs(b[0] - runs[("per_block", False)][0]).max()),
         # per_warp against per_block, both on two streams: bitwise by construction
         "per_warp_bitwise_per_block": all(
-            np.array_equal(x, y)
-            for x, y in zip(runs[("per_warp", True)][:3], runs[("per_block", True)][:3], strict=True)
+            np.array_equal(x, y) for x, y in zip(w[:3], c2[:3], strict=True)
         ),
-        "per_warp_max_node_diff_m": float(
-            np.abs(runs[("per_warp", True)][1] - runs[("per_block", True)][1]).max()
-        ),
+        "per_warp_max_node_diff_m": float(np.abs(w[1] - c2[1]).max()),
     }
 
 
