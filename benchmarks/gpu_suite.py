@@ -152,7 +152,9 @@ def screw(
     (fibres and particle forces in order on one CUDA stream, Simulation.overlap_streams off)
     or "fused" (the wall + pair kernel, Simulation.fuse_wall_pairs) or "apart_kicks" (the
     kick and the rebuild statistics in their own launches: Simulation.fuse_kicks and
-    fuse_rebuild_test off, the session-7 path);
+    fuse_rebuild_test off, the session-7 path) or "all_segments" (the particle-fibre list
+    built without a hash grid: settings.fibre_candidate_search) or "conditional" (that build
+    under a conditional graph node on CUDA: FibreCoupling.conditional_build_on_cuda);
     ``layout``: the contact list's ``settings.neighbour_layout``."""
     import warpscrew as ws
 
@@ -160,13 +162,16 @@ def screw(
     one_stream = "one_stream" in parts[2:]
     fused = "fused" in parts[2:]
     apart_kicks = "apart_kicks" in parts[2:]
-    flags = ("one_stream", "fused", "apart_kicks")
+    all_segments = "all_segments" in parts[2:]
+    conditional = "conditional" in parts[2:]
+    flags = ("one_stream", "fused", "apart_kicks", "all_segments", "conditional")
     parts = parts[:2] + [x for x in parts[2:] if x not in flags]
     over = {
         "output.every_steps": 100,
         "settings.fibre_kernel": parts[0],
         "settings.cuda_graphs": parts[1] == "on",
         "settings.neighbour_layout": layout,
+        "settings.fibre_candidate_search": "all_segments" if all_segments else "grid",
     }
     if len(parts) > 2:
         over["settings.youngs_softening"] = float(parts[2])
@@ -177,6 +182,7 @@ def screw(
     if apart_kicks:
         sim.fuse_kicks = False
         sim.fuse_rebuild_test = False
+    sim.fibres.conditional_build_on_cuda = conditional
     sim.step(warmup)
     sim.synchronize()
     frames0 = len(sim.results.series.get("drive_torque", []))

@@ -198,30 +198,64 @@ def add_node_loads(
 
 _CANDIDATE_KERNELS = {}
 
+CANDIDATE_SEARCHES = ("grid", "all_segments")
 
-def fibre_candidate_kernels(periodic: bool, precision: str = "float32"):
+
+def fibre_candidate_kernels(periodic: bool, precision: str = "float32", search: str = "grid"):
     """The candidate build for one variant, cached; see :func:`_make_candidate_kernels`. The
     displacement tests that set its flag are the neighbour list's own
     (kernels/neighbours.py ``displacement_kernel``)."""
-    key = (bool(periodic), precision)
+    if search not in CANDIDATE_SEARCHES:
+        raise ValueError(f"candidate search {search!r}: expected one of {CANDIDATE_SEARCHES}")
+    key = (bool(periodic), precision, search)
     if key not in _CANDIDATE_KERNELS:
         _CANDIDATE_KERNELS[key] = _make_candidate_kernels(*key)
     return _CANDIDATE_KERNELS[key]
 
 
-def _make_candidate_kernels(periodic: bool, precision: str):
+@wp.func
+def offer_candidate(
+    xi: wp.vec3,
+    midpoint: wp.vec3,
+    reach: float,
+    code: int,
+    slot0: int,
+    capacity: int,
+    count: int,
+    candidate: wp.array(dtype=int),
+) -> int:
+    """Append ``code`` to the list starting at ``slot0`` when |xi - midpoint| <= reach [m];
+    returns the new count (counted past ``capacity`` too, for the overflow report)."""
+    d = xi - midpoint
+    if wp.dot(d, d) <= reach * reach:
+        if count < capacity:
+            candidate[slot0 + count] = code
+        return count + 1
+    return count
+
+
+def _make_candidate_kernels(periodic: bool, precision: str, search: str):
     """A Verlet list of fibre segments per particle.
 
-    Built from the hash grid of segment midpoints m_s: segment s (periodic image k) is a
-    candidate of particle i when |x_i - k L a - m_s| <= r_i + L_seg/2 + r_f + skin. A contact
-    needs |x_i - c| < r_i + r_f with c on the segment, |c - m_s| <= L_seg/2, so the list stays
-    complete while every particle and every fibre node has moved less than skin/2 since the
-    build (then x_i - m_s changed by less than the skin). The build is *conditional on a device
-    flag* set by the displacement tests, so no host decision (and no GPU synchronisation) is
-    needed per step; an unflagged launch returns at once. A periodic wrap moves a particle by
-    L a, far more than skin/2, and so triggers a rebuild by itself.
+    Segment s (periodic image k) is a candidate of particle i when |x_i - k L a - m_s| <= r_i
+    + L_seg/2 + r_f + skin, m_s its midpoint. A contact needs |x_i - c| < r_i + r_f with c on
+    the segment, |c - m_s| <= L_seg/2, so the list stays complete while every particle and
+    every fibre node has moved less than skin/2 since the build (then x_i - m_s changed by less
+    than the skin). The build is *conditional on a device flag* set by the displacement tests,
+    so no host decision (and no GPU synchronisation) is needed per step; an unflagged launch
+    returns at once. A periodic wrap moves a particle by L a, far more than skin/2, and so
+    triggers a rebuild by itself.
+
+    ``search``: ``"grid"`` walks the hash grid of the midpoints (``grid``, built beforehand);
+    ``"all_segments"`` tests every midpoint, in segment order, and needs no grid. The same test
+    on the same values, so the same candidates; only their order in a list differs (grid order
+    against segment order), hence the order of the contact sums. all_segments costs particles x
+    segments tests per build, nothing between builds, and saves the grid's own launches (cell
+    indices, a radix sort, two memsets, the cell offsets and a descriptor copy) on every step
+    of a CUDA step graph, where the build cannot be skipped (warpscrew/coupling.py).
     """
     position_vec = position_vector(precision)
+    use_grid = search == "grid"
 
     @wp.kernel(module="unique", enable_backward=False)
     def fibre_candidates(
@@ -258,14 +292,20 @@ def _make_candidate_kernels(periodic: bool, precision: str):
                 if not image_in_reach(xi0, period, period_origin, image_reach, image):
                     continue
             xi = as_vec3(xi0 - image_shift(image, period))
-            query = wp.hash_grid_query(grid, xi, reach)
-            s = int(0)
-            while wp.hash_grid_query_next(query, s):
-                d = xi - midpoint[s]
-                if wp.dot(d, d) <= reach * reach:
-                    if count < capacity:
-                        candidate[i * capacity + count] = 3 * s + image + 1
-                    count += 1
+            if wp.static(use_grid):
+                query = wp.hash_grid_query(grid, xi, reach)
+                s = int(0)
+                while wp.hash_grid_query_next(query, s):
+                    count = offer_candidate(
+                        xi, midpoint[s], reach, 3 * s + image + 1, i * capacity, capacity,
+                        count, candidate,
+                    )  # fmt: skip
+            else:
+                for s in range(midpoint.shape[0]):
+                    count = offer_candidate(
+                        xi, midpoint[s], reach, 3 * s + image + 1, i * capacity, capacity,
+                        count, candidate,
+                    )  # fmt: skip
         candidate_count[i] = wp.min(count, capacity)
         if count > capacity:
             wp.atomic_max(overflow, 0, count)
@@ -287,3 +327,9 @@ def fibre_node_snapshot(
         node_at_build[k] = node_position[k]
         if k == 0:
             build_count[0] = build_count[0] + 1
+
+
+@wp.kernel(enable_backward=False)
+def clear_flag(flag: wp.array(dtype=int)):
+    """flag[0] <- 0 (one thread): the rebuild flag's reset inside a conditional graph node."""
+    flag[0] = 0

@@ -243,7 +243,17 @@ class FibreCoupling:
         from .kernels.fibre_coupling import fibre_candidate_kernels
 
         periodic = sim.screw is not None and sim.screw.periodic
-        self._k_candidates = fibre_candidate_kernels(periodic, s.precision)
+        # "auto" keeps the grid until the all_segments search is measured on a GPU
+        # (benchmarks/README.md, session 9)
+        self.candidate_search = (
+            "grid" if s.fibre_candidate_search == "auto" else s.fibre_candidate_search
+        )
+        self._k_candidates = fibre_candidate_kernels(periodic, s.precision, self.candidate_search)
+        # CUDA: build the list under a conditional graph node (wp.capture_if) on the device
+        # flag, as the CPU does. Off by default: with the hash grid inside, the H200 refused
+        # to instantiate such a step graph (session 7); the all_segments build has only
+        # kernels in its body. Simulation.conditional_fibre_build switches it.
+        self.conditional_build_on_cuda = False
         # the rebuild flag is set by the neighbour list's own displacement tests
         from .kernels.neighbours import displacement_kernel
 
@@ -381,7 +391,9 @@ class FibreCoupling:
             # graph node around it captured, but the H200 refused to instantiate that step
             # graph (cudaGraphInstantiate: invalid argument; the hash grid's sort and
             # memsets inside the body, session 7), so the conditional is CPU-only for now
-            if device.is_cuda:
+            if device.is_cuda and not (
+                self.conditional_build_on_cuda and self.candidate_search == "all_segments"
+            ):
                 self._build_candidates(sim)
             else:
                 wp.capture_if(cl.rebuild, on_true=self._build_candidates, sim=sim)
@@ -407,7 +419,7 @@ class FibreCoupling:
         """Segment midpoints, their hash grid and the candidate lists (kernels/fibre_coupling.py
         ``fibre_candidates``), then the fibre nodes' positions at this build; each kernel
         acts only where ``rebuild`` is set, which is cleared last."""
-        from .kernels.fibre_coupling import fibre_node_snapshot, segment_midpoints
+        from .kernels.fibre_coupling import clear_flag, fibre_node_snapshot, segment_midpoints
 
         fs, cl = self.system, self.candidates
         st, md = sim.state, sim.model
@@ -416,7 +428,8 @@ class FibreCoupling:
             self.segment_count,
             [fs.node_position, fs.segment_node_a, fs.segment_node_b, self.midpoint],
         )
-        self.grid.build(self.midpoint, self.cell)
+        if self.candidate_search == "grid":
+            self.grid.build(self.midpoint, self.cell)
         sim.launcher.launch(
             self._k_candidates,
             md.particle_count,
@@ -439,7 +452,8 @@ class FibreCoupling:
             fs.node_position.shape[0],
             [cl.rebuild, fs.node_position, cl.node_at_build, cl.build_count],
         )
-        cl.rebuild.zero_()
+        # a kernel, not a memset: the body of a conditional graph node holds kernels only
+        sim.launcher.run(clear_flag, 1, [cl.rebuild])
 
     def _carrier_motion(self, sim: Simulation) -> tuple[float, float]:
         """Carrier angle at the start of the particle step [rad] and its rate at mid-step

@@ -480,6 +480,10 @@ class Settings:
     the skin of the particle-fibre Verlet list, rebuilt when a particle or a fibre node moved
     half of it (complete at any value: a cost knob; the fibre tips sweep about 16 um per step
     at 400 rpm, so the neighbour list's 0.3 rebuilt it every 2 steps, 1.2 every ~16).
+    ``fibre_candidate_search``: how that list is built: ``"grid"`` (a hash grid of the segment
+    midpoints), ``"all_segments"`` (every particle tests every midpoint: no grid, particles x
+    segments tests per build) or ``"auto"`` (the grid; see warpscrew/coupling.py). The same
+    candidates either way, listed in another order, so the contact sums differ by rounding.
     ``cuda_graphs``: capture repeated launch sequences in CUDA
     graphs (no effect on the CPU; off only to measure what they save).
     ``coarse_graining`` factor >= 1. ``particle_sort``: renumber the particles along the cells
@@ -505,6 +509,7 @@ class Settings:
     fibre_fibre_contact: bool = False
     fibre_kernel: str = "auto"
     fibre_list_skin: float = 1.2
+    fibre_candidate_search: str = "auto"
     cuda_graphs: bool = True
     coarse_graining: float = 1.0
     particle_sort: str = "auto"
@@ -556,6 +561,12 @@ class Settings:
         )
         _in_range(
             ent, "fibre_list_skin", self.fibre_list_skin, 0.0, 10.0, lo_open=False, hi_open=False
+        )
+        _choice(
+            ent,
+            "fibre_candidate_search",
+            self.fibre_candidate_search,
+            ("auto", "grid", "all_segments"),
         )
         if not isinstance(self.cuda_graphs, bool):
             raise SceneError(ent, "cuda_graphs", self.cuda_graphs, "true or false")

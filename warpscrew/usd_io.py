@@ -148,6 +148,7 @@ _SETTINGS_FIELDS: tuple[_FieldSpec, ...] = (
     ("fibre_fibre_contact", "settings:fibreFibreContact", "bool", _ONE),
     ("fibre_kernel", "settings:fibreKernel", "token", _ONE),
     ("fibre_list_skin", "settings:fibreListSkin", "double", _ONE),
+    ("fibre_candidate_search", "settings:fibreCandidateSearch", "token", _ONE),
     ("cuda_graphs", "settings:cudaGraphs", "bool", _ONE),
     ("coarse_graining", "settings:coarseGraining", "double", _ONE),
     ("particle_sort", "settings:particleSort", "token", _ONE),

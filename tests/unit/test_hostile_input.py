@@ -91,7 +91,8 @@ def test_restitution_outside_half_open_interval(e, expected):
     [
         ("neighbour_layout", "column_major", "particle_major"),
         ("pair_list", "both", "half"),
-        ("fibre_kernel", "per_warp", "per_node"),
+        ("fibre_kernel", "per_lane", "per_warp"),
+        ("fibre_candidate_search", "octree", "all_segments"),
     ],
 )
 def test_unknown_setting_choice_names_key_value_and_choices(key, value, choices):

@@ -338,6 +338,7 @@ def random_scene(draw) -> ws.Scene:
         ),
         cuda_graphs=draw(st.booleans()),
         fibre_list_skin=draw(st.floats(0.0, 10.0)),
+        fibre_candidate_search=draw(st.sampled_from(["auto", "grid", "all_segments"])),
         neighbour_layout=draw(st.sampled_from(["auto", "particle_major", "slot_major"])),
         coarse_graining=draw(st.floats(1.0, 100.0)),
         particle_sort=draw(st.sampled_from(["auto", "off", "cells", "morton"])),

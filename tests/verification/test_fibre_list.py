@@ -53,3 +53,52 @@ def test_verlet_list_finds_every_particle_fibre_contact(skin: float) -> None:
     # the positions the contacts were found at are those of the last force pass (the end of
     # the step), the same ones the brute force reads: the counts agree exactly
     assert all(kernel == brute for kernel, brute in found), found
+
+
+def _rebuilt_lists(sim: ws.Simulation, search: str) -> list[frozenset]:
+    """Rebuild the particle-fibre candidate lists at the current state with ``search``; each
+    particle's candidates (3 s + image + 1 codes) as a set."""
+    from warpscrew.kernels.fibre_coupling import fibre_candidate_kernels
+
+    cp = sim.fibres
+    cl = cp.candidates
+    periodic = sim.screw is not None and sim.screw.periodic
+    cp.candidate_search = search
+    cp._k_candidates = fibre_candidate_kernels(periodic, sim.scene.settings.precision, search)
+    cl.rebuild.fill_(1)
+    cp._build_candidates(sim)
+    assert int(cl.rebuild.numpy()[0]) == 0  # the build clears its flag
+    codes = cl.candidate.numpy().reshape(-1, cl.capacity)
+    counts = cl.candidate_count.numpy()
+    return [frozenset(codes[i, : counts[i]].tolist()) for i in range(sim.model.particle_count)]
+
+
+def test_all_segments_search_lists_the_grid_candidates() -> None:
+    """``settings.fibre_candidate_search``: testing every segment midpoint finds exactly the
+    candidates of the hash-grid query (the same distance test; only the order in a list
+    differs), periodic images included, at the same state."""
+    from screw_pitch import screw_pitch
+
+    sim = ws.Simulation(screw_pitch(count=300), threads=1)
+    sim.step(800)  # the blade presses on the fill by now
+    grid = _rebuilt_lists(sim, "grid")
+    every = _rebuilt_lists(sim, "all_segments")
+    assert sum(len(c) for c in grid) > 0
+    assert any(code % 3 != 1 for c in grid for code in c)  # images across the seam (k != 0)
+    assert every == grid
+
+
+def test_all_segments_search_runs_the_same_screw() -> None:
+    """A screw pitch run with either search: the same contacts; positions equal to float32
+    rounding of the contact sums taken in another order, as test_particle_sort.py's runs."""
+    from screw_pitch import screw_pitch
+
+    runs = {}
+    for search in ("grid", "all_segments"):
+        sim = ws.Simulation(screw_pitch(count=150, fibre_candidate_search=search), threads=1)
+        sim.step(1000)
+        assert sim.fibres.candidate_search == search
+        runs[search] = sim
+    a, b = runs["grid"], runs["all_segments"]
+    assert a.contact_count() == b.contact_count() > 0
+    assert np.abs(a.positions() - b.positions()).max() < 1e-9  # [m]
