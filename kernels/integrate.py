@@ -196,8 +196,10 @@ def particle_kick(
 
 
 @wp.kernel
-def advance_time(time: wp.array(dtype=float), dt: float):
-    """Simulation time on the device (so a captured graph can replay many steps)."""
+def advance_time(time: wp.array(dtype=wp.float64), dt: wp.float64):
+    """Simulation time on the device [s] (so a captured graph can replay many steps), summed
+    in float64: a float32 sum of dt = 1.06e-5 s ran 4.4 ms (0.2 %) ahead by t = 2.1 s, each
+    add rounding the same way, which turned a rigid helicoid 0.18 rad too far at 400 rpm."""
     time[0] = time[0] + dt
 
 

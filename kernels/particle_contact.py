@@ -208,7 +208,7 @@ def make_particle_wall_loads(
         particle_position: wp.array(dtype=position_vec),
         particle_velocity: wp.array(dtype=wp.vec3),
         particle_angular_velocity: wp.array(dtype=wp.vec3),
-        time: wp.array(dtype=float),
+        time: wp.array(dtype=wp.float64),
         # parameters
         dt: float,
         # outputs (updated in place)
@@ -226,7 +226,7 @@ def make_particle_wall_loads(
         torque = wp.vec3(0.0)
         rolling_budget = float(0.0)
         contacts = int(0)
-        t = time[0]
+        t = float(time[0])  # float64 sum on the device, rounded once [s]
 
         # ---- walls (R* = R_i, m* = m_i: a wall is flat and immovable at contact scale) ---
         if wp.static(planes):
@@ -416,7 +416,7 @@ def make_particle_force_kernel(
         particle_position: wp.array(dtype=position_vec),
         particle_velocity: wp.array(dtype=wp.vec3),
         particle_angular_velocity: wp.array(dtype=wp.vec3),
-        time: wp.array(dtype=float),
+        time: wp.array(dtype=wp.float64),
         # parameters
         dt: float,
         # outputs (springs are updated in place)

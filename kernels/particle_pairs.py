@@ -255,7 +255,7 @@ def make_wall_pair_kernel(
         particle_position: wp.array(dtype=position_vec),
         particle_velocity: wp.array(dtype=wp.vec3),
         particle_angular_velocity: wp.array(dtype=wp.vec3),
-        time: wp.array(dtype=float),
+        time: wp.array(dtype=wp.float64),
         neighbour_index: wp.array(dtype=int),
         neighbour_count: wp.array(dtype=int),
         # parameters

@@ -960,7 +960,7 @@ class Simulation:
                 and self.step_count % self.scene.settings.rebuild_interval == 0
             ):
                 self._rebuild_neighbours()
-        self.launcher.run(advance_time, 1, [st.time, self.dt])
+        self.launcher.run(advance_time, 1, [st.time, wp.float64(self.dt)])
         if self._overlap_fibres():
             # two CPU threads: the fibre advance (fibre arrays only) runs beside the
             # particles' wall and pair forces (particle arrays only); the coupling, which

@@ -10,7 +10,8 @@ neighbour_spring (N*K,) vec3 [m], particle-major (entry k of particle i at i K +
 slot-major (at k N + i; ``settings.neighbour_layout``, kernels/neighbours.py ``list_slot``);
 checkpoints and host code see them particle-major through :func:`list_rows`;
 wall_spring (N*W,) vec3 [m]; shaft_torque (N*S,) float64 [N m s / dt] accumulated per step;
-time (1,) float32 [s] (device copy for ramps; the host keeps the exact float64 time).
+time (1,) float64 [s] (the device's sum of dt, for ramps and the rigid helicoid's angle; the
+host keeps step_count * dt).
 """
 
 from __future__ import annotations
@@ -69,7 +70,7 @@ class State:
             self.wall_spring = wp.zeros(max(n * slots, 1), dtype=wp.vec3)
             shafts = max(model.walls.shaft_count, 1)
             self.shaft_torque = wp.zeros(max(n * shafts, 1), dtype=wp.float64)
-            self.time = wp.zeros(1, dtype=float)
+            self.time = wp.zeros(1, dtype=wp.float64)
             self.guard = wp.zeros(2, dtype=int)
             self.overflow = wp.zeros(2, dtype=int)  # (largest count, a particle index)
             self.rebuild_flag = wp.zeros(1, dtype=int)

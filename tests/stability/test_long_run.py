@@ -58,3 +58,16 @@ def test_energy_bounded_over_1e6_steps() -> None:
     worst, impacts = energy_drift(1_000_000)
     assert impacts >= 100
     assert worst < 6e-2
+
+
+def test_device_time_keeps_step_count_times_dt() -> None:
+    """The device's time (ramps, the rigid helicoid's angle) after n steps is n dt. Closed
+    form: t_n = n dt; a float64 sum of n = 20 000 equal terms is within n * 2^-52 t_n of it,
+    i.e. 4.4e-12 relative. (The float32 sum it replaces ran 0.2 % ahead by 2 s: each add of
+    dt to a t of the same binade rounds the same way.)"""
+    sim = ws.Simulation(sphere_on_plane(restitution=0.5, friction=0.5, height=RADIUS + DROP))
+    n = 20_000
+    sim.step(n)
+    device_time = float(sim.state.time.numpy()[0])
+    assert sim.time == n * sim.dt
+    assert abs(device_time - n * sim.dt) <= n * 2.0**-52 * n * sim.dt

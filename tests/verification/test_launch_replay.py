@@ -67,8 +67,8 @@ def test_records_are_bounded() -> None:
 
     launcher = Launcher("cpu", 1)
     for _ in range(3 * REPLAY_RECORDS):
-        t = wp.zeros(1, dtype=float, device="cpu")
-        launcher.run(advance_time, 1, [t, 0.5])
+        t = wp.zeros(1, dtype=wp.float64, device="cpu")
+        launcher.run(advance_time, 1, [t, wp.float64(0.5)])
         assert float(t.numpy()[0]) == 0.5  # each launch ran: 0 + 0.5
     assert len(launcher._records) == REPLAY_RECORDS
     assert launcher.replayed == 0
