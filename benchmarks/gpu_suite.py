@@ -17,7 +17,14 @@ import time
 import numpy as np
 
 
-def bytes_per_sphere_step(entries: float, touching: float, wall_slots: int) -> float:
+def bytes_per_sphere_step(
+    entries: float,
+    touching: float,
+    wall_slots: int,
+    fused_walls: bool = False,
+    fused_kicks: bool = False,
+    fused_test: bool = False,
+) -> float:
     """The bytes the step's kernels move per sphere, as we count them (float32 state):
 
     kick-drift 112 B (m, I, r, F, T, rolling budget read; x, v, w read and written), the
@@ -26,10 +33,15 @@ def bytes_per_sphere_step(entries: float, touching: float, wall_slots: int) -> f
     written per wall), the pair kernel 48 B for the sphere itself plus, per list entry, 44 B
     (index 4, spring read and written 24, x_j 12, r_j 4) and, per touching entry, 32 B more (v_j,
     w_j, m_j, material_j), and the kick 84 B (m, I, F, T, rolling read; v, w read and written).
+    The fusions remove passes: ``fused_walls`` (one wall + pair kernel) the pair kernel's 48 B
+    for the sphere itself; ``fused_kicks`` (the kick done by the next kick-drift, which reads
+    the same arrays) the kick's 84 B; ``fused_test`` (the rebuild test in the kick-drift, x
+    already in registers) 12 of the check's 24 B.
     Caches make the real traffic lower (x_j is shared by ~12 spheres): this is the bound a
     kernel would move with no reuse, so bandwidth fractions computed from it are upper bounds.
     """
-    return 112 + 24 + (80 + 24 * wall_slots) + 48 + 44 * entries + 32 * touching + 84
+    total = 112 + 24 + (80 + 24 * wall_slots) + 48 + 44 * entries + 32 * touching + 84
+    return total - 48 * fused_walls - 84 * fused_kicks - 12 * fused_test
 
 
 def settling_bed(
@@ -96,7 +108,14 @@ def settling_bed(
     counts = sim.state.neighbour_count.numpy()
     entries = float(counts.mean())
     touching = sim.contact_count() / max(bed.n, 1)
-    nbytes = bytes_per_sphere_step(entries, touching, 5)
+    nbytes = bytes_per_sphere_step(
+        entries,
+        touching,
+        5,
+        fused_walls=bool(sim.fuse_wall_pairs and sim._k_wall_pairs is not None),
+        fused_kicks=sim.fuse_kicks,
+        fused_test=sim.fuse_rebuild_test,
+    )
     rate = bed.n * steps / wall
     return {
         "case": f"bed_{pair_list}_g{graphs}_{layout[:4]}_fuse{fuse}_r{registers}_b{block_dim}"
