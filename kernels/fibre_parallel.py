@@ -324,15 +324,37 @@ def block_threads(nodes_per_fibre: int, is_cuda: bool) -> tuple[int, int]:
 
 WARP_LANES = 32  # a fibre per warp: at most 32 nodes (FibreSystem checks)
 
+_LANE_SHUFFLE = """
+#if defined(__CUDA_ARCH__)
+return __shfl_sync(0xffffffffu, value, src_lane);
+#else
+// a cooperative CPU block (wp.config.enable_cpu_blocks): the lanes are fibers of one OS thread,
+// taking turns at each WP_TILE_SYNC, so a static buffer serves as the warp's registers
+static float lane_values[1024];
+const int lane = wp::tile_thread_idx<WP_TILE_BLOCK_DIM>();
+lane_values[lane] = value;
+WP_TILE_SYNC();
+const float out = lane_values[(lane & ~31) + (src_lane & 31)];
+WP_TILE_SYNC();
+return out;
+#endif
+"""
 
-@wp.func_native(
-    "#if defined(__CUDA_ARCH__)\nreturn __shfl_sync(0xffffffffu, value, src_lane);\n"
-    "#else\nreturn value;\n#endif\n"
-)
+
+@wp.func_native(_LANE_SHUFFLE)
 def lane_shuffle(value: float, src_lane: int) -> float:
-    """``value`` as held by lane ``src_lane`` (mod 32) of this warp (CUDA ``__shfl_sync``, every
-    lane must take part: call it outside divergent branches). On the CPU (never used there,
-    the per-warp kernel is CUDA-only) the caller's own value."""
+    """``value`` as held by lane ``src_lane`` (mod 32) of this warp: CUDA ``__shfl_sync``, every
+    lane of the warp taking part (call it outside divergent branches). On the CPU, with
+    ``wp.config.enable_cpu_blocks`` (Warp's experimental cooperative blocks, lanes as fibers
+    of one OS thread), the same through a buffer between two block barriers: how the tests
+    check the per-warp kernel without a GPU."""
+    ...
+
+
+@wp.func_native("#if defined(__CUDA_ARCH__)\n__syncthreads();\n#else\nWP_TILE_SYNC();\n#endif\n")
+def lane_barrier():
+    """:func:`block_barrier` for the per-warp kernel: ``__syncthreads()`` on CUDA, a block
+    barrier of a cooperative CPU block on the CPU (a no-op in a one-lane block)."""
     ...
 
 
@@ -365,9 +387,9 @@ def warp_kernel(with_wall: bool):
         fibre_root_torque: wp.array(dtype=wp.float64),
     ):
         """``steps`` inner steps of length dt [s] of :func:`block_kernel`'s phases, a warp per
-        fibre (launch fibres x 32 threads in blocks of 32; CUDA only), lane k = node k and bond
-        k. What the block kernel passes through global memory and ``__syncthreads()`` the
-        lanes pass here in registers through ``__shfl_sync``:
+        fibre (launch fibres x 32 threads in blocks of 32: CUDA, or the CPU with cooperative
+        blocks), lane k = node k and bond k. What the block kernel passes through global memory
+        and ``__syncthreads()`` the lanes pass here in registers through ``__shfl_sync``:
 
         - the left bond's loads F_(k-1), tau_b(k-1) from lane k - 1 to the node phase;
         - the Thomas solve of the implicit rotational damping (``rotation_solve``) as a
@@ -380,8 +402,9 @@ def warp_kernel(with_wall: bool):
           which then runs beside the other lanes' orientation drift (disjoint nodes).
 
         One ``__syncthreads()`` per inner step remains, at its end: the next bond phase reads
-        the neighbour's node. The result is bitwise the block kernel's
-        (benchmarks/gpu_check.py ``fibres_alone``, ``small_screw``). fibre_root_torque [N m]
+        the neighbour's node. The result is bitwise the block kernel's (on the CPU:
+        tests/verification/test_fibre_kernel.py; on CUDA: benchmarks/gpu_check.py
+        ``fibres_alone``, ``small_screw``). fibre_root_torque [N m]
         <- the sum over the steps of the drive torque; carrier_motion[0] = (angle [rad], rate
         [rad/s]) at the start of the outer step."""
         tid = wp.tid()
@@ -457,7 +480,7 @@ def warp_kernel(with_wall: bool):
                 )  # fmt: skip
             if solved:
                 node_orientation_drift(state, dt, i)
-            block_barrier()
+            lane_barrier()
         if k == 0:
             fibre_root_torque[fibre] = total
 

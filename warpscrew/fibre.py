@@ -719,13 +719,14 @@ class FibreSystem:
             and self._contact is None
             and self._qs is None
         )
-        if choice == "per_warp" and not self.device.is_cuda:
+        if choice == "per_warp" and not (self.device.is_cuda or wp.config.enable_cpu_blocks):
             raise SceneError(
                 "settings",
                 "fibre_kernel",
                 choice,
                 f"'auto', 'per_fibre', 'per_node' or 'per_block' on {self.device} (the per_warp "
-                "kernel trades values between CUDA lanes: CUDA devices only)",
+                "kernel trades values between the lanes of a warp: CUDA devices only, or the "
+                "CPU with Warp's experimental wp.config.enable_cpu_blocks = True, for testing)",
             )
         if choice == "per_warp" and self.nodes_per_fibre > kp.WARP_LANES:
             raise SceneError(

@@ -472,7 +472,8 @@ class Settings:
     step, one thread per bond / node / fibre, captured in a CUDA graph: the GPU's; bitwise the
     same result), ``"per_block"`` (the per-node phases of all inner steps in one launch, a
     CUDA block per fibre synchronised between phases; on the CPU one thread per fibre; bitwise
-    the same again), ``"per_warp"`` (CUDA only, at most 32 nodes per fibre: the per-block
+    the same again), ``"per_warp"`` (CUDA, or the CPU with Warp's experimental
+    ``wp.config.enable_cpu_blocks`` for testing; at most 32 nodes per fibre: the per-block
     phases with a warp per fibre, its lanes trading bond loads and the tridiagonal solve's
     relay through shuffles instead of memory and barriers; bitwise per_block) or ``"auto"``
     (per_block on CUDA where it applies: substep and axial_scaled

@@ -144,6 +144,61 @@ def test_per_node_refuses_treatments_it_does_not_implement():
     assert not fs.per_node
 
 
+PER_WARP_CHECK = """
+import sys
+import numpy as np
+import warp as wp
+wp.config.enable_cpu_blocks = True  # before any launch: the lanes of a block run as fibers
+import warpscrew as ws
+from screw_pitch import screw_pitch
+
+def run(scene, steps):
+    sim = ws.Simulation(scene, device="cpu", threads=1)
+    sim.step(steps)
+    fs = sim.fibres.system
+    assert fs.per_warp == (scene.settings.fibre_kernel == "per_warp")
+    torque = np.asarray(sim.results.series.get("drive_torque", []))
+    arrays = [sim.positions(), fs.node_position.numpy(), fs.node_orientation.numpy(),
+              fs.node_velocity.numpy(), fs.node_angular_velocity.numpy(),
+              fs.fibre_root_torque.numpy(), torque]
+    return arrays, sim.contact_count()
+
+alone = ws.load_scene("flexible_screw").with_overrides({"fills.0.count": 0})
+for name, scene, steps in (("fibres alone", alone, 20), ("screw pitch", screw_pitch(150), 800)):
+    (a, ca), (b, cb) = (run(scene.with_overrides({"settings.fibre_kernel": k}), steps)
+                        for k in ("per_block", "per_warp"))
+    same = all(np.array_equal(x, y) for x, y in zip(a, b))
+    print(name, "contacts", ca, cb, "bitwise", same)
+"""
+
+
+def test_per_warp_is_bitwise_per_block_on_cooperative_cpu_blocks():
+    """The per-warp kernel's lane relay (shuffles) is lane 0's Thomas solve and the block
+    kernel's memory traffic, reordered, not changed: on Warp's cooperative CPU blocks (lanes as
+    fibers, ``wp.config.enable_cpu_blocks``, set in a subprocess so that no other test runs
+    under it) it gives bitwise the per-block kernel's nodes, orientations, velocities and drive
+    torque, for the default screw's fibres alone (tube wall, clamped roots; 20 steps = 300
+    inner steps) and in a screw pitch with particles pressing on the fibres (800 steps)."""
+    import subprocess
+    import sys
+
+    here = os.path.dirname(os.path.abspath(__file__))
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join([here, os.environ.get("PYTHONPATH", "")]))
+    done = subprocess.run(
+        [sys.executable, "-c", PER_WARP_CHECK],
+        capture_output=True,
+        text=True,
+        env=env,
+        timeout=600,
+    )
+    assert done.returncode == 0, done.stderr[-2000:]
+    lines = [ln for ln in done.stdout.splitlines() if " bitwise " in ln]
+    assert len(lines) == 2, done.stdout
+    assert all(ln.endswith("bitwise True") for ln in lines), lines
+    pitch = lines[1].split()
+    assert int(pitch[3]) == int(pitch[4]) > 0  # particles touch the fibres in both runs
+
+
 def test_per_warp_is_refused_off_cuda_and_past_a_warp_of_nodes():
     """The per-warp kernel trades values between the 32 lanes of a CUDA warp: a CPU device, or
     a fibre of more than 32 nodes, is refused with the setting named (its arithmetic is checked
