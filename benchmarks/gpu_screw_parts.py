@@ -60,7 +60,6 @@ def main() -> None:
     from warpscrew.kernels.integrate import advance_time
 
     import warpscrew as ws
-    from warpscrew.simulation import MAX_STEP_FRACTION
 
     overrides = {"output.every_steps": 10**9}
     for item in a.variant:
@@ -79,30 +78,9 @@ def main() -> None:
 
     def kick_drift() -> None:
         sim._kick_pending = False
+        inputs, outputs = sim._kick_drift_arguments()
         sim.launcher.launch(
-            sim._k_kick_drift[False],
-            md.particle_count,
-            inputs=[
-                md.particle_mass,
-                md.particle_inertia,
-                md.particle_radius,
-                st.particle_force,
-                st.particle_torque,
-                st.particle_rolling,
-                st.position_at_build,
-                wp.vec3(*sim.scene.gravity),
-                sim.dt,
-                MAX_STEP_FRACTION,
-                0.5 * sim.skin,
-            ],
-            outputs=[
-                st.particle_position,
-                st.particle_velocity,
-                st.particle_angular_velocity,
-                st.guard,
-                st.rebuild_flag,
-                sim._neighbour_stats,
-            ],
+            sim._k_kick_drift[False], md.particle_count, inputs=inputs, outputs=outputs
         )
 
     def fibre_advance() -> None:

@@ -898,42 +898,46 @@ class Simulation:
                 outputs=[st.particle_velocity, st.particle_angular_velocity],
             )
 
+    def _kick_drift_arguments(self) -> tuple[list, list]:
+        """The kick-drift kernel's inputs and outputs (without ``first``)."""
+        st, md = self.state, self.model
+        inputs = [
+            md.particle_mass,
+            md.particle_inertia,
+            md.particle_radius,
+            st.particle_force,
+            st.particle_torque,
+            st.particle_rolling,
+            st.position_at_build,
+            wp.vec3(*self.scene.gravity),
+            self.dt,
+            MAX_STEP_FRACTION,
+            0.5 * self.skin,
+        ]
+        outputs = [
+            st.particle_position,
+            st.particle_velocity,
+            st.particle_angular_velocity,
+            st.guard,
+            st.rebuild_flag,
+            self._neighbour_stats,
+        ]
+        return inputs, outputs
+
     def _step_launches(self) -> None:
         from .kernels.integrate import advance_time
 
         st, md = self.state, self.model
         n = md.particle_count
-        g = wp.vec3(*self.scene.gravity)
         if n:
             # host checks every step: the flag is read after this step's test (a K > 1 run
             # clears it at its checks: _deferred_check)
             fused_test = self._rebuild_test != "none"
             if self.check_interval == 1 and fused_test:
                 st.rebuild_flag.zero_()
+            inputs, outputs = self._kick_drift_arguments()
             self.launcher.launch(
-                self._k_kick_drift[self._kick_pending],
-                n,
-                inputs=[
-                    md.particle_mass,
-                    md.particle_inertia,
-                    md.particle_radius,
-                    st.particle_force,
-                    st.particle_torque,
-                    st.particle_rolling,
-                    st.position_at_build,
-                    g,
-                    self.dt,
-                    MAX_STEP_FRACTION,
-                    0.5 * self.skin,
-                ],
-                outputs=[
-                    st.particle_position,
-                    st.particle_velocity,
-                    st.particle_angular_velocity,
-                    st.guard,
-                    st.rebuild_flag,
-                    self._neighbour_stats,
-                ],
+                self._k_kick_drift[self._kick_pending], n, inputs=inputs, outputs=outputs
             )
             self._kick_pending = False
             if self.check_interval == 1:
