@@ -252,7 +252,8 @@ class FibreCoupling:
         # CUDA: build the list under a conditional graph node (wp.capture_if) on the device
         # flag, as the CPU does. Off by default: with the hash grid inside, the H200 refused
         # to instantiate such a step graph (session 7); the all_segments build has only
-        # kernels in its body. Simulation.conditional_fibre_build switches it.
+        # kernels in its body. This attribute switches it on (benchmarks/gpu_suite.py
+        # "conditional"); unmeasured on a GPU so far.
         self.conditional_build_on_cuda = False
         # the rebuild flag is set by the neighbour list's own displacement tests
         from .kernels.neighbours import displacement_kernel
@@ -390,7 +391,8 @@ class FibreCoupling:
             # CUDA: launched every step (reading the flag would synchronise). A conditional
             # graph node around it captured, but the H200 refused to instantiate that step
             # graph (cudaGraphInstantiate: invalid argument; the hash grid's sort and
-            # memsets inside the body, session 7), so the conditional is CPU-only for now
+            # memsets inside the body, session 7), so on CUDA the conditional is opt-in, for
+            # the grid-free build only (conditional_build_on_cuda)
             if device.is_cuda and not (
                 self.conditional_build_on_cuda and self.candidate_search == "all_segments"
             ):
