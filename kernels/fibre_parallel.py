@@ -468,8 +468,8 @@ def warp_kernel(with_wall: bool):
                     if j == npf - 1:
                         w_next = wp.vec3(0.0)
                     w = d - c * w_next  # c = 0 on the last node
-                    loads.scratch_c[i] = c
-                    loads.scratch_d[i] = d
+                    # (c, d) stay in registers: the block kernel's scratch copies of them are
+                    # read by nobody after the solve
                     state.node_angular_velocity[i] = w
             w_1 = lane_shuffle_vec3(w, 1)
             if k == 0 and start == 1:
