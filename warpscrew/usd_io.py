@@ -869,8 +869,13 @@ class _Reader:
                 allowed.append(Sdf.ValueTypeNames.Float3Array)
         if tn.type not in {a.type for a in allowed}:
             raise self.err(prim, name, f"<{tn}>", f"an attribute of type '{allowed[0]}'")
-        value = attr.Get()
-        arr = np.asarray(value, dtype=np.float64).reshape((-1,) if width == 1 else (-1, 3))
+        try:
+            value = attr.Get()
+            arr = np.asarray(value, dtype=np.float64).reshape((-1,) if width == 1 else (-1, 3))
+        except (TypeError, ValueError):  # e.g. Sdf's UnregisteredValue from a mangled file
+            raise self.err(
+                prim, name, f"<{type(value).__name__}>", f"an array of type '{allowed[0]}'"
+            ) from None
         if not np.isfinite(arr).all():
             bad = int(np.flatnonzero(~np.isfinite(arr.reshape(len(arr), -1)).all(axis=1))[0])
             raise self.err(prim, f"{name}[{bad}]", arr[bad].tolist(), "finite numbers")

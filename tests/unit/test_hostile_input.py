@@ -503,6 +503,20 @@ def test_fuzzed_files_give_scene_or_scene_error(tmp_path, base_texts, which, ops
     scene.validate()  # a scene that loads is valid
 
 
+def test_mangled_array_attribute_is_a_scene_error(tmp_path, base_texts):
+    """The fuzz example that found it (a byte before ``point3f[] points``): Sdf then returns an
+    UnregisteredValue for the array, which must give a SceneError naming the file, the prim
+    and the attribute, as the scalar readers already did, not a TypeError from numpy."""
+    text = base_texts[0]
+    at = text.index("point3f[] points")
+    p = tmp_path / "mangled.usda"
+    p.write_bytes((text[:at] + "\xff" + text[at:]).encode("utf-8", "surrogateescape"))
+    with pytest.raises(ws.SceneError) as ei:
+        load_scene(p)
+    msg = str(ei.value)
+    assert str(p) in msg and "</World/Spheres/block0>" in msg and "points" in msg, msg
+
+
 # ---- limits instead of corruption ----------------------------------------------------------
 def falling_bed() -> ws.Scene:
     b = builder()
