@@ -173,7 +173,8 @@ def screw(
     kick and the rebuild statistics in their own launches: Simulation.fuse_kicks and
     fuse_rebuild_test off, the session-7 path) or "all_segments" (the particle-fibre list
     built without a hash grid: settings.fibre_candidate_search) or "conditional" (that build
-    under a conditional graph node on CUDA: FibreCoupling.conditional_build_on_cuda);
+    under a conditional graph node on CUDA: FibreCoupling.conditional_build_on_cuda) or
+    "name=value" (settings.name = value, a number: e.g. fibre_step_safety=0.8);
     ``layout``: the contact list's ``settings.neighbour_layout``."""
     import warpscrew as ws
 
@@ -184,7 +185,9 @@ def screw(
     all_segments = "all_segments" in parts[2:]
     conditional = "conditional" in parts[2:]
     flags = ("one_stream", "fused", "apart_kicks", "all_segments", "conditional")
-    parts = parts[:2] + [x for x in parts[2:] if x not in flags]
+    # "name=value" extras set settings.name (a number), e.g. fibre_step_safety=0.8
+    settings = dict(x.split("=", 1) for x in parts[2:] if "=" in x)
+    parts = parts[:2] + [x for x in parts[2:] if x not in flags and "=" not in x]
     over = {
         "output.every_steps": 100,
         "settings.fibre_kernel": parts[0],
@@ -194,6 +197,8 @@ def screw(
     }
     if len(parts) > 2:
         over["settings.youngs_softening"] = float(parts[2])
+    for key, value in settings.items():
+        over[f"settings.{key}"] = float(value)
     scene = ws.load_scene("flexible_screw").with_overrides(over)
     sim = ws.Simulation(scene, device=device)
     sim.overlap_streams = not one_stream

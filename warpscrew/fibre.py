@@ -37,9 +37,10 @@ from .scene import Fibre, Material, Settings, Tube
 SHEAR_COEFFICIENT = 0.9
 """Timoshenko shear coefficient kappa of a circular section (Cowper: 6(1+nu)/(7+6nu) ~ 0.89)."""
 
-STABLE_DT_SAFETY = 0.5
-"""Safety factor on the linear stability limit 2/omega_max (large rotations, contact stiffening,
-the Hertz law's rising stiffness); see docs/fibres.md for the measured margin."""
+STABLE_DT_SAFETY = Settings().fibre_step_safety
+"""The default safety factor (``settings.fibre_step_safety``, 0.5) on the linear stability limit
+2/omega_max (large rotations, contact stiffening, the Hertz law's rising stiffness); see
+docs/fibres.md for the measured margin."""
 
 CONTACT_REFERENCE_OVERLAP = 0.02
 """Wall-contact overlap, as a fraction of the fibre radius, at which the Hertz stiffness enters
@@ -555,7 +556,7 @@ class FibreSystem:
                     cache[key] = math.inf
                 else:
                     cache[key] = (
-                        STABLE_DT_SAFETY
+                        self.settings.fibre_step_safety
                         * 2.0
                         / math.sqrt(omega2)
                         * (math.sqrt(1.0 + zeta * zeta) - zeta)

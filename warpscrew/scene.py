@@ -443,6 +443,10 @@ class TimeStep:
 # settings that choose how, not what, is computed (bitwise-equal results): not in the hash
 EXECUTION_SETTINGS = ("fibre_kernel", "cuda_graphs", "neighbour_layout")
 
+# the largest settings.fibre_step_safety accepted: plucked fibres diverge at 0.94-1.02 of the
+# damped explicit bound (docs/fibres.md, "Time step"), so 0.8 keeps a margin of >= 1.17
+FIBRE_STEP_SAFETY_MAX = 0.8
+
 
 @dataclass(frozen=True)
 class Settings:
@@ -466,7 +470,11 @@ class Settings:
     CUDA, particle-major on the CPU);
     bitwise the same result. ``youngs_softening``: particle E is divided by this. Fibres:
     ``fibre_treatment`` ``"substep"``, ``"axial_scaled"``, ``"quasi_static"`` or ``"rigid"``;
-    ``fibre_substeps`` (0: chosen from the bond time step); ``fibre_axial_stiffness_scale``;
+    ``fibre_substeps`` (0: chosen from the bond time step); ``fibre_step_safety``: the fibre
+    inner step as a fraction of the explicit bound 2/omega_max (with damping) of the fibre
+    bonds and contacts, in (0, 0.8] (plucked fibres diverge at 0.94-1.02; docs/fibres.md
+    "Time step"): the default 0.5 is the verified one, larger values take fewer inner steps
+    (a cost knob measured in docs/tradeoff.md); ``fibre_axial_stiffness_scale``;
     ``fibre_fibre_contact``; ``fibre_kernel``: ``"per_fibre"`` (one thread walks a fibre
     through all inner steps in one launch: the CPU's), ``"per_node"`` (three launches per inner
     step, one thread per bond / node / fibre, captured in a CUDA graph: the GPU's; bitwise the
@@ -506,6 +514,7 @@ class Settings:
     youngs_softening: float = 1.0
     fibre_treatment: str = "substep"
     fibre_substeps: int = 0
+    fibre_step_safety: float = 0.5
     fibre_axial_stiffness_scale: float = 1.0
     fibre_fibre_contact: bool = False
     fibre_kernel: str = "auto"
@@ -543,6 +552,15 @@ class Settings:
             ("substep", "axial_scaled", "quasi_static", "rigid"),
         )
         _int_at_least(ent, "fibre_substeps", self.fibre_substeps, 0)
+        _in_range(
+            ent,
+            "fibre_step_safety",
+            self.fibre_step_safety,
+            0.0,
+            FIBRE_STEP_SAFETY_MAX,
+            lo_open=True,
+            hi_open=False,
+        )
         _in_range(
             ent,
             "fibre_axial_stiffness_scale",

@@ -57,6 +57,7 @@ REFERENCE = {
     "settings.youngs_softening": 1.0,
     "settings.fibre_treatment": "substep",
     "settings.fibre_axial_stiffness_scale": 1.0,
+    "settings.fibre_step_safety": 0.5,
     "settings.tangential_model": "mindlin",
     "settings.rolling_model": "constant",
     "settings.rebuild_interval": 0,
@@ -65,6 +66,15 @@ REFERENCE = {
 """The most accurate setting of every knob (float64 is added when the engine honours it; the
 fibre segment count stays the scene's: finer fibres cost n^2 on the CPU and are not a knob the
 study coarsens from)."""
+
+
+PACKAGED = {
+    "time_step.rayleigh_fraction": 0.2,
+    "time_step.restitution_tolerance": 0.25,
+    "settings.precision": "float32",
+}
+"""The dt and precision settings of the packaged flexible_screw (scenes/make_scenes.py), which
+the reference tightens."""
 
 
 @dataclass(frozen=True)
@@ -125,6 +135,20 @@ def default_variants(scene: Scene) -> list[Variant]:
             ),
             Variant(
                 "fibre_rigid", "settings.fibre_treatment", {"settings.fibre_treatment": "rigid"}
+            ),
+            Variant(
+                "fibre_step_safety_0.8",
+                "settings.fibre_step_safety",
+                {"settings.fibre_step_safety": 0.8},
+            ),
+            # not one knob each: the packaged scene's own settings (dt at its bound, float32),
+            # and those plus softening and the larger fibre step (the "fast" settings the GPU
+            # screw target is timed at, benchmarks/README.md)
+            Variant("scene_defaults", "packaged settings", dict(PACKAGED)),
+            Variant(
+                "fast_combined",
+                "packaged + youngs_softening 10 + fibre_step_safety 0.8",
+                {**PACKAGED, "settings.youngs_softening": 10.0, "settings.fibre_step_safety": 0.8},
             ),
         ]
     if scene.screw is not None and scene.screw.blade == "fibre":

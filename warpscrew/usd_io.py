@@ -144,6 +144,7 @@ _SETTINGS_FIELDS: tuple[_FieldSpec, ...] = (
     ("youngs_softening", "settings:youngsSoftening", "double", _ONE),
     ("fibre_treatment", "settings:fibreTreatment", "token", _ONE),
     ("fibre_substeps", "settings:fibreSubsteps", "int", _ONE),
+    ("fibre_step_safety", "settings:fibreStepSafety", "double", _ONE),
     ("fibre_axial_stiffness_scale", "settings:fibreAxialStiffnessScale", "double", _ONE),
     ("fibre_fibre_contact", "settings:fibreFibreContact", "bool", _ONE),
     ("fibre_kernel", "settings:fibreKernel", "token", _ONE),

@@ -146,6 +146,7 @@ def full_scene() -> ws.Scene:
         youngs_softening=100.0,
         fibre_treatment="quasi_static",
         fibre_substeps=4,
+        fibre_step_safety=0.7,
         fibre_axial_stiffness_scale=0.01,
         fibre_fibre_contact=True,
         fibre_kernel="per_fibre",

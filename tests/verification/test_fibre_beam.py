@@ -16,7 +16,7 @@ import pytest
 import warp as wp
 
 from warpscrew.errors import SceneError
-from warpscrew.fibre import FibreSystem, FibreWallProps, _quat_mul
+from warpscrew.fibre import STABLE_DT_SAFETY, FibreSystem, FibreWallProps, _quat_mul
 from warpscrew.scene import Fibre, Material, Settings, Tube
 
 wp.config.log_level = 0
@@ -284,6 +284,34 @@ def test_stable_dt_bound_is_meaningful():
         assert finite == stable
 
 
+def test_fibre_step_safety_scales_the_bound_and_is_capped():
+    # stable_dt = s * 2/omega_max * (sqrt(1 + z^2) - z): linear in s = settings.fibre_step_safety
+    base = make_system(8)
+    fast = make_system(8, settings=Settings(fibre_step_safety=0.8))
+    assert fast.stable_dt() == pytest.approx(base.stable_dt() * 0.8 / STABLE_DT_SAFETY, rel=1e-12)
+    dt = 1.0e-5
+    assert fast.substep_count(dt) == math.ceil(dt / fast.stable_dt())
+    assert fast.substep_count(dt) < base.substep_count(dt)
+    # past the cap (plucked fibres diverge at 0.94-1.02) a scene is refused, naming the key
+    for bad in (0.0, 0.81, 1.0):
+        with pytest.raises(SceneError, match="fibre_step_safety"):
+            Settings(fibre_step_safety=bad).validate()
+
+
+@pytest.mark.parametrize("zeta", [0.0, 0.3, 1.0])
+def test_plucked_fibre_stays_bounded_at_the_largest_step_safety(zeta):
+    # the extreme of the knob: at fibre_step_safety = FIBRE_STEP_SAFETY_MAX a plucked fibre's
+    # tip stays within its initial deflection (free vibration, energy non-increasing: |w| <= w0)
+    from warpscrew.scene import FIBRE_STEP_SAFETY_MAX
+
+    fs = make_system(8, damping=zeta, settings=Settings(fibre_step_safety=FIBRE_STEP_SAFETY_MAX))
+    pluck(fs, 1.0e-4)
+    fs.advance(fs.stable_dt(), 4000)
+    x = fs.nodes()
+    assert np.all(np.isfinite(x))
+    assert float(np.abs(x[0, -1, 2])) < 1.05e-4
+
+
 def test_axial_scaled_raises_dt_and_adds_shear_compliance():
     scale = 0.01
     st = Settings(fibre_treatment="axial_scaled", fibre_axial_stiffness_scale=scale)
@@ -306,12 +334,13 @@ def test_axial_scaled_raises_dt_and_adds_shear_compliance():
 SHAFT_R, TUBE_R, OMEGA, TILT_DEG, T_END = 0.010, 0.035, 40.0, 20.0, 0.010
 
 
-def rotating_fibre_in_tube(friction=0.3, steps_per_sample=25):
+def rotating_fibre_in_tube(friction=0.3, steps_per_sample=25, step_safety=None):
     """One fibre on a shaft (r_s = 10 mm) turning at 40 rad/s inside a tube R = 35 mm; the fibre
     leaves the shaft 20 deg behind the radial (trailing), its tip 1.1 mm beyond the wall. The
     wall is moved in from beyond the tip over 3 ms while the shaft turns, then the fibre runs
     7 ms more (steady from ~7 ms); returns the system and per-sample (t, drive torque, wall
-    moment about the axis, wall normal force). (A radial fibre first carries the wall as a
+    moment about the axis, wall normal force). ``step_safety``: settings.fibre_step_safety
+    (None: the default). (A radial fibre first carries the wall as a
     column, held straight by tip friction up to ~8x the Euler load, and buckles backwards only
     over many ms.)"""
     tube = Tube(origin=(0, 0, -0.02), axis=(0, 0, 1), radius=TUBE_R, length=0.04, material="pvc")
@@ -331,7 +360,7 @@ def rotating_fibre_in_tube(friction=0.3, steps_per_sample=25):
         [fibre],
         {"nylon": NYLON},
         device=DEVICE,
-        settings=Settings(),
+        settings=Settings() if step_safety is None else Settings(fibre_step_safety=step_safety),
         tube=tube,
         tube_contact=props,
         gravity=(0, 0, -9.81),
@@ -376,6 +405,20 @@ def test_drive_torque_equals_wall_moment_in_steady_rotation():
     # sliding tip: the normal force is radial, so M_wall = -mu F_n R (Coulomb at the tip)
     mu = 0.3
     assert abs(torque / (mu * normal * TUBE_R) - 1.0) < 0.05
+
+
+def test_sliding_tip_torque_at_the_largest_step_safety():
+    # the wall contact's Hertz stiffening at the knob's extreme: the steady drive torque is
+    # still the sliding tip's Coulomb moment T = mu F_n R and equals the default step's
+    from warpscrew.scene import FIBRE_STEP_SAFETY_MAX
+
+    fs, s = rotating_fibre_in_tube(step_safety=FIBRE_STEP_SAFETY_MAX)
+    steady = s[s[:, 0] > T_END - 0.002]
+    torque, normal = steady[:, 1].mean(), steady[:, 3].mean()
+    assert abs(torque / (0.3 * normal * TUBE_R) - 1.0) < 0.05
+    _, s0 = _rotating_case()
+    torque0 = s0[s0[:, 0] > T_END - 0.002, 1].mean()
+    assert abs(torque / torque0 - 1.0) < 0.01
 
 
 def test_wall_force_order_of_magnitude_of_beam_estimate():
