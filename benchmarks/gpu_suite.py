@@ -139,6 +139,7 @@ def settling_bed(
         "sphere_steps_per_s": rate,
         "mean_z": float(z.mean()),
         "rebuilds": sim.rebuild_count,
+        "stale_list_steps": sim.stale_list_steps,
         "list_entries_per_sphere": entries,
         "contacts_per_sphere": touching,
         "bytes_per_sphere_step": nbytes,
@@ -174,7 +175,8 @@ def screw(
     fuse_rebuild_test off, the session-7 path) or "all_segments" (the particle-fibre list
     built without a hash grid: settings.fibre_candidate_search) or "conditional" (that build
     under a conditional graph node on CUDA: FibreCoupling.conditional_build_on_cuda) or
-    "name=value" (settings.name = value, a number: e.g. fibre_step_safety=0.8);
+    "name=value" (settings.name = value, a number: e.g. fibre_step_safety=0.8) or "deferred"
+    (Simulation.lagged_checks off: host checks every K steps, each a synchronisation);
     ``layout``: the contact list's ``settings.neighbour_layout``."""
     import warpscrew as ws
 
@@ -184,7 +186,8 @@ def screw(
     apart_kicks = "apart_kicks" in parts[2:]
     all_segments = "all_segments" in parts[2:]
     conditional = "conditional" in parts[2:]
-    flags = ("one_stream", "fused", "apart_kicks", "all_segments", "conditional")
+    deferred = "deferred" in parts[2:]
+    flags = ("one_stream", "fused", "apart_kicks", "all_segments", "conditional", "deferred")
     # "name=value" extras set settings.name (a number), e.g. fibre_step_safety=0.8
     settings = dict(x.split("=", 1) for x in parts[2:] if "=" in x)
     parts = parts[:2] + [x for x in parts[2:] if x not in flags and "=" not in x]
@@ -207,6 +210,8 @@ def screw(
         sim.fuse_kicks = False
         sim.fuse_rebuild_test = False
     sim.fibres.conditional_build_on_cuda = conditional
+    if deferred:  # host checks every K steps, each a synchronisation (the session-9 path)
+        sim.lagged_checks = False
     sim.step(warmup)
     sim.synchronize()
     frames0 = len(sim.results.series.get("drive_torque", []))
@@ -222,6 +227,7 @@ def screw(
         "layout": layout,
         "step_graphs": len(sim._step_graphs),
         "rebuilds": sim.rebuild_count,
+        "stale_list_steps": sim.stale_list_steps,
         "mean_speed": float(np.linalg.norm(sim.velocities(), axis=1).mean()),
         "n": sim.model.particle_count,
         "steps": steps,

@@ -278,3 +278,42 @@ def _make_displacement_stats(precision: str):
         record_displacement_stats(dd, particle_velocity[i] * dt, stats)
 
     return displacement_stats
+
+
+# the layout of the packed host-check record (pack_host_flags): float64 slots
+HOST_FLAG_GUARD_CODE = 0
+HOST_FLAG_GUARD_PARTICLE = 1
+HOST_FLAG_EXCEEDED = 2
+HOST_FLAG_DISPLACEMENT_SQ = 3
+HOST_FLAG_STEP_SQ = 4
+HOST_FLAG_FIBRE_OVERFLOW = 5
+HOST_FLAG_CANDIDATE_OVERFLOW = 6
+HOST_FLAG_COUNT = 8
+
+
+@wp.kernel(enable_backward=False)
+def pack_host_flags(
+    # state in (sticky device flags)
+    guard: wp.array(dtype=int),
+    exceeded: wp.array(dtype=int),
+    stats: wp.array(dtype=float),
+    fibre_overflow: wp.array(dtype=int),
+    candidate_overflow: wp.array(dtype=int),
+    # outputs
+    record: wp.array(dtype=wp.float64),
+):
+    """One thread copies the flags a host check reads into one float64 record (shape
+    ``(HOST_FLAG_COUNT,)``; slots ``HOST_FLAG_*``; integers exact below 2^53), so a step can
+    send them to pinned host memory in a single copy that the host reads two steps later
+    (Simulation.lagged_checks) instead of synchronising. ``stats`` as
+    :func:`displacement_stats` writes them [m^2]; ``fibre_overflow`` the particle-fibre contact
+    list's (count, particle), ``candidate_overflow`` its candidate list's need (one-element
+    zero arrays without fibres)."""
+    record[0] = wp.float64(guard[0])
+    record[1] = wp.float64(guard[1])
+    record[2] = wp.float64(exceeded[0])
+    record[3] = wp.float64(stats[0])
+    record[4] = wp.float64(stats[1])
+    record[5] = wp.float64(fibre_overflow[0])
+    record[6] = wp.float64(candidate_overflow[0])
+    record[7] = wp.float64(0.0)

@@ -495,6 +495,10 @@ def load(
         sim._last_check_step = int(checks["last_check_step"])
         sim._host_check_due = bool(checks["host_check_due"])
         sim.stale_list_steps = int(checks["stale_list_steps"])
+    # lagged host checks: the restored list's displacement is unknown to the host, so the
+    # first step rebuilds it (Simulation._plan_step)
+    sim._build_step = None
+    sim._host_flag_step = [-1, -1]
     pr, res = sim.probes, sim.results
     pm = header["probes"]
     pr.frame = int(pm["frame"])

@@ -24,6 +24,9 @@ MAX_CAPACITY = 256
 MAX_STEP_FRACTION = 0.25
 # host checks (guards, rebuild, overflow) every K steps on CUDA: each read is a device sync
 DEFAULT_GPU_CHECK_INTERVAL = 16
+# lagged host checks (Simulation.lagged_checks): the factor on the largest one-step move for
+# the steps the host looks behind, as _deferred_check's 2 for the steps between its checks
+LAGGED_SPEED_FACTOR = 2.0
 
 
 def grid_cell_factor(device: str) -> float:
@@ -161,6 +164,7 @@ class Simulation:
             and n > 0
             and (self.fibres is None or self.fibres.system.per_node)
         )
+        self._init_lagged_checks()
         if n:
             self._rebuild_neighbours()
             self._compute_forces(history_dt=0.0)
@@ -335,6 +339,167 @@ class Simulation:
         self._cell = max(grid_cell_factor(self.device) * (2.0 * rmax + self.skin), 1e-9)
 
     # ------------------------------------------------------------------------------------
+    def _init_lagged_checks(self) -> None:
+        """State of the lagged host checks (``lagged_checks``, :meth:`_plan_step`): a two-slot
+        ring of pinned host records, the step each holds and its completion event."""
+        from .kernels.neighbours import HOST_FLAG_COUNT
+
+        cuda = wp.get_device(self.device).is_cuda
+        self._host_flags = wp.zeros(HOST_FLAG_COUNT, dtype=wp.float64, device=self.device)
+        self._host_flag_ring = [
+            wp.zeros(HOST_FLAG_COUNT, dtype=wp.float64, device="cpu", pinned=cuda) for _ in range(2)
+        ]
+        self._host_flag_step = [-1, -1]  # the step whose record each slot holds
+        self._host_flag_events: list[Any] = [None, None]
+        self._no_flags = wp.zeros(2, dtype=int, device=self.device)  # stand-ins, no fibres
+        self._rebuild_planned = False
+        self._stepping = False  # inside _step_launches (a rebuild there is at x^(n))
+        self._build_step: int | None = None  # the step whose positions the list was built at
+        self._step_estimate = 0.0  # largest one-step move |v| dt seen since that build [m]
+        self._lag_speed_factor = LAGGED_SPEED_FACTOR
+        self._lagged_checks = False
+        self.lagged_checks = self._lagged_checks_allowed() and wp.get_device(self.device).is_cuda
+
+    def _lagged_checks_allowed(self) -> bool:
+        s = self.scene.settings
+        return (
+            self.check_interval > 1
+            and not s.rebuild_interval
+            and self.feed is None
+            and self.model.particle_count > 0
+        )
+
+    @property
+    def lagged_checks(self) -> bool:
+        """Host checks two steps behind the device (the CUDA default with check_interval > 1,
+        without an open feed or a fixed rebuild interval). Every step packs its sticky flags
+        (guard, outrun list, displacement statistics, fibre list overflows) into one record
+        and copies it to pinned host memory; before step n the host reads the record of step
+        n - 2, which is complete while step n - 1 still runs, so no step waits for the device
+        and every step but a rebuild replays its graph. The list is rebuilt at step n when
+        d + f s (n - c) >= skin/2, with d the largest displacement since the build and s the
+        largest one-step move |v| dt seen since it, as of step c (f = 2: the margin for
+        accelerations of _deferred_check). Off: checks every K steps (_deferred_check), each
+        one a synchronisation. On the CPU (tests) the records are plain copies."""
+        return self._lagged_checks
+
+    @lagged_checks.setter
+    def lagged_checks(self, on: bool) -> None:
+        if on and not self._lagged_checks_allowed():
+            raise SceneError(
+                "Simulation",
+                "lagged_checks",
+                on,
+                "False for this run: lagged host checks need check_interval > 1, particles, "
+                "no open feed and no settings.rebuild_interval",
+            )
+        if on and not self._lagged_checks:  # the host has not followed this list: rebuild
+            self._build_step = None
+        self._lagged_checks = bool(on)
+        self._host_flag_step = [-1, -1]
+
+    def _pack_host_flags(self) -> None:
+        """The step's flag record into ring slot step_count % 2 (a kernel and one copy, both
+        captured in a step graph)."""
+        from .kernels.neighbours import pack_host_flags
+
+        st = self.state
+        fib = self.fibres
+        self.launcher.run(
+            pack_host_flags,
+            1,
+            [
+                st.guard,
+                st.rebuild_flag,
+                self._neighbour_stats,
+                self._no_flags if fib is None else fib.overflow,
+                self._no_flags if fib is None else fib.candidates.overflow,
+                self._host_flags,
+            ],
+        )
+        wp.copy(self._host_flag_ring[self.step_count % 2], self._host_flags)
+
+    def _record_host_flags(self) -> None:
+        """After step n's launches (or its graph): slot n % 2 holds step n's record once the
+        event recorded here has passed."""
+        slot = (self.step_count - 1) % 2
+        self._host_flag_step[slot] = self.step_count - 1
+        if wp.get_device(self.device).is_cuda:
+            self._host_flag_events[slot] = wp.get_stream(self.device).record_event()
+
+    def _read_host_flags(self, step: int) -> np.ndarray | None:
+        """The record of ``step`` if the ring still holds it (waiting for its event), else
+        None."""
+        slot = step % 2
+        if step < 0 or self._host_flag_step[slot] != step:
+            return None
+        event = self._host_flag_events[slot]
+        if event is not None:
+            wp.synchronize_event(event)
+        return self._host_flag_ring[slot].numpy().copy()
+
+    def _plan_step(self) -> None:
+        """Before step n (lagged_checks): read the record of step n - 2 (of n - 1 when that
+        is all there is, which waits for the device) and decide whether step n rebuilds its
+        list, or must run uncaptured for the fibre coupling's synchronous overflow handling.
+        A guard that tripped raises here, up to two steps late (the message says so)."""
+        from .kernels import neighbours as kn
+
+        n = self.step_count
+        self._rebuild_planned = False
+        self._host_check_due = False
+        if self._build_step is None:  # resumed: the list's displacement is unknown
+            self._rebuild_planned = True
+            return
+        c, record = n - 2, self._read_host_flags(n - 2)
+        if record is None or c < self._build_step:
+            c, record = n - 1, self._read_host_flags(n - 1)
+        if record is not None and c < self._build_step:
+            record = None  # a record of the previous list
+        d = 0.0
+        if record is None:
+            c = self._build_step
+        else:
+            self._last_check_step = c + 1
+            code = int(record[kn.HOST_FLAG_GUARD_CODE])
+            if code:
+                self.synchronize()
+                self._raise_guard(code, int(record[kn.HOST_FLAG_GUARD_PARTICLE]))
+            if record[kn.HOST_FLAG_FIBRE_OVERFLOW] or record[kn.HOST_FLAG_CANDIDATE_OVERFLOW]:
+                self._host_check_due = True  # the coupling reads and handles them this step
+            d = math.sqrt(max(0.0, float(record[kn.HOST_FLAG_DISPLACEMENT_SQ])))
+            s = math.sqrt(max(0.0, float(record[kn.HOST_FLAG_STEP_SQ])))
+            self._step_estimate = max(self._step_estimate, s)
+            if record[kn.HOST_FLAG_EXCEEDED]:
+                self.stale_list_steps += 1
+                import warnings
+
+                warnings.warn(
+                    f"a particle moved more than half the neighbour skin before the list was "
+                    f"rebuilt (found at step {n} in the record of step {c}, t = "
+                    f"{self.time:.6g} s): a pair may have been missed in steps {c} to "
+                    f"{n - 1}; doubling the lagged checks' speed margin",
+                    stacklevel=4,
+                )
+                self._lag_speed_factor = min(64.0, 2.0 * self._lag_speed_factor)
+                self._rebuild_planned = True
+                return
+        reach = d + self._lag_speed_factor * self._step_estimate * (n - c)
+        self._rebuild_planned = reach >= 0.5 * self.skin
+
+    def _after_lagged_rebuild(self) -> None:
+        """A rebuild under lagged checks: the sticky flag and statistics start again from the
+        new list, the step estimate from the last cycle's (or, at set-up, the initial speeds)."""
+        st = self.state
+        s = math.sqrt(max(0.0, float(self._neighbour_stats.numpy()[1])))
+        if self._build_step is None:
+            v = st.particle_velocity.numpy().astype(np.float64)
+            s = max(s, float(np.sqrt((v * v).sum(1).max())) * self.dt)
+        self._step_estimate = s
+        self._build_step = self.step_count if self._stepping else self.step_count - 1
+        st.rebuild_flag.zero_()
+        self._neighbour_stats.zero_()
+
     def _rebuild_neighbours(self) -> None:
         from .kernels.neighbours import make_carry_history_kernel
 
@@ -443,6 +608,8 @@ class Simulation:
         self._list_spare = (old_index, old_count, old_spring, old_cap, n)
         wp.copy(st.position_at_build, st.particle_position)
         self.rebuild_count += 1
+        if self._lagged_checks:
+            self._after_lagged_rebuild()
 
     def _sort_particles(self) -> None:
         """Renumber the particles along the cells (kernels/particle_sort.py): a stable radix
@@ -776,7 +943,12 @@ class Simulation:
         their launches). The key holds what a graph bakes in and may change: the addresses of
         the reallocatable list arrays, the fibre coupling's spring buffer parity and the fibre
         structs' version."""
-        if not self._step_graphs_on or self._steps_to_check <= 1:
+        if not self._step_graphs_on:
+            return None
+        if self._lagged_checks:
+            if self._rebuild_planned or self._host_check_due:
+                return None
+        elif self._steps_to_check <= 1:
             return None
         st = self.state
         key: tuple = (
@@ -784,6 +956,8 @@ class Simulation:
             st.neighbour_count.ptr,
             st.neighbour_spring.ptr,
             self._kick_pending,  # which kick-drift variant (the kick itself: _end_step_kick)
+            # the ring slot the lagged checks' record goes to (_pack_host_flags)
+            self.step_count % 2 if self._lagged_checks else -1,
         )
         fib = self.fibres
         if fib is not None:
@@ -866,9 +1040,13 @@ class Simulation:
             fib.current, fib._torque_steps, fib.system._substeps_done = saved[5:]
 
     def _step_once(self) -> None:
+        if self._lagged_checks:
+            self._plan_step()
         key = self._step_graph_key()
         if key is None or not self._step_graphed(key):
             self._step_launches()
+        if self._lagged_checks:
+            self._record_host_flags()
         self._end_step_kick()
 
     def _end_step_kick(self) -> None:
@@ -940,7 +1118,11 @@ class Simulation:
                 self._k_kick_drift[self._kick_pending], n, inputs=inputs, outputs=outputs
             )
             self._kick_pending = False
-            if self.check_interval == 1:
+            if self._lagged_checks:
+                if self._rebuild_test != "stats":
+                    self._launch_displacement_stats()
+                rebuild = self._rebuild_planned
+            elif self.check_interval == 1:
                 if not fused_test:
                     st.rebuild_flag.zero_()
                     self.launcher.run(
@@ -963,7 +1145,11 @@ class Simulation:
                 self.scene.settings.rebuild_interval
                 and self.step_count % self.scene.settings.rebuild_interval == 0
             ):
-                self._rebuild_neighbours()
+                self._stepping = True
+                try:
+                    self._rebuild_neighbours()
+                finally:
+                    self._stepping = False
         self.launcher.run(advance_time, 1, [st.time, wp.float64(self.dt)])
         if self._overlap_fibres():
             # two CPU threads: the fibre advance (fibre arrays only) runs beside the
@@ -989,6 +1175,8 @@ class Simulation:
                 self.fibres.advance(self)
             if n:
                 self._compute_forces()
+        if self._lagged_checks:
+            self._pack_host_flags()
         self.step_count += 1
         self.time = self.step_count * self.dt
 
@@ -1005,19 +1193,7 @@ class Simulation:
         about, and halves K. Returns whether to rebuild now."""
         st = self.state
         if self._rebuild_test != "stats":
-            wp.launch(
-                self._k_displacement_stats,
-                self.model.particle_count,
-                inputs=[
-                    st.particle_position,
-                    st.position_at_build,
-                    st.particle_velocity,
-                    0.5 * self.skin,
-                    self.dt,
-                ],
-                outputs=[st.rebuild_flag, self._neighbour_stats],
-                device=self.device,
-            )
+            self._launch_displacement_stats()
         self._steps_to_check -= 1
         self._host_check_due = self._steps_to_check <= 0
         if not self._host_check_due:
@@ -1050,6 +1226,24 @@ class Simulation:
         steps = int(margin / (2.0 * step)) if step > 0.0 else self.check_interval
         self._steps_to_check = max(1, min(self.check_interval, steps))
         return rebuild
+
+    def _launch_displacement_stats(self) -> None:
+        """The rebuild test with statistics in its own launch (the kick-drift does it when
+        fuse_rebuild_test is on)."""
+        st = self.state
+        wp.launch(
+            self._k_displacement_stats,
+            self.model.particle_count,
+            inputs=[
+                st.particle_position,
+                st.position_at_build,
+                st.particle_velocity,
+                0.5 * self.skin,
+                self.dt,
+            ],
+            outputs=[st.rebuild_flag, self._neighbour_stats],
+            device=self.device,
+        )
 
     def _raise_guard(self, code: int, particle: int) -> None:
         x = self.state.particle_position.numpy()[particle]

@@ -84,3 +84,95 @@ def test_screw_with_deferred_checks() -> None:
 def test_check_interval_must_be_a_positive_whole_number() -> None:
     with pytest.raises(ws.SceneError, match="check_interval"):
         ws.Simulation(packed_box("half", n=8), check_interval=0)
+
+
+# --------------------------------------------------------------------------------------------
+# lagged checks (Simulation.lagged_checks, the CUDA default): the host reads each step's flag
+# record two steps later; on the CPU the records are plain copies, so the logic runs here
+# --------------------------------------------------------------------------------------------
+
+
+def _lagged(scene, **kw) -> ws.Simulation:
+    sim = ws.Simulation(scene, threads=1, check_interval=16, **kw)
+    sim.lagged_checks = True
+    return sim
+
+
+def test_lagged_checks_never_let_a_particle_outrun_the_list() -> None:
+    # the invariant the rebuild rule exists for: before every force pass each particle is
+    # within half the skin of where the list was built, |x - x_build| < skin/2
+    every = ws.Simulation(packed_box("half"), threads=1)
+    lagged = _lagged(packed_box("half"))
+    worst = 0.0
+    for _ in range(400):
+        lagged.step(1)
+        st = lagged.state
+        d = np.linalg.norm(st.particle_position.numpy() - st.position_at_build.numpy(), axis=1)
+        worst = max(worst, float(d.max()) / (0.5 * lagged.skin))
+    every.step(400)
+    assert 0.1 < worst < 1.0  # the particles did move (the check is not vacuous)
+    assert lagged.stale_list_steps == 0
+    assert lagged.rebuild_count >= every.rebuild_count  # earlier, never later
+    assert every.contact_count() == lagged.contact_count() > 0
+    # a rebuild at another step only reorders float32 sums: within 1e-9 m, as deferred checks
+    assert np.abs(every.positions() - lagged.positions()).max() < 1e-9  # [m]
+
+
+def test_lagged_checks_find_an_outrun_list_two_steps_late() -> None:
+    """A sphere falls from rest at g = 1000 m/s^2, dt = 1e-5 s, with the rule's speed margin
+    all but removed (f = 1e-3), so the host keeps the list until a record shows it outrun.
+    After the kick-drift of step k the fall is g dt^2 (k + 1)^2 / 2 (velocity Verlet from
+    rest), past half the skin (0.3 x 1 mm / 2 = 1.5e-4 m) first at k = 54 ((k + 1)^2 > 3000);
+    its record is read before step 56, which reports it and rebuilds with f doubled."""
+    b = ws.SceneBuilder(gravity=(0.0, 0.0, -1000.0))
+    b.add_material("m", youngs_modulus=5e6, poisson_ratio=0.3, density=2500.0)
+    b.set_interaction("m", "m", restitution=0.5, friction=0.5)
+    b.add_sphere(position=(0.0, 0.0, 1.0), radius=1e-3, material="m")
+    b.set_time_step(dt=1e-5)
+    sim = _lagged(b.build())
+    sim._lag_speed_factor = 1e-3
+    sim.step(1)  # switched on after set-up, the host does not know the list: step 0 rebuilds
+    rebuilds = sim.rebuild_count
+    sim.step(55)  # steps 1..55: the record of step 53 is the last one read, below the skin
+    assert sim.stale_list_steps == 0 and sim.rebuild_count == rebuilds
+    with pytest.warns(UserWarning, match="half the neighbour skin"):
+        sim.step(1)  # step 56 reads the record of step 54
+    assert sim.stale_list_steps == 1
+    assert sim._lag_speed_factor == 2e-3
+    assert sim.rebuild_count == rebuilds + 1
+    fall = 1.0 - float(sim.positions()[0, 2])
+    assert fall == pytest.approx(0.5 * 1000.0 * (57 * 1e-5) ** 2, rel=1e-3)
+
+
+def test_lagged_checks_raise_a_guard_within_two_steps() -> None:
+    """The sphere of the guard test (g = 2e6 m/s^2, dt = 1e-5 s) trips the step guard in
+    step 2 (v dt > r/4 once v > 25 m/s); its record is read before step 4."""
+    b = ws.SceneBuilder(gravity=(0.0, 0.0, -2.0e6))
+    b.add_material("m", youngs_modulus=5e6, poisson_ratio=0.3, density=2500.0)
+    b.set_interaction("m", "m", restitution=0.5, friction=0.5)
+    b.add_sphere(position=(0.0, 0.0, 0.0), radius=1e-3, material="m")
+    b.set_time_step(dt=1e-5, force=True)
+    sim = _lagged(b.build())
+    with pytest.raises(ws.StabilityError, match="host check of step"):
+        sim.step(20)
+    assert 2 <= sim.step_count <= 4
+
+
+def test_screw_with_lagged_checks() -> None:
+    scene = ws.load_scene("flexible_screw").with_overrides(
+        {"fills.0.count": 1000, "output.every_steps": 10}
+    )
+    every = ws.Simulation(scene, threads=1)
+    lagged = _lagged(scene)
+    every.step(250)
+    lagged.step(250)
+    assert lagged.stale_list_steps == 0
+    assert every.contact_count() == lagged.contact_count() > 0
+    t1 = np.asarray(every.results["drive_torque"])
+    t2 = np.asarray(lagged.results["drive_torque"])
+    assert np.abs(t1 - t2).max() < 1e-5 * np.abs(t1).max()
+
+
+def test_lagged_checks_are_refused_where_they_do_not_apply() -> None:
+    with pytest.raises(ws.SceneError, match="lagged_checks"):
+        ws.Simulation(packed_box("half", n=8), threads=1).lagged_checks = True  # K = 1
