@@ -146,6 +146,15 @@ def default_variants(scene: Scene) -> list[Variant]:
             # screw target is timed at, benchmarks/README.md)
             Variant("scene_defaults", "packaged settings", dict(PACKAGED)),
             Variant(
+                "scene_defaults_lean",
+                "packaged + fibre_step_safety 0.8 + neighbour_skin 0.8",
+                {
+                    **PACKAGED,
+                    "settings.fibre_step_safety": 0.8,
+                    "settings.neighbour_skin": 0.8,
+                },
+            ),
+            Variant(
                 "fast_combined",
                 "packaged + youngs_softening 10 + fibre_step_safety 0.8",
                 {**PACKAGED, "settings.youngs_softening": 10.0, "settings.fibre_step_safety": 0.8},
