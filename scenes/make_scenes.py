@@ -46,6 +46,7 @@ def flexible_screw() -> tuple[Scene, Docs]:
     b.add_screw()  # the ScrewDesign defaults are the paper's set-up
     b.add_fill(count=10000, radius=0.0015, material="starch", region="screw", seed=1)
     b.set_time_step(restitution_tolerance=0.25)
+    b.set_settings(neighbour_skin=0.8, fibre_step_safety=0.8)
     s = b.build()
     sd = s.screw
     assert sd is not None
@@ -62,6 +63,24 @@ def flexible_screw() -> tuple[Scene, Docs]:
             "22 % (0.1 -> 0.078-0.122) for a nearly plastic contact (Table 2: e = 0.1), so 25 % "
             "is accepted here to run at the bound. The trade-off study measures the effect of "
             "dt on torque and flow (docs/tradeoff.md).",
+        ),
+        (
+            "/World/PhysicsScene",
+            "warpscrew:settings:neighbourSkin",
+            "0.8 r_max instead of the engine's 0.3: the fast particles near the blade outran "
+            "the 0.3 skin every ~11 steps, and on a GPU each rebuild and host check is a step "
+            "that cannot replay its CUDA graph (H200: 0.500 -> 0.325 ms per step; one CPU "
+            "thread: 4.9 -> 4.1 ms with the fibre step below). The list is complete at any "
+            "skin; the trade-off study found every design quantity within the seed noise "
+            "(docs/tradeoff.md, session 10).",
+        ),
+        (
+            "/World/PhysicsScene",
+            "warpscrew:settings:fibreStepSafety",
+            "0.8 of the fibres' damped explicit bound instead of the engine's 0.5: 10 fibre "
+            "inner steps per particle step instead of 15 (plucked fibres diverge at 0.94-1.02; "
+            "docs/fibres.md). The trade-off study found every design quantity within the seed "
+            "noise (docs/tradeoff.md, session 10).",
         ),
         (
             "/World/Interactions/nylon66__pvc",

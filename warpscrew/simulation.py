@@ -405,6 +405,8 @@ class Simulation:
 
         st = self.state
         fib = self.fibres
+        slot = self._host_flag_ring[self.step_count % 2]
+        cuda = wp.get_device(self.device).is_cuda
         self.launcher.run(
             pack_host_flags,
             1,
@@ -414,10 +416,11 @@ class Simulation:
                 self._neighbour_stats,
                 self._no_flags if fib is None else fib.overflow,
                 self._no_flags if fib is None else fib.candidates.overflow,
-                self._host_flags,
+                self._host_flags if cuda else slot,  # the CPU writes the host record itself
             ],
         )
-        wp.copy(self._host_flag_ring[self.step_count % 2], self._host_flags)
+        if cuda:
+            wp.copy(slot, self._host_flags)
 
     def _record_host_flags(self) -> None:
         """After step n's launches (or its graph): slot n % 2 holds step n's record once the

@@ -72,9 +72,10 @@ PACKAGED = {
     "time_step.rayleigh_fraction": 0.2,
     "time_step.restitution_tolerance": 0.25,
     "settings.precision": "float32",
+    "settings.fibre_step_safety": 0.8,
 }
-"""The dt and precision settings of the packaged flexible_screw (scenes/make_scenes.py), which
-the reference tightens."""
+"""The settings of the packaged flexible_screw (scenes/make_scenes.py) that the reference
+tightens (its neighbour skin, 0.8, the reference keeps: the list is complete at any skin)."""
 
 
 @dataclass(frozen=True)
@@ -141,23 +142,14 @@ def default_variants(scene: Scene) -> list[Variant]:
                 "settings.fibre_step_safety",
                 {"settings.fibre_step_safety": 0.8},
             ),
-            # not one knob each: the packaged scene's own settings (dt at its bound, float32),
-            # and those plus softening and the larger fibre step (the "fast" settings the GPU
-            # screw target is timed at, benchmarks/README.md)
+            # not one knob each: the packaged scene's own settings (dt at its bound, float32,
+            # the larger fibre step), and those plus softening (the "fast" settings the GPU
+            # screw is also timed at, benchmarks/README.md)
             Variant("scene_defaults", "packaged settings", dict(PACKAGED)),
             Variant(
-                "scene_defaults_lean",
-                "packaged + fibre_step_safety 0.8 + neighbour_skin 0.8",
-                {
-                    **PACKAGED,
-                    "settings.fibre_step_safety": 0.8,
-                    "settings.neighbour_skin": 0.8,
-                },
-            ),
-            Variant(
                 "fast_combined",
-                "packaged + youngs_softening 10 + fibre_step_safety 0.8",
-                {**PACKAGED, "settings.youngs_softening": 10.0, "settings.fibre_step_safety": 0.8},
+                "packaged + youngs_softening 10",
+                {**PACKAGED, "settings.youngs_softening": 10.0},
             ),
         ]
     if scene.screw is not None and scene.screw.blade == "fibre":

@@ -130,3 +130,26 @@ def test_a_failed_capture_falls_back_to_plain_steps(cpu_graphs, monkeypatch):
         graphed.step(200)
     assert not graphed._step_graphs_on and not graphed._step_graphs
     assert_bitwise(snapshot(plain), snapshot(graphed))  # exact: the same plain launches
+
+
+@pytest.mark.parametrize("scene", ["screw", "bed"])
+def test_lagged_checks_from_graphs_are_bitwise_the_plain_steps(cpu_graphs, scene):
+    # the lagged host checks (the CUDA default): each step's flag record is written inside
+    # its graph, and the host's rebuild decisions read it two steps later; replayed, the
+    # records and so the decisions and the whole run are bitwise the plain run's
+    if scene == "screw":
+        plain_scene, graphed_scene = small_screw(False), small_screw(True)
+    else:
+        box = packed_box("full")
+        plain_scene = box.with_overrides({"settings.cuda_graphs": False})
+        graphed_scene = box
+    plain = ws.Simulation(plain_scene, check_interval=16)
+    graphed = ws.Simulation(graphed_scene, check_interval=16)
+    plain.lagged_checks = graphed.lagged_checks = True
+    for _ in range(3):
+        plain.step(100)
+        graphed.step(100)
+    assert graphed._step_graphs  # steps were replayed from graphs
+    assert plain.rebuild_count == graphed.rebuild_count > 1
+    assert plain.stale_list_steps == graphed.stale_list_steps == 0
+    assert_bitwise(snapshot(plain), snapshot(graphed))
