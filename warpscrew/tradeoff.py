@@ -130,6 +130,14 @@ def default_variants(scene: Scene) -> list[Variant]:
                 },
             ),
             Variant(
+                "axial_scaled_0.3",
+                "settings.fibre_treatment",
+                {
+                    "settings.fibre_treatment": "axial_scaled",
+                    "settings.fibre_axial_stiffness_scale": 0.3,
+                },
+            ),
+            Variant(
                 "fibre_quasi_static",
                 "settings.fibre_treatment",
                 {"settings.fibre_treatment": "quasi_static"},
