@@ -54,6 +54,15 @@ def main() -> None:
         default=[],
         help="key=value scene override (e.g. settings.fibre_kernel=per_node)",
     )
+    p.add_argument(
+        "--conditional",
+        action="store_true",
+        help="the fibre-list build under a conditional graph node (FibreCoupling."
+        "conditional_build_on_cuda; with settings.fibre_candidate_search=all_segments)",
+    )
+    p.add_argument(
+        "--deferred", action="store_true", help="Simulation.lagged_checks off (session 9's)"
+    )
     p.add_argument("--out", default="gpu_screw_parts.json")
     a = p.parse_args()
     import warp as wp
@@ -67,6 +76,9 @@ def main() -> None:
         overrides[key] = json.loads(value) if value[:1] in "0123456789-[{tf" else value
     scene = ws.load_scene("flexible_screw").with_overrides(overrides)
     sim = ws.Simulation(scene, device=a.device)
+    sim.fibres.conditional_build_on_cuda = a.conditional
+    if a.deferred:
+        sim.lagged_checks = False
     sim.step(a.warmup)
     sim.synchronize()
     t0 = time.perf_counter()
