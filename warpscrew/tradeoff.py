@@ -154,6 +154,18 @@ def default_variants(scene: Scene) -> list[Variant]:
             # the larger fibre step), and those plus softening (the "fast" settings the GPU
             # screw is also timed at, benchmarks/README.md)
             Variant("scene_defaults", "packaged settings", dict(PACKAGED)),
+            *(
+                Variant(
+                    f"scene_defaults_axial_{scale}",
+                    "packaged + settings.fibre_treatment axial_scaled",
+                    {
+                        **PACKAGED,
+                        "settings.fibre_treatment": "axial_scaled",
+                        "settings.fibre_axial_stiffness_scale": scale,
+                    },
+                )
+                for scale in (0.3, 0.1)
+            ),
             Variant(
                 "fast_combined",
                 "packaged + youngs_softening 10",

@@ -38,6 +38,9 @@ def small_screw(graphs: bool, kernel: str = "per_node") -> ws.Scene:
             "output.every_steps": 40,
             "settings.fibre_kernel": kernel,
             "settings.cuda_graphs": graphs,
+            # the engine's skin, not the packaged 0.8: many rebuilds, each a change of the
+            # list arrays the graphs must follow
+            "settings.neighbour_skin": 0.3,
         }
     )
 
