@@ -442,10 +442,11 @@ class Simulation:
         return self._host_flag_ring[slot].numpy().copy()
 
     def _plan_step(self) -> None:
-        """Before step n (lagged_checks): read the record of step n - 2 (of n - 1 when that
-        is all there is, which waits for the device) and decide whether step n rebuilds its
-        list, or must run uncaptured for the fibre coupling's synchronous overflow handling.
-        A guard that tripped raises here, up to two steps late (the message says so)."""
+        """Before step n (lagged_checks): read the record of step n - 2 and decide whether
+        step n rebuilds its list, or must run uncaptured for the fibre coupling's synchronous
+        overflow handling. A guard that tripped raises here, two steps late (the message says
+        so). Without a record of the current list (the two steps after a build, where d = 0
+        at the build) the rule runs from the build."""
         from .kernels import neighbours as kn
 
         n = self.step_count
@@ -454,15 +455,9 @@ class Simulation:
         if self._build_step is None:  # resumed: the list's displacement is unknown
             self._rebuild_planned = True
             return
-        c, record = n - 2, self._read_host_flags(n - 2)
-        if record is None or c < self._build_step:
-            c, record = n - 1, self._read_host_flags(n - 1)
-        if record is not None and c < self._build_step:
-            record = None  # a record of the previous list
-        d = 0.0
-        if record is None:
-            c = self._build_step
-        else:
+        c = n - 2
+        record = self._read_host_flags(c)  # complete: step n - 1 is what the device runs
+        if record is not None:
             self._last_check_step = c + 1
             code = int(record[kn.HOST_FLAG_GUARD_CODE])
             if code:
@@ -470,23 +465,30 @@ class Simulation:
                 self._raise_guard(code, int(record[kn.HOST_FLAG_GUARD_PARTICLE]))
             if record[kn.HOST_FLAG_FIBRE_OVERFLOW] or record[kn.HOST_FLAG_CANDIDATE_OVERFLOW]:
                 self._host_check_due = True  # the coupling reads and handles them this step
-            d = math.sqrt(max(0.0, float(record[kn.HOST_FLAG_DISPLACEMENT_SQ])))
-            s = math.sqrt(max(0.0, float(record[kn.HOST_FLAG_STEP_SQ])))
-            self._step_estimate = max(self._step_estimate, s)
-            if record[kn.HOST_FLAG_EXCEEDED]:
+            if record[kn.HOST_FLAG_EXCEEDED]:  # step c ran on a list a particle had outrun
                 self.stale_list_steps += 1
                 import warnings
 
                 warnings.warn(
                     f"a particle moved more than half the neighbour skin before the list was "
                     f"rebuilt (found at step {n} in the record of step {c}, t = "
-                    f"{self.time:.6g} s): a pair may have been missed in steps {c} to "
-                    f"{n - 1}; doubling the lagged checks' speed margin",
+                    f"{self.time:.6g} s): a pair may have been missed from step {c} until "
+                    f"the list was rebuilt; doubling the lagged checks' speed margin",
                     stacklevel=4,
                 )
                 self._lag_speed_factor = min(64.0, 2.0 * self._lag_speed_factor)
-                self._rebuild_planned = True
-                return
+                if c >= self._build_step:
+                    self._rebuild_planned = True
+                    return
+        # the displacement statistics count only for the current list: a record from before
+        # the last build is of the previous one, and right after a build d = 0 is known
+        d = 0.0
+        if record is None or c < self._build_step:
+            c = max(c, self._build_step)
+        else:
+            d = math.sqrt(max(0.0, float(record[kn.HOST_FLAG_DISPLACEMENT_SQ])))
+            s = math.sqrt(max(0.0, float(record[kn.HOST_FLAG_STEP_SQ])))
+            self._step_estimate = max(self._step_estimate, s)
         reach = d + self._lag_speed_factor * self._step_estimate * (n - c)
         self._rebuild_planned = reach >= 0.5 * self.skin
 
