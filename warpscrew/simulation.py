@@ -350,7 +350,10 @@ class Simulation:
             wp.zeros(HOST_FLAG_COUNT, dtype=wp.float64, device="cpu", pinned=cuda) for _ in range(2)
         ]
         self._host_flag_step = [-1, -1]  # the step whose record each slot holds
-        self._host_flag_events: list[Any] = [None, None]
+        # one reusable event per slot (creating one per step would cost the host a driver call)
+        self._host_flag_events: list[Any] = (
+            [wp.Event(self.device) for _ in range(2)] if cuda else []
+        )
         self._no_flags = wp.zeros(2, dtype=int, device=self.device)  # stand-ins, no fibres
         self._rebuild_planned = False
         self._stepping = False  # inside _step_launches (a rebuild there is at x^(n))
@@ -427,8 +430,8 @@ class Simulation:
         event recorded here has passed."""
         slot = (self.step_count - 1) % 2
         self._host_flag_step[slot] = self.step_count - 1
-        if wp.get_device(self.device).is_cuda:
-            self._host_flag_events[slot] = wp.get_stream(self.device).record_event()
+        if self._host_flag_events:
+            wp.get_stream(self.device).record_event(self._host_flag_events[slot])
 
     def _read_host_flags(self, step: int) -> np.ndarray | None:
         """The record of ``step`` if the ring still holds it (waiting for its event), else
@@ -436,9 +439,8 @@ class Simulation:
         slot = step % 2
         if step < 0 or self._host_flag_step[slot] != step:
             return None
-        event = self._host_flag_events[slot]
-        if event is not None:
-            wp.synchronize_event(event)
+        if self._host_flag_events:  # recorded after that step (_record_host_flags)
+            wp.synchronize_event(self._host_flag_events[slot])
         return self._host_flag_ring[slot].numpy().copy()
 
     def _plan_step(self) -> None:
