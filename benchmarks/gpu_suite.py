@@ -175,8 +175,9 @@ def screw(
     fuse_rebuild_test off, the session-7 path) or "all_segments" (the particle-fibre list
     built without a hash grid: settings.fibre_candidate_search) or "conditional" (that build
     under a conditional graph node on CUDA: FibreCoupling.conditional_build_on_cuda) or
-    "name=value" (settings.name = value, a number: e.g. fibre_step_safety=0.8) or "deferred"
-    (Simulation.lagged_checks off: host checks every K steps, each a synchronisation);
+    "name=value" (settings.name = value, a number or a choice: e.g. fibre_step_safety=0.8)
+    or "deferred" (Simulation.lagged_checks off: host checks every K steps, each a
+    synchronisation);
     ``layout``: the contact list's ``settings.neighbour_layout``."""
     import warpscrew as ws
 
@@ -201,7 +202,10 @@ def screw(
     if len(parts) > 2:
         over["settings.youngs_softening"] = float(parts[2])
     for key, value in settings.items():
-        over[f"settings.{key}"] = float(value)
+        try:
+            over[f"settings.{key}"] = float(value)
+        except ValueError:  # a choice, e.g. fibre_treatment=substep
+            over[f"settings.{key}"] = value
     scene = ws.load_scene("flexible_screw").with_overrides(over)
     sim = ws.Simulation(scene, device=device)
     sim.overlap_streams = not one_stream

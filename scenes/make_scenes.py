@@ -46,7 +46,12 @@ def flexible_screw() -> tuple[Scene, Docs]:
     b.add_screw()  # the ScrewDesign defaults are the paper's set-up
     b.add_fill(count=10000, radius=0.0015, material="starch", region="screw", seed=1)
     b.set_time_step(restitution_tolerance=0.25)
-    b.set_settings(neighbour_skin=0.8, fibre_step_safety=0.8)
+    b.set_settings(
+        neighbour_skin=0.8,
+        fibre_step_safety=0.8,
+        fibre_treatment="axial_scaled",
+        fibre_axial_stiffness_scale=0.3,
+    )
     s = b.build()
     sd = s.screw
     assert sd is not None
@@ -81,6 +86,18 @@ def flexible_screw() -> tuple[Scene, Docs]:
             "inner steps per particle step instead of 15 (plucked fibres diverge at 0.94-1.02; "
             "docs/fibres.md). The trade-off study found every design quantity within the seed "
             "noise (docs/tradeoff.md, session 10).",
+        ),
+        (
+            "/World/PhysicsScene",
+            "warpscrew:settings:fibreAxialStiffnessScale",
+            "The fibres' axial and shear stiffness (E A, kappa G A) at 0.3 of nylon's, bending "
+            "and twist kept: the axial mode sets the fibre step, so 6 inner steps per particle "
+            "step instead of 10. A fibre this slender barely feels it: Timoshenko's shear "
+            "deflection of a tip-loaded cantilever over the bending one is 3 E I/(kappa G A L^2) "
+            "= (3/16)(E/(kappa G))(d/L)^2 = 0.09 % at full stiffness, 0.3 % at 0.3 (d = 1 mm, "
+            "L = 26 mm). The trade-off study found every design quantity within the seed noise "
+            "(mean torque 0.09 % against 0.13 % noise; docs/tradeoff.md, session 10); 0.1 "
+            "moved the torque 0.5 %, and 0.01 17 %.",
         ),
         (
             "/World/Interactions/nylon66__pvc",

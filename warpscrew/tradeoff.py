@@ -73,6 +73,8 @@ PACKAGED = {
     "time_step.restitution_tolerance": 0.25,
     "settings.precision": "float32",
     "settings.fibre_step_safety": 0.8,
+    "settings.fibre_treatment": "axial_scaled",
+    "settings.fibre_axial_stiffness_scale": 0.3,
 }
 """The settings of the packaged flexible_screw (scenes/make_scenes.py) that the reference
 tightens (its neighbour skin, 0.8, the reference keeps: the list is complete at any skin)."""
@@ -154,18 +156,6 @@ def default_variants(scene: Scene) -> list[Variant]:
             # the larger fibre step), and those plus softening (the "fast" settings the GPU
             # screw is also timed at, benchmarks/README.md)
             Variant("scene_defaults", "packaged settings", dict(PACKAGED)),
-            *(
-                Variant(
-                    f"scene_defaults_axial_{scale}",
-                    "packaged + settings.fibre_treatment axial_scaled",
-                    {
-                        **PACKAGED,
-                        "settings.fibre_treatment": "axial_scaled",
-                        "settings.fibre_axial_stiffness_scale": scale,
-                    },
-                )
-                for scale in (0.3, 0.1)
-            ),
             Variant(
                 "fast_combined",
                 "packaged + youngs_softening 10",
