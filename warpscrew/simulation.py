@@ -62,7 +62,10 @@ class Simulation:
             ``DEFAULT_GPU_CHECK_INTERVAL`` on CUDA, where each read synchronises. With K > 1 the
             list is rebuilt ahead of need (see ``_deferred_check``), a guard or overflow is
             reported at the first check after it tripped (the message says so), and a list
-            outrun between checks is counted in ``stale_list_steps`` and halves K.
+            outrun between checks is counted in ``stale_list_steps`` and halves K. On CUDA
+            with K > 1 the checks are *lagged* instead (``lagged_checks``): every step's flags
+            reach the host two steps later without a synchronisation, and K no longer
+            matters.
         threads: CPU threads for the kernels that are split over index ranges
             (warpscrew/parallel.py); default ``WARPSCREW_THREADS`` or every available core.
             CPU runs are bitwise repeatable for a given thread count. Ignored on CUDA.
