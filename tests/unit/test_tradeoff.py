@@ -126,3 +126,15 @@ def test_outputs_written(study) -> None:
         assert os.path.getsize(p) > 0
     pytest.importorskip("matplotlib")
     assert any(p.endswith(".png") for p in paths)
+
+
+def test_packaged_variant_is_the_packaged_scene() -> None:
+    # the "scene_defaults" variant stands for the packaged screw's own settings: every key of
+    # PACKAGED must hold the value the packaged scene has (else the study would quote the
+    # accuracy of settings nobody runs)
+    from warpscrew.tradeoff import PACKAGED
+
+    scene = ws.load_scene("flexible_screw").to_dict()
+    for key, value in PACKAGED.items():
+        section, name = key.split(".")
+        assert scene[section][name] == value, key
