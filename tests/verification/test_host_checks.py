@@ -176,3 +176,24 @@ def test_screw_with_lagged_checks() -> None:
 def test_lagged_checks_are_refused_where_they_do_not_apply() -> None:
     with pytest.raises(ws.SceneError, match="lagged_checks"):
         ws.Simulation(packed_box("half", n=8), threads=1).lagged_checks = True  # K = 1
+
+
+def test_lagged_checks_resume_rebuilds_once_and_goes_on(tmp_path) -> None:
+    # a restored list's displacement since its build is unknown to the host: the first
+    # lagged step after a resume rebuilds, and the run then goes on without an outrun list
+    scene = packed_box("half")
+    first = _lagged(scene)
+    first.step(150)
+    path = str(tmp_path / "lagged.ckpt")
+    first.save_checkpoint(path)
+    second = ws.Simulation.resume(path, threads=1, check_interval=16)
+    second.lagged_checks = True
+    rebuilds = second.rebuild_count
+    second.step(1)
+    assert second.rebuild_count == rebuilds + 1
+    second.step(250)
+    first.step(251)
+    assert second.stale_list_steps == first.stale_list_steps == 0
+    assert second.contact_count() == first.contact_count() > 0
+    # the extra rebuild only reorders float32 sums (as in the tests above): within 1e-9 m
+    assert np.abs(first.positions() - second.positions()).max() < 1e-9  # [m]
