@@ -189,7 +189,7 @@ def screw(
     conditional = "conditional" in parts[2:]
     deferred = "deferred" in parts[2:]
     flags = ("one_stream", "fused", "apart_kicks", "all_segments", "conditional", "deferred")
-    # "name=value" extras set settings.name (a number), e.g. fibre_step_safety=0.8
+    # "name=value" extras set settings.name (a number or a choice), e.g. fibre_step_safety=0.8
     settings = dict(x.split("=", 1) for x in parts[2:] if "=" in x)
     parts = parts[:2] + [x for x in parts[2:] if x not in flags and "=" not in x]
     over = {

@@ -348,7 +348,10 @@ class Simulation:
         from .kernels.neighbours import HOST_FLAG_COUNT
 
         cuda = wp.get_device(self.device).is_cuda
-        self._host_flags = wp.zeros(HOST_FLAG_COUNT, dtype=wp.float64, device=self.device)
+        # CUDA packs the record on the device and copies it; the CPU writes the host slot
+        self._host_flags = (
+            wp.zeros(HOST_FLAG_COUNT, dtype=wp.float64, device=self.device) if cuda else None
+        )
         self._host_flag_ring = [
             wp.zeros(HOST_FLAG_COUNT, dtype=wp.float64, device="cpu", pinned=cuda) for _ in range(2)
         ]
@@ -359,7 +362,6 @@ class Simulation:
         )
         self._no_flags = wp.zeros(2, dtype=int, device=self.device)  # stand-ins, no fibres
         self._rebuild_planned = False
-        self._stepping = False  # inside _step_launches (a rebuild there is at x^(n))
         self._build_step: int | None = None  # the step whose positions the list was built at
         self._step_estimate = 0.0  # largest one-step move |v| dt seen since that build [m]
         self._lag_speed_factor = LAGGED_SPEED_FACTOR
@@ -412,7 +414,6 @@ class Simulation:
         st = self.state
         fib = self.fibres
         slot = self._host_flag_ring[self.step_count % 2]
-        cuda = wp.get_device(self.device).is_cuda
         self.launcher.run(
             pack_host_flags,
             1,
@@ -422,10 +423,10 @@ class Simulation:
                 self._neighbour_stats,
                 self._no_flags if fib is None else fib.overflow,
                 self._no_flags if fib is None else fib.candidates.overflow,
-                self._host_flags if cuda else slot,  # the CPU writes the host record itself
+                slot if self._host_flags is None else self._host_flags,
             ],
         )
-        if cuda:
+        if self._host_flags is not None:
             wp.copy(slot, self._host_flags)
 
     def _record_host_flags(self) -> None:
@@ -497,20 +498,23 @@ class Simulation:
         reach = d + self._lag_speed_factor * self._step_estimate * (n - c)
         self._rebuild_planned = reach >= 0.5 * self.skin
 
-    def _after_lagged_rebuild(self) -> None:
+    def _after_lagged_rebuild(self, in_step: bool) -> None:
         """A rebuild under lagged checks: the sticky flag and statistics start again from the
-        new list, the step estimate from the last cycle's (or, at set-up, the initial speeds)."""
+        new list, the step estimate from the last cycle's (or, at set-up, the initial speeds).
+        ``in_step``: rebuilt inside step n, at x^(n); else before the next step."""
         st = self.state
         s = math.sqrt(max(0.0, float(self._neighbour_stats.numpy()[1])))
         if self._build_step is None:
             v = st.particle_velocity.numpy().astype(np.float64)
             s = max(s, float(np.sqrt((v * v).sum(1).max())) * self.dt)
         self._step_estimate = s
-        self._build_step = self.step_count if self._stepping else self.step_count - 1
+        self._build_step = self.step_count if in_step else self.step_count - 1
         st.rebuild_flag.zero_()
         self._neighbour_stats.zero_()
 
-    def _rebuild_neighbours(self) -> None:
+    def _rebuild_neighbours(self, in_step: bool = False) -> None:
+        """Rebuild the contact list at the current positions; ``in_step``: called inside a
+        step, after its kick-drift (the lagged checks' reference step)."""
         from .kernels.neighbours import make_carry_history_kernel
 
         st, md = self.state, self.model
@@ -619,7 +623,7 @@ class Simulation:
         wp.copy(st.position_at_build, st.particle_position)
         self.rebuild_count += 1
         if self._lagged_checks:
-            self._after_lagged_rebuild()
+            self._after_lagged_rebuild(in_step)
 
     def _sort_particles(self) -> None:
         """Renumber the particles along the cells (kernels/particle_sort.py): a stable radix
@@ -1155,11 +1159,7 @@ class Simulation:
                 self.scene.settings.rebuild_interval
                 and self.step_count % self.scene.settings.rebuild_interval == 0
             ):
-                self._stepping = True
-                try:
-                    self._rebuild_neighbours()
-                finally:
-                    self._stepping = False
+                self._rebuild_neighbours(in_step=True)
         self.launcher.run(advance_time, 1, [st.time, wp.float64(self.dt)])
         if self._overlap_fibres():
             # two CPU threads: the fibre advance (fibre arrays only) runs beside the

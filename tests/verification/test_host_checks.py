@@ -66,21 +66,6 @@ def test_a_guard_trips_at_the_next_check_and_says_so() -> None:
     assert 1 <= sim.step_count <= 8  # found at a check no later than K steps after it tripped
 
 
-def test_screw_with_deferred_checks() -> None:
-    scene = ws.load_scene("flexible_screw").with_overrides(
-        {"fills.0.count": 1000, "output.every_steps": 10}
-    )
-    every = ws.Simulation(scene, threads=1)
-    deferred = ws.Simulation(scene, threads=1, check_interval=16)
-    every.step(250)
-    deferred.step(250)
-    assert deferred.stale_list_steps == 0
-    assert every.contact_count() == deferred.contact_count() > 0
-    t1 = np.asarray(every.results["drive_torque"])
-    t2 = np.asarray(deferred.results["drive_torque"])
-    assert np.abs(t1 - t2).max() < 1e-5 * np.abs(t1).max()
-
-
 def test_check_interval_must_be_a_positive_whole_number() -> None:
     with pytest.raises(ws.SceneError, match="check_interval"):
         ws.Simulation(packed_box("half", n=8), check_interval=0)
@@ -158,18 +143,22 @@ def test_lagged_checks_raise_a_guard_within_two_steps() -> None:
     assert 2 <= sim.step_count <= 4
 
 
-def test_screw_with_lagged_checks() -> None:
+@pytest.mark.parametrize("checks", ["deferred", "lagged"])
+def test_screw_with_checks_every_k_steps(checks: str) -> None:
     scene = ws.load_scene("flexible_screw").with_overrides(
         {"fills.0.count": 1000, "output.every_steps": 10}
     )
     every = ws.Simulation(scene, threads=1)
-    lagged = _lagged(scene)
+    if checks == "lagged":
+        other = _lagged(scene)
+    else:
+        other = ws.Simulation(scene, threads=1, check_interval=16)
     every.step(250)
-    lagged.step(250)
-    assert lagged.stale_list_steps == 0
-    assert every.contact_count() == lagged.contact_count() > 0
+    other.step(250)
+    assert other.stale_list_steps == 0
+    assert every.contact_count() == other.contact_count() > 0
     t1 = np.asarray(every.results["drive_torque"])
-    t2 = np.asarray(lagged.results["drive_torque"])
+    t2 = np.asarray(other.results["drive_torque"])
     assert np.abs(t1 - t2).max() < 1e-5 * np.abs(t1).max()
 
 
