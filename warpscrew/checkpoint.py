@@ -498,6 +498,7 @@ def load(
     # lagged host checks: the restored list's displacement is unknown to the host, so the
     # first step rebuilds it (Simulation._plan_step)
     sim._build_step = None
+    sim._pair_entries_key = None  # the batched pair pass maps the loaded list again
     sim._host_flag_step = [-1, -1]
     pr, res = sim.probes, sim.results
     pm = header["probes"]

@@ -468,7 +468,12 @@ class Settings:
     entries adjacent), ``"slot_major"`` (the k-th entries of consecutive particles adjacent:
     coalesced GPU reads: 1.40x on the dense 1M bed on an H100) or ``"auto"`` (slot-major on
     CUDA, particle-major on the CPU);
-    bitwise the same result. ``youngs_softening``: particle E is divided by this. Fibres:
+    bitwise the same result. ``pair_pass``: how the sphere pairs of a half list are evaluated:
+    ``"gather"`` (a thread per sphere walks its entries: kernels/particle_pairs.py, the GPU's
+    and the reference), ``"batched"`` (blocks of spheres, their entries' contact law in one
+    loop that clang vectorises, then a scalar scatter: kernels/pair_batched.py; the CPU
+    backend, a half list, float32 positions and the mindlin model only; bitwise the gather
+    pass) or ``"auto"`` (batched where it applies). ``youngs_softening``: particle E is divided by this. Fibres:
     ``fibre_treatment`` ``"substep"``, ``"axial_scaled"``, ``"quasi_static"`` or ``"rigid"``;
     ``fibre_substeps`` (0: chosen from the bond time step); ``fibre_step_safety``: the fibre
     inner step as a fraction of the explicit bound 2/omega_max (with damping) of the fibre
@@ -510,6 +515,7 @@ class Settings:
     rebuild_interval: int = 0
     contacts_per_particle: int = 16
     pair_list: str = "auto"
+    pair_pass: str = "auto"
     neighbour_layout: str = "auto"
     youngs_softening: float = 1.0
     fibre_treatment: str = "substep"
@@ -536,6 +542,7 @@ class Settings:
         _int_at_least(ent, "rebuild_interval", self.rebuild_interval, 0)
         _int_at_least(ent, "contacts_per_particle", self.contacts_per_particle, 1)
         _choice(ent, "pair_list", self.pair_list, ("auto", "full", "half"))
+        _choice(ent, "pair_pass", self.pair_pass, ("auto", "gather", "batched"))
         _choice(
             ent,
             "neighbour_layout",

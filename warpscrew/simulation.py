@@ -133,6 +133,11 @@ class Simulation:
         self.step_count = 0
         self._build_kernels()
         self._scatter: list[list[wp.array]] = []  # per-thread pair loads (_launch_pairs)
+        # the batched pair pass's entry map and scratch (_ensure_pair_entries), rebuilt when
+        # the list may have changed: a build, a sort, a checkpoint load (which clears the key)
+        self._pair_entries_key: tuple | None = None
+        self._pair_entries: list[wp.array] = []
+        self._pair_entry_capacity = 0
         self._grid = None
         self.rebuild_count = 0
         self.probes = Probes(self)
@@ -278,6 +283,11 @@ class Simulation:
             precision=s.precision,
             uniform=self.model.uniform_particles,
         )
+        self.batched_pairs = self._resolve_pair_pass(cuda)
+        if self.batched_pairs:
+            from .kernels.pair_batched import make_batched_pair_kernel
+
+            self._k_pairs_batched = make_batched_pair_kernel(s.rolling_model != "none")
         # full list: the wall and pair kernels fused into one pass over the spheres, bitwise
         # the two launches (tests/verification/test_pair_list.py; gpu_check on the H200).
         # On by default on CUDA for scenes without fibres since session 7 (H200, dense bed,
@@ -857,6 +867,100 @@ class Simulation:
         else:
             walls()
 
+    def _resolve_pair_pass(self, cuda: bool) -> bool:
+        """Whether the sphere pairs run batched (``settings.pair_pass``,
+        kernels/pair_batched.py): "auto" where it applies (the CPU backend, a half list,
+        float32 positions, the mindlin tangential model), "batched" there or an error."""
+        s = self.scene.settings
+        needs = {
+            "the CPU backend": not cuda,
+            "a half list (settings.pair_list half or auto)": self.half_list,
+            "settings.precision float32": s.precision == "float32",
+            "settings.tangential_model mindlin": s.tangential_model == "mindlin",
+        }
+        if s.pair_pass == "batched" and not all(needs.values()):
+            lacking = ", ".join(k for k, ok in needs.items() if not ok)
+            raise SceneError(
+                "settings",
+                "pair_pass",
+                s.pair_pass,
+                f"'auto' or 'gather' for this run: the batched pass needs the CPU backend, a "
+                f"half list, float32 positions and the mindlin model; it lacks {lacking}",
+            )
+        return s.pair_pass != "gather" and all(needs.values())
+
+    def _ensure_pair_entries(self) -> None:
+        """The batched pass's flat entry map of the current list (kernels/pair_batched.py
+        ``pair_entries``): offsets (an exclusive scan of the counts), sphere and slot of every
+        entry, and the batch scratch of BATCH_CHANNELS x capacity floats; kept while the list
+        is (the same build, sort and arrays), grown by a quarter when the entries outgrow it."""
+        from warp.utils import array_scan
+
+        from .kernels.pair_batched import BATCH_CHANNELS, pair_entries
+
+        st, n = self.state, self.model.particle_count
+        key = (
+            self.rebuild_count,
+            self.sort_count,
+            st.neighbour_count.ptr,
+            st.neighbour_index.ptr,
+            st.capacity,
+            n,
+        )
+        if key == self._pair_entries_key:
+            return
+        if not self._pair_entries or self._pair_entries[0].shape[0] != n:
+            self._pair_entries = [wp.zeros(n, dtype=int, device=self.device)]
+            self._pair_entry_capacity = 0
+        offset = self._pair_entries[0]
+        array_scan(st.neighbour_count[:n], offset, inclusive=False)
+        entries = int(offset.numpy()[-1] + st.neighbour_count.numpy()[n - 1])
+        if entries > self._pair_entry_capacity:
+            cap = max(16, entries + entries // 4)
+            self._pair_entries[1:] = [
+                wp.zeros(cap, dtype=int, device=self.device),  # sphere of each entry
+                wp.zeros(cap, dtype=int, device=self.device),  # its slot in the list
+                wp.zeros(BATCH_CHANNELS * cap, dtype=float, device=self.device),  # the batch
+            ]
+            self._pair_entry_capacity = cap
+        wp.launch(
+            pair_entries,
+            n,
+            inputs=[st.neighbour_count, offset, self._slot_stride(st.capacity)],
+            outputs=self._pair_entries[1:3],
+            device=self.device,
+        )
+        self._pair_entries_key = key
+
+    def _batched_pair_arguments(self, dt: float) -> list:
+        """The batched pair kernel's inputs (without its load outputs and ``first``)."""
+        from .kernels.pair_batched import BATCH_BLOCK
+
+        st, md = self.state, self.model
+        offset, entry_particle, entry_slot, batch = self._pair_entries
+        return [
+            md.particle_radius,
+            md.particle_mass,
+            md.particle_material,
+            md.pairs,
+            st.particle_position,
+            st.particle_velocity,
+            st.particle_angular_velocity,
+            st.neighbour_index,
+            st.neighbour_count,
+            offset,
+            entry_particle,
+            entry_slot,
+            self._slot_stride(st.capacity),
+            self.period,
+            dt,
+            BATCH_BLOCK,
+            md.particle_count,
+            self._pair_entry_capacity,
+            batch,
+            st.neighbour_spring,
+        ]
+
     def _pair_arguments(self, dt: float) -> tuple[list, list]:
         """The pair kernel's inputs and its four load outputs (without ``first``)."""
         st, md = self.state, self.model
@@ -909,12 +1013,20 @@ class Simulation:
         common, main = self._pair_arguments(dt)
         # the second core takes half the pairs unless it is advancing the fibres
         chunk = MIN_CHUNK if self._overlap_fibres() else PAIR_MIN_CHUNK
-        ranges = self.launcher.ranges(n, chunk)
+        kernel, dim = self._k_pairs, n
+        if self.batched_pairs:  # a thread per block of spheres (kernels/pair_batched.py)
+            from .kernels.pair_batched import BATCH_BLOCK
+
+            self._ensure_pair_entries()
+            common = self._batched_pair_arguments(dt)
+            kernel, dim = self._k_pairs_batched, -(-n // BATCH_BLOCK)
+            chunk = max(1, chunk // BATCH_BLOCK)
+        ranges = self.launcher.ranges(dim, chunk)
         if not self.half_list or ranges == 1:
             walls()
             self.launcher.launch(
-                self._k_pairs,
-                n,
+                kernel,
+                dim,
                 inputs=common,
                 outputs=main,
                 min_chunk=chunk,
@@ -940,8 +1052,8 @@ class Simulation:
         if not overlap:
             walls()
         self.launcher.launch_each(
-            self._k_pairs,
-            n,
+            kernel,
+            dim,
             lambda k: common + (main if k == 0 else self._scatter[k - 1]),
             chunk,
             before_first=walls if overlap else None,

@@ -140,6 +140,7 @@ _SETTINGS_FIELDS: tuple[_FieldSpec, ...] = (
     ("rebuild_interval", "settings:rebuildInterval", "int", _ONE),
     ("contacts_per_particle", "settings:contactsPerParticle", "int", _ONE),
     ("pair_list", "settings:pairList", "token", _ONE),
+    ("pair_pass", "settings:pairPass", "token", _ONE),
     ("neighbour_layout", "settings:neighbourLayout", "token", _ONE),
     ("youngs_softening", "settings:youngsSoftening", "double", _ONE),
     ("fibre_treatment", "settings:fibreTreatment", "token", _ONE),
