@@ -1,0 +1,173 @@
+"""The batched pair pass (settings.pair_pass = "batched", kernels/pair_batched.py: the CPU
+default where it applies) is bitwise the gather pass of kernels/particle_pairs.py: its native
+loop evaluates the same Hertz-Mindlin formulas in the same order without FMA contraction, and
+its scatter adds the loads in the same order. So every comparison below is exact, over runs
+long enough to rebuild the list many times (the entry map follows each build), and one
+closed-form Hertz impact pins the pass to the physics itself."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from test_contact_laws import DENSITY, RADIUS, impact, one_sphere_scene
+from test_pair_list import packed_box
+from test_threads import split
+
+import warpscrew as ws
+from warpscrew.contact import effective_youngs, hertz_max_overlap
+from warpscrew.errors import SceneError
+
+
+def pair_state(sim: ws.Simulation) -> list[np.ndarray]:
+    st = sim.state
+    return [
+        sim.positions(),
+        sim.velocities(),
+        st.particle_angular_velocity.numpy(),
+        st.neighbour_spring.numpy(),
+        st.particle_force.numpy(),
+        st.particle_torque.numpy(),
+    ]
+
+
+def assert_bitwise(a: ws.Simulation, b: ws.Simulation) -> None:
+    assert a.contact_count() == b.contact_count() > 0
+    for x, y in zip(pair_state(a), pair_state(b), strict=True):
+        assert np.array_equal(x, y)
+
+
+def two_material_box(**settings) -> ws.Scene:
+    """Polydisperse spheres of two materials (other E, friction, rolling friction per pair)
+    in a box: the pass gathers radius, mass and the pair table per entry."""
+    rng = np.random.default_rng(3)
+    n = 600
+    b = ws.SceneBuilder(gravity=(0.0, 0.0, -9.81))
+    b.add_material("soft", youngs_modulus=5e6, poisson_ratio=0.3, density=2500.0)
+    b.add_material("hard", youngs_modulus=4e7, poisson_ratio=0.25, density=1200.0)
+    b.set_interaction("soft", "soft", restitution=0.5, friction=0.5, rolling_friction=0.05)
+    b.set_interaction("hard", "hard", restitution=0.7, friction=0.3, rolling_friction=0.01)
+    b.set_interaction("soft", "hard", restitution=0.6, friction=0.8, rolling_friction=0.1)
+    k = int(np.ceil(n ** (1 / 3)))
+    idx = np.arange(n)
+    grid = np.stack([idx % k, (idx // k) % k, idx // (k * k)], 1) * 0.0027 + 0.002
+    pos = grid + rng.uniform(-2e-4, 2e-4, size=grid.shape)
+    radii = rng.uniform(7e-4, 1.1e-3, n)
+    vel = rng.normal(0.0, 0.2, size=grid.shape)
+    half = n // 2
+    b.add_spheres(positions=pos[:half], radii=radii[:half], velocities=vel[:half], material="soft")
+    b.add_spheres(positions=pos[half:], radii=radii[half:], velocities=vel[half:], material="hard")
+    b.add_box(lo=(0, 0, 0), hi=(0.025, 0.025, 0.05), material="soft")
+    b.set_settings(**settings)
+    return b.build()
+
+
+def test_auto_picks_the_batched_pass_on_the_cpu_half_list() -> None:
+    assert ws.Simulation(packed_box("auto")).batched_pairs
+    assert not ws.Simulation(packed_box("auto", pair_pass="gather")).batched_pairs
+    assert not ws.Simulation(packed_box("full")).batched_pairs
+    assert not ws.Simulation(packed_box("auto", precision="float64")).batched_pairs
+    assert not ws.Simulation(packed_box("auto", tangential_model="coulomb")).batched_pairs
+
+
+@pytest.mark.parametrize(
+    "overrides,lacking",
+    [
+        ({"pair_list": "full"}, "a half list"),
+        ({"precision": "float64"}, "float32"),
+        ({"tangential_model": "coulomb"}, "mindlin"),
+    ],
+)
+def test_batched_pass_where_it_does_not_apply_is_refused(overrides, lacking) -> None:
+    with pytest.raises(SceneError, match=f"pair_pass.*{lacking}"):
+        ws.Simulation(
+            packed_box(overrides.pop("pair_list", "half"), pair_pass="batched", **overrides)
+        )
+
+
+@pytest.mark.parametrize("rolling", ["constant", "none"])
+def test_batched_pass_is_bitwise_the_gather_pass_on_a_dense_packing(rolling: str) -> None:
+    """343 spheres (two blocks of 256, the second one partial) collide and settle for 600
+    steps: positions, velocities, spins, springs and loads equal to the last bit."""
+    sims = {
+        p: ws.Simulation(packed_box("half", n=343, pair_pass=p, rolling_model=rolling))
+        for p in ("gather", "batched")
+    }
+    assert sims["batched"].batched_pairs and not sims["gather"].batched_pairs
+    for _ in range(3):
+        for sim in sims.values():
+            sim.step(200)
+        assert_bitwise(sims["gather"], sims["batched"])
+    assert sims["batched"].rebuild_count == sims["gather"].rebuild_count > 5
+
+
+def test_two_materials_and_sizes_are_bitwise() -> None:
+    gather = ws.Simulation(two_material_box(pair_pass="gather"))
+    batched = ws.Simulation(two_material_box(pair_pass="batched"))
+    assert not batched.model.uniform_particles  # radius, mass and pair table gathered
+    gather.step(500)
+    batched.step(500)
+    assert_bitwise(gather, batched)
+
+
+def test_two_threads_split_the_blocks_bitwise_the_gather_pass_split() -> None:
+    """Blocks split over two CPU threads, the second range scattering into its own load
+    arrays (Simulation._launch_pairs): bitwise the gather kernel split the same way."""
+    gather = split(ws.Simulation(packed_box("half", n=343, pair_pass="gather")), 2)
+    batched = split(ws.Simulation(packed_box("half", n=343, pair_pass="batched")), 2)
+    batched.step(300)
+    gather.step(300)
+    assert len(batched._scatter) == 1  # the pairs ran in two ranges
+    assert_bitwise(gather, batched)
+
+
+def test_periodic_screw_with_fibres_is_bitwise() -> None:
+    """A screw section: pairs across the periodic seam (images), walls, fibres, the sort of
+    the particles off (few particles) and on: the same torque and particles to the bit."""
+    scene = ws.load_scene("flexible_screw").with_overrides(
+        {"fills.0.count": 600, "output.every_steps": 10, "settings.particle_sort": "cells"}
+    )
+    sims = [
+        ws.Simulation(scene.with_overrides({"settings.pair_pass": p}))
+        for p in ("gather", "batched")
+    ]
+    for sim in sims:
+        sim.step(300)
+    assert sims[1].batched_pairs and sims[1].sort_count > 0
+    assert_bitwise(*sims)
+    assert np.array_equal(sims[0].results["drive_torque"], sims[1].results["drive_torque"])
+
+
+def test_resumed_batched_run_is_bitwise_the_uninterrupted_one(tmp_path) -> None:
+    """A checkpoint reloads the list in place: the entry map is made again from it."""
+    path = tmp_path / "bed.ckpt"
+    whole = ws.Simulation(packed_box("half", n=343))
+    part = ws.Simulation(packed_box("half", n=343))
+    whole.step(400)
+    part.step(150)
+    part.save_checkpoint(str(path))
+    resumed = ws.Simulation.resume(str(path))
+    assert resumed.batched_pairs
+    resumed.step(250)
+    assert_bitwise(whole, resumed)
+
+
+def test_batched_pass_hertz_impact_closed_form() -> None:
+    """Two spheres meet head on at 2 v0 through the batched pass (elastic, frictionless)."""
+    speed, youngs = 0.5, 1e8
+    mat = ws.Material("m", youngs, 0.3, DENSITY)
+    e_star = effective_youngs(mat, mat)
+    m = DENSITY * 4 / 3 * math.pi * RADIUS**3
+    r_star, m_star, v = RADIUS / 2, m / 2, 2 * speed
+    # Hertz (Johnson 1985, 11.2): delta_max = (15 m* v^2 / (16 E* sqrt(R*)))^(2/5),
+    # F_max = 4/3 E* sqrt(R*) delta_max^(3/2)
+    delta_max = hertz_max_overlap(r_star, m_star, e_star, v)
+    force_max = 4 / 3 * e_star * math.sqrt(r_star) * delta_max**1.5
+    scene = one_sphere_scene(youngs=youngs, speed=speed, pair=True)
+    sim = ws.Simulation(scene.with_overrides({"settings.pair_pass": "batched"}))
+    assert sim.batched_pairs
+    overlap, force, _duration, exit_speed = impact(sim, pair=True)
+    assert overlap == pytest.approx(delta_max, rel=0.01)
+    assert force == pytest.approx(force_max, rel=0.01)
+    assert exit_speed == pytest.approx(speed, rel=0.01)  # e = 1: elastic
