@@ -177,7 +177,9 @@ def screw(
     under a conditional graph node on CUDA: FibreCoupling.conditional_build_on_cuda) or
     "name=value" (settings.name = value, a number or a choice: e.g. fibre_step_safety=0.8)
     or "deferred" (Simulation.lagged_checks off: host checks every K steps, each a
-    synchronisation);
+    synchronisation). Without "all_segments" the variant pins the grid search, so the engine's
+    CUDA default since session 11 (all_segments under a conditional node, settings
+    fibre_candidate_search = auto) is the variant "...:all_segments:conditional";
     ``layout``: the contact list's ``settings.neighbour_layout``."""
     import warpscrew as ws
 

@@ -28,6 +28,11 @@ FIBRE_CANDIDATES = 32
 MAX_FIBRE_CANDIDATES = 512
 
 
+#: the largest particles x segments tests of one grid-free build of the particle-fibre list that
+#: fibre_candidate_search = "auto" takes on CUDA (the default screw: 10 000 x 800 = 8.0e6)
+ALL_SEGMENTS_MAX_TESTS = 1 << 24
+
+
 class FibreCandidates:
     """The particle-fibre Verlet list (kernels/fibre_coupling.py ``fibre_candidates``): per
     particle the segments (with periodic image) within r_i + L_seg/2 + r_f + skin of it at the
@@ -243,18 +248,24 @@ class FibreCoupling:
         from .kernels.fibre_coupling import fibre_candidate_kernels
 
         periodic = sim.screw is not None and sim.screw.periodic
-        # "auto" keeps the grid until the all_segments search is measured on a GPU
-        # (benchmarks/README.md, session 9)
-        self.candidate_search = (
-            "grid" if s.fibre_candidate_search == "auto" else s.fibre_candidate_search
-        )
+        # "auto": on CUDA the grid-free search where its particles x segments tests per build
+        # stay few, under a conditional graph node (below): H100, default screw (8.0e6
+        # tests), lagged checks, 0.164-0.176 against 0.201 ms/step with the grid, the same
+        # torque within 1.4e-4 (benchmarks/README.md, session 11); the grid on the CPU, where
+        # a build of all pairs would cost a full pass of 8e6 tests
+        cuda = wp.get_device(dev).is_cuda
+        if s.fibre_candidate_search == "auto":
+            few = n * self.segment_count <= ALL_SEGMENTS_MAX_TESTS
+            self.candidate_search = "all_segments" if cuda and few else "grid"
+        else:
+            self.candidate_search = s.fibre_candidate_search
         self._k_candidates = fibre_candidate_kernels(periodic, s.precision, self.candidate_search)
         # CUDA: build the list under a conditional graph node (wp.capture_if) on the device
-        # flag, as the CPU does. Off by default: with the hash grid inside, the H200 refused
-        # to instantiate such a step graph (session 7); the all_segments build has only
-        # kernels in its body. This attribute switches it on (benchmarks/gpu_suite.py
-        # "conditional"); unmeasured on a GPU so far.
-        self.conditional_build_on_cuda = False
+        # flag, as the CPU does, so the steps between builds launch none of it. For the
+        # all_segments build only: with the hash grid inside, the H200 refused to instantiate
+        # such a step graph (session 7); the all_segments build has only kernels in its body.
+        # Measured in session 11 (above); benchmarks/gpu_suite.py "conditional" A/Bs it.
+        self.conditional_build_on_cuda = self.candidate_search == "all_segments"
         # the rebuild flag is set by the neighbour list's own displacement tests
         from .kernels.neighbours import displacement_kernel
 

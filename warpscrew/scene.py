@@ -497,7 +497,8 @@ class Settings:
     at 400 rpm, so the neighbour list's 0.3 rebuilt it every 2 steps, 1.2 every ~16).
     ``fibre_candidate_search``: how that list is built: ``"grid"`` (a hash grid of the segment
     midpoints), ``"all_segments"`` (every particle tests every midpoint: no grid, particles x
-    segments tests per build) or ``"auto"`` (the grid; see warpscrew/coupling.py). The same
+    segments tests per build) or ``"auto"`` (on CUDA all_segments, built under a conditional
+    graph node, while particles x segments <= 2^24; else the grid; warpscrew/coupling.py). The same
     candidates either way, listed in another order, so the contact sums differ by rounding.
     ``cuda_graphs``: capture repeated launch sequences in CUDA
     graphs (no effect on the CPU; off only to measure what they save).

@@ -915,7 +915,7 @@ class Simulation:
         offset = self._pair_entries[0]
         array_scan(st.neighbour_count[:n], offset, inclusive=False)
         entries = int(offset.numpy()[-1] + st.neighbour_count.numpy()[n - 1])
-        if entries > self._pair_entry_capacity:
+        if len(self._pair_entries) < 4 or entries > self._pair_entry_capacity:
             cap = max(16, entries + entries // 4)
             self._pair_entries[1:] = [
                 wp.zeros(cap, dtype=int, device=self.device),  # sphere of each entry
