@@ -197,6 +197,35 @@ class Simulation:
             pending: kick_drift_kernel(prec, pending, self._rebuild_test)
             for pending in (False, True)
         }
+        # the CPU's batched variant (batch_kick_drift): float32, without the statistics
+        self._kick_drift_block = None
+        if (
+            getattr(self, "_batch_kick_drift_on", True)
+            and not wp.get_device(self.device).is_cuda
+            and prec == "float32"
+            and self._rebuild_test != "stats"
+        ):
+            from .kernels.integrate_batched import KICK_BLOCK, make_batched_kick_drift_kernel
+
+            self._kick_drift_block = KICK_BLOCK
+            self._k_kick_drift = {
+                pending: make_batched_kick_drift_kernel(pending, self._rebuild_test == "flag")
+                for pending in (False, True)
+            }
+
+    @property
+    def batch_kick_drift(self) -> bool:
+        """Whether the first half kick and drift run batched for the CPU's vector units
+        (kernels/integrate_batched.py: blocks of spheres in one clang-vectorised loop, bitwise
+        the per-sphere kernel; 10k bed, one thread: see benchmarks/README.md, session 11).
+        The default on the CPU with float32 positions and the rebuild test of host checks
+        every step or none; set False for the per-sphere kernel."""
+        return self._kick_drift_block is not None
+
+    @batch_kick_drift.setter
+    def batch_kick_drift(self, on: bool) -> None:
+        self._batch_kick_drift_on = bool(on)
+        self.fuse_rebuild_test = self.fuse_rebuild_test  # the kernels again
 
     def _resolve_particle_sort(self) -> str:
         """settings.particle_sort for this run: "cells", "morton" or "off"."""
@@ -1240,9 +1269,18 @@ class Simulation:
             if self.check_interval == 1 and fused_test:
                 st.rebuild_flag.zero_()
             inputs, outputs = self._kick_drift_arguments()
-            self.launcher.launch(
-                self._k_kick_drift[self._kick_pending], n, inputs=inputs, outputs=outputs
-            )
+            kernel = self._k_kick_drift[self._kick_pending]
+            block = self._kick_drift_block
+            if block is None:
+                self.launcher.launch(kernel, n, inputs=inputs, outputs=outputs)
+            else:  # a thread per block of spheres (kernels/integrate_batched.py)
+                self.launcher.launch(
+                    kernel,
+                    -(-n // block),
+                    inputs=[*inputs, block, n],
+                    outputs=outputs,
+                    min_chunk=max(1, MIN_CHUNK // block),
+                )
             self._kick_pending = False
             if self._lagged_checks:
                 if self._rebuild_test != "stats":

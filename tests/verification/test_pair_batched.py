@@ -171,3 +171,57 @@ def test_batched_pass_hertz_impact_closed_form() -> None:
     assert overlap == pytest.approx(delta_max, rel=0.01)
     assert force == pytest.approx(force_max, rel=0.01)
     assert exit_speed == pytest.approx(speed, rel=0.01)  # e = 1: elastic
+
+
+# ---- the batched kick-drift (kernels/integrate_batched.py, Simulation.batch_kick_drift) ----
+
+
+@pytest.mark.parametrize("fused_test", [True, False], ids=["rebuild-test-fused", "apart"])
+def test_batched_kick_drift_is_bitwise_the_per_sphere_kernel(fused_test: bool) -> None:
+    """Both kick variants (with the deferred second half kick of the fused kicks, and
+    without: the last step of each step() call), with and without the fused rebuild test:
+    positions, velocities and spins equal to the last bit after 600 steps."""
+    sims = {}
+    for batched in (False, True):
+        sim = ws.Simulation(packed_box("half", n=343))
+        sim.fuse_rebuild_test = fused_test
+        sim.batch_kick_drift = batched
+        assert sim.batch_kick_drift == batched and sim.fuse_kicks
+        sims[batched] = sim
+    for _ in range(3):
+        for sim in sims.values():
+            sim.step(200)
+        assert_bitwise(sims[False], sims[True])
+    assert sims[True].rebuild_count == sims[False].rebuild_count > 5
+
+
+def test_batched_kick_drift_split_over_two_threads() -> None:
+    a = split(ws.Simulation(packed_box("half", n=343)), 2)
+    b = split(ws.Simulation(packed_box("half", n=343)), 2)
+    a.batch_kick_drift = False
+    a.step(300)
+    b.step(300)
+    assert b.batch_kick_drift
+    assert_bitwise(a, b)
+
+
+@pytest.mark.parametrize(
+    "velocity,message",
+    [((50.0, 0.0, 0.0), "moved .* in one step"), ((math.nan, 0.0, 0.0), "non-finite state")],
+)
+def test_batched_kick_drift_guards_name_the_same_particle(velocity, message) -> None:
+    """A sphere given a tunnelling speed (50 m/s: 50 m/s x dt is more than the allowed
+    fraction of its radius) or a NaN velocity trips the guard in the step it happens, naming
+    the same particle as the per-sphere kernel."""
+    errors = []
+    for batched in (False, True):
+        sim = ws.Simulation(packed_box("half", n=343))
+        sim.batch_kick_drift = batched
+        sim.step(5)
+        v = sim.state.particle_velocity.numpy()
+        v[300] = velocity
+        sim.state.particle_velocity.assign(v)
+        with pytest.raises(ws.StabilityError, match=message) as info:
+            sim.step(1)
+        errors.append(str(info.value))
+    assert errors[0] == errors[1] and "particle 300 " in errors[1]
