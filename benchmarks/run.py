@@ -4,8 +4,10 @@
 
 For every size of the settling bed (the LIGGGHTS peer scene of ``benchmarks/peers/bed.py``) and
 for the packaged screw, the engine's layout variants that must give the same physics are run
-one after the other on the chosen device (the CPU: the half and the full neighbour list; CUDA:
-the full list, plus the half list with ``--all-variants``). Before a speed is reported the
+one after the other on the chosen device (the CPU: the half list with its batched pair pass,
+the half list with the gather pass and the full list; CUDA: the full list, plus the half list
+with ``--all-variants``). A variant is ``pair_list[:pair_pass]`` (``settings.pair_list``,
+``settings.pair_pass``; the pass left to ``auto`` when not given). Before a speed is reported the
 variants are compared:
 
 * bed: the mean sphere-centre height after the warm-up and the timed block agrees within
@@ -36,10 +38,19 @@ from benchmarks.settling_bed import DEFAULT_TOLERANCE, build_scene
 
 
 def variants_for(device: str, all_variants: bool) -> list[str]:
-    """The pair-list layouts to run on ``device`` (the first is the device's default)."""
+    """The pair-list layouts and passes to run on ``device`` (the first is its default)."""
     if device.startswith("cuda"):
         return ["full", "half"] if all_variants else ["full"]
-    return ["half", "full"]
+    return ["half", "half:gather", "full"]
+
+
+def variant_settings(variant: str) -> dict[str, str]:
+    """``pair_list[:pair_pass]`` as scene overrides."""
+    pair_list, _, pair_pass = variant.partition(":")
+    out = {"settings.pair_list": pair_list}
+    if pair_pass:
+        out["settings.pair_pass"] = pair_pass
+    return out
 
 
 def timed_record(
@@ -73,29 +84,29 @@ def timed_record(
     }
 
 
-def bed_run(n: int, pair_list: str, device: str, warmup: int, steps: int) -> dict:
-    """Warm up, then time ``steps`` steps of the N-sphere bed with ``pair_list``; the mean
+def bed_run(n: int, variant: str, device: str, warmup: int, steps: int) -> dict:
+    """Warm up, then time ``steps`` steps of the N-sphere bed in ``variant``; the mean
     sphere height after the warm-up and at the end go into the record."""
     import warpscrew as ws
 
     def mean_z(sim) -> float:
         return bedmod.bed_stats(np.asarray(sim.positions()))["mean_z_m"]
 
-    scene = build_scene(bedmod.make_bed(n)).with_overrides({"settings.pair_list": pair_list})
+    scene = build_scene(bedmod.make_bed(n)).with_overrides(variant_settings(variant))
     sim = ws.Simulation(scene, device=device)
     z_warm: list[float] = []
-    rec = timed_record(sim, pair_list, warmup, steps, lambda s: z_warm.append(mean_z(s)))
+    rec = timed_record(sim, variant, warmup, steps, lambda s: z_warm.append(mean_z(s)))
     return {**rec, "mean_z_warmup_end_m": z_warm[0], "mean_z_m": mean_z(sim)}
 
 
-def screw_run(pair_list: str, device: str, warmup: int, steps: int) -> dict:
+def screw_run(variant: str, device: str, warmup: int, steps: int) -> dict:
     """The packaged default screw: warm up, then time ``steps`` steps; the mean drive torque
     over the frames of the timed steps goes into the record."""
     import warpscrew as ws
 
     # probe frames every 10 steps so a short timed block has a torque series
     scene = ws.load_scene("flexible_screw").with_overrides(
-        {"settings.pair_list": pair_list, "output.every_steps": 10}
+        {**variant_settings(variant), "output.every_steps": 10}
     )
     sim = ws.Simulation(scene, device=device)
     frames: list[int] = []
@@ -103,7 +114,7 @@ def screw_run(pair_list: str, device: str, warmup: int, steps: int) -> dict:
     def count_frames(s) -> None:
         frames.append(len(s.results["drive_torque"]) if "drive_torque" in s.results.keys() else 0)
 
-    rec = timed_record(sim, pair_list, warmup, steps, count_frames)
+    rec = timed_record(sim, variant, warmup, steps, count_frames)
     torque = np.asarray(sim.results["drive_torque"], dtype=np.float64)[frames[0] :]
     return {
         **rec,

@@ -50,6 +50,57 @@ BATCH_CONTACT = 11  # 1 in contact, else 0
 BATCH_SPRING = 12  # 12-14: the new spring [m]
 BATCH_CHANNELS = 15
 
+#: The Hertz-Mindlin law of kernels/contact_law.py (``hertz_mindlin``) in C++, op for op, on
+#: named float variables: in ``overlap``, unit normal ``nx ny nz`` (other -> this), relative
+#: contact velocity ``vx vy vz``, the old spring at ``sp[3 slot + c]``, ``radius`` R*, ``mass`` m*,
+#: ``E`` E*, ``tG`` / ``tM`` / ``p`` (the pair's G* and mu as tG[p], tM[p]), ``zeta``, ``dt``,
+#: ``s56`` = sqrt(5/6); out ``fn`` (the clamped normal force), ``fx fy fz`` (the total force)
+#: and ``xx xy xz`` (the new spring). Shared by the batched pair and wall loops.
+HERTZ_MINDLIN_CPP = r"""
+    // hertz_normal, clamped at zero
+    const float normal_speed = -(vx * nx + vy * ny + vz * nz);
+    const float sqrt_rd = sqrtf(radius * overlap);
+    const float kn = 2.0f * E * sqrt_rd;
+    const float elastic = (4.0f / 3.0f) * E * sqrt_rd * overlap;
+    const float dn = 2.0f * s56 * zeta * sqrtf(kn * mass);
+    float fn = elastic - dn * (-normal_speed);
+    fn = fn >= 0.0f ? fn : 0.0f;
+    const float tvx = vx + normal_speed * nx;
+    const float tvy = vy + normal_speed * ny;
+    const float tvz = vz + normal_speed * nz;
+    // mindlin_tangential
+    const float sx = sp[3 * slot], sy = sp[3 * slot + 1], sz = sp[3 * slot + 2];
+    const float length_old = sqrtf(sx * sx + sy * sy + sz * sz);
+    const float sn = sx * nx + sy * ny + sz * nz;
+    float xx = sx - sn * nx, xy = sy - sn * ny, xz = sz - sn * nz;
+    const float length_new = sqrtf(xx * xx + xy * xy + xz * xz);
+    const bool rotate = length_new > 1.0e-30f;
+    const float scale = length_old / length_new;
+    xx = (rotate ? xx * scale : xx) + tvx * dt;
+    xy = (rotate ? xy * scale : xy) + tvy * dt;
+    xz = (rotate ? xz * scale : xz) + tvz * dt;
+    const float kt = 8.0f * tG[p] * sqrtf(radius * overlap);
+    const float dt_damping = 2.0f * s56 * zeta * sqrtf(kt * mass);
+    float fx = (-kt) * xx - dt_damping * tvx;
+    float fy = (-kt) * xy - dt_damping * tvy;
+    float fz = (-kt) * xz - dt_damping * tvz;
+    const float limit = tM[p] * fn;
+    const float magnitude = sqrtf(fx * fx + fy * fy + fz * fz);
+    const bool slide = magnitude > limit;
+    const bool positive = magnitude > 0.0f;
+    const float cap = limit / magnitude;
+    fx = slide ? (positive ? fx * cap : 0.0f) : fx;
+    fy = slide ? (positive ? fy * cap : 0.0f) : fy;
+    fz = slide ? (positive ? fz * cap : 0.0f) : fz;
+    const bool reset = slide && kt > 0.0f;
+    xx = reset ? (-(fx + dt_damping * tvx)) / kt : xx;
+    xy = reset ? (-(fy + dt_damping * tvy)) / kt : xy;
+    xz = reset ? (-(fz + dt_damping * tvz)) / kt : xz;
+    fx = fx + fn * nx;
+    fy = fy + fn * ny;
+    fz = fz + fn * nz;
+"""
+
 _LAW = r"""
 #pragma clang fp contract(off)
 const int* __restrict ep = entry_particle.data;
@@ -103,48 +154,7 @@ for (int e = e0; e < e1; ++e) {
     const float radius = ri * rj / (ri + rj);
     const float mass = mi * mj / (mi + mj);
     const float E = tE[p], zeta = tZ[p];
-    // hertz_normal, clamped at zero
-    const float normal_speed = -(vx * nx + vy * ny + vz * nz);
-    const float sqrt_rd = sqrtf(radius * overlap);
-    const float kn = 2.0f * E * sqrt_rd;
-    const float elastic = (4.0f / 3.0f) * E * sqrt_rd * overlap;
-    const float dn = 2.0f * s56 * zeta * sqrtf(kn * mass);
-    float fn = elastic - dn * (-normal_speed);
-    fn = fn >= 0.0f ? fn : 0.0f;
-    const float tvx = vx + normal_speed * nx;
-    const float tvy = vy + normal_speed * ny;
-    const float tvz = vz + normal_speed * nz;
-    // mindlin_tangential
-    const float sx = sp[3 * slot], sy = sp[3 * slot + 1], sz = sp[3 * slot + 2];
-    const float length_old = sqrtf(sx * sx + sy * sy + sz * sz);
-    const float sn = sx * nx + sy * ny + sz * nz;
-    float xx = sx - sn * nx, xy = sy - sn * ny, xz = sz - sn * nz;
-    const float length_new = sqrtf(xx * xx + xy * xy + xz * xz);
-    const bool rotate = length_new > 1.0e-30f;
-    const float scale = length_old / length_new;
-    xx = (rotate ? xx * scale : xx) + tvx * dt;
-    xy = (rotate ? xy * scale : xy) + tvy * dt;
-    xz = (rotate ? xz * scale : xz) + tvz * dt;
-    const float kt = 8.0f * tG[p] * sqrtf(radius * overlap);
-    const float dt_damping = 2.0f * s56 * zeta * sqrtf(kt * mass);
-    float fx = (-kt) * xx - dt_damping * tvx;
-    float fy = (-kt) * xy - dt_damping * tvy;
-    float fz = (-kt) * xz - dt_damping * tvz;
-    const float limit = tM[p] * fn;
-    const float magnitude = sqrtf(fx * fx + fy * fy + fz * fz);
-    const bool slide = magnitude > limit;
-    const bool positive = magnitude > 0.0f;
-    const float cap = limit / magnitude;
-    fx = slide ? (positive ? fx * cap : 0.0f) : fx;
-    fy = slide ? (positive ? fy * cap : 0.0f) : fy;
-    fz = slide ? (positive ? fz * cap : 0.0f) : fz;
-    const bool reset = slide && kt > 0.0f;
-    xx = reset ? (-(fx + dt_damping * tvx)) / kt : xx;
-    xy = reset ? (-(fy + dt_damping * tvy)) / kt : xy;
-    xz = reset ? (-(fz + dt_damping * tvz)) / kt : xz;
-    fx = fx + fn * nx;
-    fy = fy + fn * ny;
-    fz = fz + fn * nz;
+    HERTZ_MINDLIN
     // the loads: F on i, (-a_i n) x F on i, (-a_j n) x F on j
     const float cx = (-arm_j) * nx, cy = (-arm_j) * ny, cz = (-arm_j) * nz;
     out[0 * bs + e] = contact ? fx : 0.0f;
@@ -233,7 +243,9 @@ def make_batched_pair_kernel(rolling: bool):
     (kernels/particle_pairs.py ``make_pair_kernel``) plus the entry map, ``block``, the
     sphere count, the batch and its stride; ``first``: the first block of this launch (CPU
     threads: warpscrew/parallel.py)."""
-    law = _LAW.replace("ROLLING_LAW", _ROLLING_LAW if rolling else "")
+    law = _LAW.replace("ROLLING_LAW", _ROLLING_LAW if rolling else "").replace(
+        "HERTZ_MINDLIN", HERTZ_MINDLIN_CPP
+    )
     scatter = (
         _SCATTER.replace("ROLLING_SUM", "rb += out[9 * bs + e];" if rolling else "")
         .replace("ROLLING_SCATTER", "R[j] += out[10 * bs + e];" if rolling else "")
