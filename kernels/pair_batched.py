@@ -28,6 +28,9 @@ IEEE add, multiply, divide and square root round the same in a vector lane as in
 register; a lane out of contact computes values the selects drop. The scatter adds in the
 one-pass kernel's order. So the result is bitwise the one-pass kernel's
 (tests/verification/test_pair_batched.py), and that kernel stays the reference and the GPU's.
+On several CPU threads the ranges end at block boundaries, not where the one-pass kernel's
+split, so the loads scattered across a range boundary may be summed in another grouping
+(float32 rounding, as between one and two threads).
 Float32 positions and the Mindlin tangential model only (Simulation picks the one-pass kernel
 otherwise).
 """

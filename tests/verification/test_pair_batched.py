@@ -1,7 +1,8 @@
 """The batched pair pass (settings.pair_pass = "batched", kernels/pair_batched.py: the CPU
 default where it applies) is bitwise the gather pass of kernels/particle_pairs.py: its native
 loop evaluates the same Hertz-Mindlin formulas in the same order without FMA contraction, and
-its scatter adds the loads in the same order. So every comparison below is exact, over runs
+its scatter adds the loads in the same order. So every comparison below is exact (but one:
+two CPU threads split at other points), over runs
 long enough to rebuild the list many times (the entry map follows each build), and one
 closed-form Hertz impact pins the pass to the physics itself."""
 
@@ -111,15 +112,21 @@ def test_two_materials_and_sizes_are_bitwise() -> None:
     assert_bitwise(gather, batched)
 
 
-def test_two_threads_split_the_blocks_bitwise_the_gather_pass_split() -> None:
+def test_two_threads_split_the_blocks_like_the_gather_pass() -> None:
     """Blocks split over two CPU threads, the second range scattering into its own load
-    arrays (Simulation._launch_pairs): bitwise the gather kernel split the same way."""
+    arrays (Simulation._launch_pairs). The ranges end at a block boundary (sphere 256 here)
+    where the gather pass splits the spheres evenly (171), so the scattered loads may be
+    summed in another grouping: as for one thread against two (test_threads.py), 300 steps
+    of dense collisions stay within 1e-6 of a radius."""
     gather = split(ws.Simulation(packed_box("half", n=343, pair_pass="gather")), 2)
     batched = split(ws.Simulation(packed_box("half", n=343, pair_pass="batched")), 2)
     batched.step(300)
     gather.step(300)
-    assert len(batched._scatter) == 1  # the pairs ran in two ranges
-    assert_bitwise(gather, batched)
+    assert len(batched._scatter) == 1 and batched.launcher.chunks(2, 1) == [(0, 1), (1, 1)]
+    assert batched.contact_count() == gather.contact_count() > 0
+    assert np.abs(batched.positions() - gather.positions()).max() < 1e-9  # [m]
+    dv = np.abs(batched.velocities() - gather.velocities()).max()
+    assert dv < 1e-4 * np.abs(gather.velocities()).max()
 
 
 def test_periodic_screw_with_fibres_is_bitwise() -> None:
@@ -196,6 +203,7 @@ def test_batched_kick_drift_is_bitwise_the_per_sphere_kernel(fused_test: bool) -
 
 
 def test_batched_kick_drift_split_over_two_threads() -> None:
+    """The kick-drift writes only its own spheres, so any split is bitwise."""
     a = split(ws.Simulation(packed_box("half", n=343)), 2)
     b = split(ws.Simulation(packed_box("half", n=343)), 2)
     a.batch_kick_drift = False
