@@ -177,8 +177,11 @@ def screw(
     under a conditional graph node on CUDA: FibreCoupling.conditional_build_on_cuda) or
     "name=value" (settings.name = value, a number or a choice: e.g. fibre_step_safety=0.8)
     or "deferred" (Simulation.lagged_checks off: host checks every K steps, each a
-    synchronisation). Without "all_segments" the variant pins the grid search, so the engine's
-    CUDA default since session 11 (all_segments under a conditional node, settings
+    synchronisation) or "fast_fibres" (an experiment, not an engine option: the per-block or
+    per-warp fibre kernel's module compiled with Warp's ``fast_math``, NVRTC
+    ``--use_fast_math``: approximate division and square root, denormals flushed).
+    Without "all_segments" the variant pins the grid search, so the engine's CUDA default
+    since session 11 (all_segments under a conditional node, settings
     fibre_candidate_search = auto) is the variant "...:all_segments:conditional";
     ``layout``: the contact list's ``settings.neighbour_layout``."""
     import warpscrew as ws
@@ -190,7 +193,16 @@ def screw(
     all_segments = "all_segments" in parts[2:]
     conditional = "conditional" in parts[2:]
     deferred = "deferred" in parts[2:]
-    flags = ("one_stream", "fused", "apart_kicks", "all_segments", "conditional", "deferred")
+    fast_fibres = "fast_fibres" in parts[2:]
+    flags = (
+        "one_stream",
+        "fused",
+        "apart_kicks",
+        "all_segments",
+        "conditional",
+        "deferred",
+        "fast_fibres",
+    )
     # "name=value" extras set settings.name (a number or a choice), e.g. fibre_step_safety=0.8
     settings = dict(x.split("=", 1) for x in parts[2:] if "=" in x)
     parts = parts[:2] + [x for x in parts[2:] if x not in flags and "=" not in x]
@@ -218,6 +230,11 @@ def screw(
     sim.fibres.conditional_build_on_cuda = conditional
     if deferred:  # host checks every K steps, each a synchronisation (the session-9 path)
         sim.lagged_checks = False
+    if fast_fibres:  # before the first launch compiles the fibre kernel's (unique) module
+        kernel = getattr(sim.fibres.system, "_block_kernel", None)
+        if kernel is None:
+            raise SystemExit(f"{variant}: fast_fibres needs the per_block or per_warp kernel")
+        kernel.module.options["fast_math"] = True
     sim.step(warmup)
     sim.synchronize()
     frames0 = len(sim.results.series.get("drive_torque", []))
