@@ -441,7 +441,7 @@ class TimeStep:
 
 
 # settings that choose how, not what, is computed (bitwise-equal results): not in the hash
-EXECUTION_SETTINGS = ("fibre_kernel", "cuda_graphs", "neighbour_layout")
+EXECUTION_SETTINGS = ("fibre_kernel", "cuda_graphs", "neighbour_layout", "pair_pass")
 
 # the largest settings.fibre_step_safety accepted: plucked fibres diverge at 0.94-1.02 of the
 # damped explicit bound (docs/fibres.md, "Time step"), so 0.8 keeps a margin of >= 1.17

@@ -1667,7 +1667,8 @@ class Simulation:
         ``device`` defaults to the one it was written on, ``check_interval`` to the saved one
         on that device (its host-check schedule continues) and to the device's default on
         another. With ``scene``, a checkpoint of another scene is refused, and the scene's
-        execution settings (``fibre_kernel``, ``cuda_graphs``, ``neighbour_layout``: how, not
+        execution settings (``fibre_kernel``, ``cuda_graphs``, ``neighbour_layout``,
+        ``pair_pass``: how, not
         what, is computed) replace the saved ones. Raises
         :class:`~warpscrew.CheckpointError` for another warpscrew version, another scene or a
         corrupt file."""

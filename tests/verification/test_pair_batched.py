@@ -233,3 +233,18 @@ def test_batched_kick_drift_guards_name_the_same_particle(velocity, message) -> 
             sim.step(1)
         errors.append(str(info.value))
     assert errors[0] == errors[1] and "particle 300 " in errors[1]
+
+
+def test_checkpoint_of_the_gather_pass_resumes_batched(tmp_path) -> None:
+    """settings.pair_pass is an execution setting (scene.EXECUTION_SETTINGS): a run saved
+    with the gather pass resumes with the batched one and goes on bitwise."""
+    path = tmp_path / "bed.ckpt"
+    whole = ws.Simulation(packed_box("half", n=343, pair_pass="gather"))
+    part = ws.Simulation(packed_box("half", n=343, pair_pass="gather"))
+    whole.step(400)
+    part.step(150)
+    part.save_checkpoint(str(path))
+    resumed = ws.Simulation.resume(str(path), scene=packed_box("half", n=343, pair_pass="batched"))
+    assert resumed.batched_pairs and not part.batched_pairs
+    resumed.step(250)
+    assert_bitwise(whole, resumed)
