@@ -1668,8 +1668,7 @@ class Simulation:
         on that device (its host-check schedule continues) and to the device's default on
         another. With ``scene``, a checkpoint of another scene is refused, and the scene's
         execution settings (``fibre_kernel``, ``cuda_graphs``, ``neighbour_layout``,
-        ``pair_pass``: how, not
-        what, is computed) replace the saved ones. Raises
+        ``pair_pass``: how, not what, is computed) replace the saved ones. Raises
         :class:`~warpscrew.CheckpointError` for another warpscrew version, another scene or a
         corrupt file."""
         from .checkpoint import load
