@@ -248,3 +248,16 @@ def test_checkpoint_of_the_gather_pass_resumes_batched(tmp_path) -> None:
     assert resumed.batched_pairs and not part.batched_pairs
     resumed.step(250)
     assert_bitwise(whole, resumed)
+
+
+def test_slot_major_list_is_bitwise() -> None:
+    """The entry map follows the list layout (kernels/neighbours.py list_slot): a slot-major
+    list on the CPU gives the same bits through either pass."""
+    sims = [
+        ws.Simulation(packed_box("half", n=343, pair_pass=p, neighbour_layout="slot_major"))
+        for p in ("gather", "batched")
+    ]
+    assert all(sim.slot_major for sim in sims) and sims[1].batched_pairs
+    for sim in sims:
+        sim.step(400)
+    assert_bitwise(*sims)
