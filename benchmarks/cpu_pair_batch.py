@@ -33,6 +33,7 @@ import functools
 import warp as wp
 from warpscrew.kernels.contact_law import SQRT_5_6
 from warpscrew.kernels.neighbours import list_slot
+from warpscrew.kernels.pair_batched import pair_entries
 from warpscrew.kernels.particle_contact import PairParams
 from warpscrew.kernels.precision import image_shift, position_vector
 
@@ -324,25 +325,6 @@ def make_pair_scatter_kernel(rolling: bool):
         wp.atomic_add(particle_contacts, i, contacts)
 
     return pair_scatter
-
-
-@wp.kernel
-def pair_entries(
-    # state in
-    neighbour_count: wp.array(dtype=int),
-    entry_offset: wp.array(dtype=int),
-    # parameters
-    slot_stride: wp.vec2i,
-    # outputs
-    entry_particle: wp.array(dtype=int),
-    entry_slot: wp.array(dtype=int),
-):
-    """The flat entry map of a list: entry_offset[i] + k -> (i, slot of (i, k))."""
-    i = wp.tid()
-    e0 = entry_offset[i]
-    for k in range(neighbour_count[i]):
-        entry_particle[e0 + k] = i
-        entry_slot[e0 + k] = list_slot(i, k, slot_stride)
 
 
 def main() -> None:

@@ -12,7 +12,7 @@ compiled by Warp's clang with its ``-march=native``):
        the contact's spring, and evaluate the Hertz-Mindlin law with history and the pair
        loads. ``restrict`` pointers and ``#pragma clang loop vectorize(assume_safety)`` let
        clang vectorise it with gathers (AVX2: 8 entries per instruction), branches as selects.
-       The results go to ``batch[c * batch_stride + e]``, channels ``BATCH_*``.
+       The results go to ``batch[c * batch_stride + e]`` (channels: ``BATCH_CHANNELS``).
     2. scatter (scalar): per sphere i of the block, its springs back into the list, its
        entries' loads summed on i and, with the opposite sign, scattered to j (F_j = -F_i).
 
@@ -38,19 +38,17 @@ otherwise).
 import functools
 
 import warp as wp
+from warpscrew.kernels.neighbours import list_slot
 from warpscrew.kernels.particle_contact import PairParams
 
 #: spheres per block: a block's entries (about 3.6 per sphere on a dense bed) are one
 #: vectorised loop, then its spheres one scatter loop
 BATCH_BLOCK = 256
 
-BATCH_FORCE = 0  # 0-2: the force on i [N]
-BATCH_TORQUE_I = 3  # 3-5: (-a_i n) x F [N m]
-BATCH_TORQUE_J = 6  # 6-8: (-a_j n) x F [N m]
-BATCH_ROLLING_I = 9  # mu_r F_n a_i [N m]
-BATCH_ROLLING_J = 10  # mu_r F_n a_j [N m]
-BATCH_CONTACT = 11  # 1 in contact, else 0
-BATCH_SPRING = 12  # 12-14: the new spring [m]
+#: channels per entry of the batch, written by the law loop and read by the scatter loop (the
+#: C++ indexes them by number): 0-2 the force on i [N], 3-5 (-a_i n) x F and 6-8 (-a_j n) x F
+#: [N m], 9 and 10 the rolling budgets mu_r F_n a_i and mu_r F_n a_j [N m], 11 the contact flag
+#: (1 or 0), 12-14 the new spring [m]
 BATCH_CHANNELS = 15
 
 #: The Hertz-Mindlin law of kernels/contact_law.py (``hertz_mindlin``) in C++, op for op, on
@@ -201,7 +199,7 @@ for (int i = i0; i < i1; ++i) {
     int contacts = 0;
     for (int k = 0; k < count; ++k) {
         const int e = first_entry + k;
-        const int slot = i * s0 + k * s1;
+        const int slot = i * s0 + k * s1;  // kernels/neighbours.py list_slot
         sp[3 * slot] = out[12 * bs + e];
         sp[3 * slot + 1] = out[13 * bs + e];
         sp[3 * slot + 2] = out[14 * bs + e];
@@ -368,4 +366,4 @@ def pair_entries(
     e0 = entry_offset[i]
     for k in range(neighbour_count[i]):
         entry_particle[e0 + k] = i
-        entry_slot[e0 + k] = i * slot_stride[0] + k * slot_stride[1]
+        entry_slot[e0 + k] = list_slot(i, k, slot_stride)

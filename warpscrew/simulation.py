@@ -189,27 +189,35 @@ class Simulation:
 
     @fuse_rebuild_test.setter
     def fuse_rebuild_test(self, on: bool) -> None:
+
+        self._rebuild_test = ("stats" if self.check_interval > 1 else "flag") if on else "none"
+        self._select_kick_drift_kernels()
+
+    def _select_kick_drift_kernels(self) -> None:
+        """The kick-drift variants (with and without the pending kick) for the rebuild test
+        and ``batch_kick_drift``: the CPU's batched kernel with float32 positions and no
+        statistics (kernels/integrate_batched.py), else the per-sphere one."""
         from .kernels.integrate import kick_drift_kernel
 
         prec = self.scene.settings.precision
-        self._rebuild_test = ("stats" if self.check_interval > 1 else "flag") if on else "none"
-        self._k_kick_drift = {
-            pending: kick_drift_kernel(prec, pending, self._rebuild_test)
-            for pending in (False, True)
-        }
-        # the CPU's batched variant (batch_kick_drift): float32, without the statistics
-        self._kick_drift_block = None
-        if (
+        batched = (
             getattr(self, "_batch_kick_drift_on", True)
             and not wp.get_device(self.device).is_cuda
             and prec == "float32"
             and self._rebuild_test != "stats"
-        ):
+        )
+        self._kick_drift_block = None
+        if batched:
             from .kernels.integrate_batched import KICK_BLOCK, make_batched_kick_drift_kernel
 
             self._kick_drift_block = KICK_BLOCK
             self._k_kick_drift = {
                 pending: make_batched_kick_drift_kernel(pending, self._rebuild_test == "flag")
+                for pending in (False, True)
+            }
+        else:
+            self._k_kick_drift = {
+                pending: kick_drift_kernel(prec, pending, self._rebuild_test)
                 for pending in (False, True)
             }
 
@@ -225,7 +233,7 @@ class Simulation:
     @batch_kick_drift.setter
     def batch_kick_drift(self, on: bool) -> None:
         self._batch_kick_drift_on = bool(on)
-        self.fuse_rebuild_test = self.fuse_rebuild_test  # the kernels again
+        self._select_kick_drift_kernels()
 
     def _resolve_particle_sort(self) -> str:
         """settings.particle_sort for this run: "cells", "morton" or "off"."""
@@ -961,33 +969,24 @@ class Simulation:
         )
         self._pair_entries_key = key
 
-    def _batched_pair_arguments(self, dt: float) -> list:
-        """The batched pair kernel's inputs (without its load outputs and ``first``)."""
+    def _batched_pair_arguments(self, common: list) -> list:
+        """The batched pair kernel's inputs from the gather kernel's ``common`` ones
+        (:meth:`_pair_arguments`): the entry map after the list arrays, the block, the sphere
+        count and the batch after the parameters (kernels/pair_batched.py)."""
         from .kernels.pair_batched import BATCH_BLOCK
 
-        st, md = self.state, self.model
         offset, entry_particle, entry_slot, batch = self._pair_entries
         return [
-            md.particle_radius,
-            md.particle_mass,
-            md.particle_material,
-            md.pairs,
-            st.particle_position,
-            st.particle_velocity,
-            st.particle_angular_velocity,
-            st.neighbour_index,
-            st.neighbour_count,
+            *common[:9],  # radius, mass, material, pair table, x, v, w, list index and count
             offset,
             entry_particle,
             entry_slot,
-            self._slot_stride(st.capacity),
-            self.period,
-            dt,
+            *common[9:12],  # slot stride, period, dt
             BATCH_BLOCK,
-            md.particle_count,
+            self.model.particle_count,
             self._pair_entry_capacity,
             batch,
-            st.neighbour_spring,
+            common[12],  # the springs
         ]
 
     def _pair_arguments(self, dt: float) -> tuple[list, list]:
@@ -1047,7 +1046,7 @@ class Simulation:
             from .kernels.pair_batched import BATCH_BLOCK
 
             self._ensure_pair_entries()
-            common = self._batched_pair_arguments(dt)
+            common = self._batched_pair_arguments(common)
             kernel, dim = self._k_pairs_batched, -(-n // BATCH_BLOCK)
             chunk = max(1, chunk // BATCH_BLOCK)
         ranges = self.launcher.ranges(dim, chunk)
