@@ -3,6 +3,7 @@
 #   bash benchmarks/gpu_session.sh STAGE [STAGE ...]     results under $OUT
 # Stages: check (the GPU-only paths against their references: benchmarks/gpu_check.py),
 # parts (the default screw's step, part by part, in graph mode: benchmarks/gpu_screw_parts.py),
+# anatomy (the default screw's steps as run: graphed vs uncaptured, host time: gpu_step_anatomy.py),
 # screw (default screw: per-fibre vs per-node fibre kernel, with and without CUDA graphs),
 # suite (bed throughput vs N, full and half list, graphs on and off, copy bandwidth),
 # profile (the default screw's step on the GPU, kernel by kernel), bedprofile (the same for the
@@ -42,6 +43,9 @@ run_stage() {
     parts)
       python3 -m benchmarks.gpu_screw_parts --device cuda:0 ${PARTS_ARGS:-} --out "$OUT/parts${PARTS_TAG:-}.json" \
         2>&1 | tee "$OUT/parts${PARTS_TAG:-}.log" ;;
+    anatomy)
+      python3 -m benchmarks.gpu_step_anatomy --device cuda:0 ${ANATOMY_ARGS:-} --out "$OUT/anatomy${ANATOMY_TAG:-}.json" \
+        2>&1 | tee "$OUT/anatomy${ANATOMY_TAG:-}.log" ;;
     profile)
       for fk in ${FIBRE_KERNELS:-per_node per_fibre}; do
         python3 -m benchmarks.gpu_profile --device cuda:0 --fibre-kernel "$fk" \

@@ -238,9 +238,15 @@ ROTATION_FOLD = wp.constant(1.0e-5)
 
 
 @wp.func
+def true_orientation(rotation_residual: wp.vec3, orientation: wp.quat) -> wp.quat:
+    """True orientation exp(rotation residual [rad]) * stored orientation (FibreState)."""
+    return quat_exp(rotation_residual) * orientation
+
+
+@wp.func
 def node_quat(state: FibreState, i: int) -> wp.quat:
-    """True orientation of node i: exp(rotation residual) * stored orientation."""
-    return quat_exp(state.node_rotation_residual[i]) * state.node_orientation[i]
+    """True orientation of node i (:func:`true_orientation`)."""
+    return true_orientation(state.node_rotation_residual[i], state.node_orientation[i])
 
 
 @wp.func
@@ -303,36 +309,48 @@ def fibre_bond_loads(model: FibreModel, state: FibreState, loads: FibreLoads, fi
 
 
 @wp.func
-def node_wall_contact(
-    model: FibreModel, state: FibreState, loads: FibreLoads, wall: Wall, dt: float, i: int
+def wall_contact_of(
+    model: FibreModel,
+    wall: Wall,
+    dt: float,
+    i: int,
+    position: wp.vec3,
+    velocity: wp.vec3,
+    angular_velocity: wp.vec3,
+    spring: wp.vec3,
+    force: wp.vec3,
+    torque: wp.vec3,
 ):
-    """Hertz-Mindlin contact of node sphere i (radius r) with the inside of the tube; adds to
-    the node loads and updates the tangential history (zeroed when the contact opens).
+    """Hertz-Mindlin contact of node sphere i (radius r) with the inside of the tube, on
+    values: node i at ``position`` [m] with ``velocity`` [m/s], ``angular_velocity`` [rad/s],
+    tangential history ``spring`` [m] and its loads so far ``force`` [N], ``torque`` [N m].
+    Returns (spring, wall force, force, torque) after the contact: the history zeroed and the
+    loads unchanged where the contact is open.
 
     For a straight capsule inside a cylinder the deepest points are its end spheres, so node
     spheres are exact. Overlap delta = |rho| + r - R (rho: radial offset from the axis);
     normal n = -rho/|rho| (wall -> node); R* = r R/(R - r) (sphere in a concave cylinder);
     m* = node mass; contact point x - r n.
     """
-    p = state.node_position[i]
     r = model.node_radius[i]
-    h = wp.dot(p - wall.origin, wall.axis)
-    rho = p - wall.origin - h * wall.axis
+    h = wp.dot(position - wall.origin, wall.axis)
+    rho = position - wall.origin - h * wall.axis
     s = wp.length(rho)
     overlap = s + r - wall.radius
-    if overlap <= 0.0 or h < 0.0 or h > wall.length or s < 1.0e-12:
-        state.node_wall_spring[i] = wp.vec3(0.0)
-        loads.node_wall_force[i] = wp.vec3(0.0)
-    else:
+    spring_out = wp.vec3(0.0)
+    wall_force = wp.vec3(0.0)
+    force_out = force
+    torque_out = torque
+    if not (overlap <= 0.0 or h < 0.0 or h > wall.length or s < 1.0e-12):
         normal = -rho / s
         arm = -r * normal  # node centre -> contact point
-        relative_velocity = state.node_velocity[i] + wp.cross(state.node_angular_velocity[i], arm)
+        relative_velocity = velocity + wp.cross(angular_velocity, arm)
         effective_radius = r * wall.radius / (wall.radius - r)
         c = hertz_mindlin(
             overlap,
             normal,
             relative_velocity,
-            state.node_wall_spring[i],
+            spring,
             effective_radius,
             model.node_mass[i],
             wall.effective_youngs,
@@ -341,22 +359,58 @@ def node_wall_contact(
             wall.friction,
             dt,
         )
-        state.node_wall_spring[i] = c.spring
-        loads.node_wall_force[i] = c.force
-        loads.node_force[i] = loads.node_force[i] + c.force
-        loads.node_torque[i] = loads.node_torque[i] + wp.cross(arm, c.force)
+        spring_out = c.spring
+        wall_force = c.force
+        force_out = force + c.force
+        torque_out = torque + wp.cross(arm, c.force)
+    return spring_out, wall_force, force_out, torque_out
+
+
+@wp.func
+def node_wall_contact(
+    model: FibreModel, state: FibreState, loads: FibreLoads, wall: Wall, dt: float, i: int
+):
+    """:func:`wall_contact_of` node i: adds to its loads and updates its tangential history
+    (zeroed when the contact opens)."""
+    spring, wall_force, force, torque = wall_contact_of(
+        model, wall, dt, i,
+        state.node_position[i], state.node_velocity[i], state.node_angular_velocity[i],
+        state.node_wall_spring[i], loads.node_force[i], loads.node_torque[i],
+    )  # fmt: skip
+    state.node_wall_spring[i] = spring
+    loads.node_wall_force[i] = wall_force
+    loads.node_force[i] = force
+    loads.node_torque[i] = torque
+
+
+@wp.func
+def translate_of(
+    model: FibreModel,
+    dt: float,
+    i: int,
+    force: wp.vec3,
+    velocity: wp.vec3,
+    position: wp.vec3,
+    position_residual: wp.vec3,
+):
+    """Kick-drift of node i's translation on values: v += dt F/m; x += dt v, the sum
+    Kahan-compensated (FibreState); F [N], v [m/s], x [m]. Returns (v, x, residual)."""
+    v = velocity + force * (dt / model.node_mass[i])
+    y = v * dt - position_residual
+    t = position + y
+    return v, t, (t - position) - y
 
 
 @wp.func
 def node_translate(model: FibreModel, state: FibreState, loads: FibreLoads, dt: float, i: int):
-    """Kick-drift of node i's translation: v += dt F/m; x += dt v (Kahan-compensated sum)."""
-    v = state.node_velocity[i] + loads.node_force[i] * (dt / model.node_mass[i])
+    """:func:`translate_of` node i."""
+    v, x, residual = translate_of(
+        model, dt, i, loads.node_force[i], state.node_velocity[i], state.node_position[i],
+        state.node_position_residual[i],
+    )  # fmt: skip
     state.node_velocity[i] = v
-    x = state.node_position[i]
-    y = v * dt - state.node_position_residual[i]
-    t = x + y
-    state.node_position_residual[i] = (t - x) - y
-    state.node_position[i] = t
+    state.node_position_residual[i] = residual
+    state.node_position[i] = x
 
 
 @wp.func
@@ -370,6 +424,34 @@ def root_spin(
 
 
 @wp.func
+def rotation_row_of(
+    model: FibreModel,
+    root_omega: wp.vec3,
+    dt: float,
+    fibre: int,
+    k: int,
+    angular_velocity: wp.vec3,
+    torque: wp.vec3,
+):
+    """Row k of the implicit rotational-damping system of ``fibre`` (see :func:`fibre_rotate`)
+    on values: returns the diagonal (I/dt + c_left + c_right) [N m s] and the right-hand side
+    (I/dt) w + tau (+ c_left w_root next to a kinematic root) [N m] of node i = fibre *
+    nodes_per_fibre + k, given its angular velocity w [rad/s] and torque tau [N m]."""
+    segments = model.nodes_per_fibre - 1
+    i = fibre * model.nodes_per_fibre + k
+    diag = model.node_inertia[i] / dt
+    rhs = diag * angular_velocity + torque
+    if k > 0:
+        c_left = model.bond_damping_rotation[fibre * segments + k - 1]
+        diag = diag + c_left
+        if k == model.fibre_clamped[fibre]:
+            rhs = rhs + c_left * root_omega  # kinematic neighbour
+    if k < segments:
+        diag = diag + model.bond_damping_rotation[fibre * segments + k]
+    return diag, rhs
+
+
+@wp.func
 def rotation_row(
     model: FibreModel,
     state: FibreState,
@@ -379,22 +461,13 @@ def rotation_row(
     fibre: int,
     k: int,
 ):
-    """Row k of the implicit rotational-damping system of ``fibre`` (see :func:`fibre_rotate`):
-    loads.scratch_c[i] <- diagonal (I/dt + c_left + c_right) [N m s], loads.scratch_d[i] <-
-    right-hand side (I/dt) w + tau (+ c_left w_root next to a kinematic root) [N m] of node i
-    = fibre * nodes_per_fibre + k. Rows are independent: the per-block kernel forms them one
-    thread per node."""
-    segments = model.nodes_per_fibre - 1
+    """:func:`rotation_row_of` node i = fibre * nodes_per_fibre + k into loads.scratch_c[i]
+    (diagonal) and loads.scratch_d[i] (right-hand side). Rows are independent: the per-block
+    kernel forms them one thread per node."""
     i = fibre * model.nodes_per_fibre + k
-    diag = model.node_inertia[i] / dt
-    rhs = diag * state.node_angular_velocity[i] + loads.node_torque[i]
-    if k > 0:
-        c_left = model.bond_damping_rotation[fibre * segments + k - 1]
-        diag = diag + c_left
-        if k == model.fibre_clamped[fibre]:
-            rhs = rhs + c_left * root_omega  # kinematic neighbour
-    if k < segments:
-        diag = diag + model.bond_damping_rotation[fibre * segments + k]
+    diag, rhs = rotation_row_of(
+        model, root_omega, dt, fibre, k, state.node_angular_velocity[i], loads.node_torque[i]
+    )
     loads.scratch_c[i] = diag
     loads.scratch_d[i] = rhs
 
@@ -433,14 +506,56 @@ def rotation_solve(model: FibreModel, state: FibreState, loads: FibreLoads, fibr
 
 
 @wp.func
-def node_orientation_drift(state: FibreState, dt: float, i: int):
-    """q_i <- exp(w_i dt) q_i through the rotation residual (folded into the stored
-    orientation, normalised, once it exceeds ROTATION_FOLD)."""
-    r = state.node_rotation_residual[i] + state.node_angular_velocity[i] * dt
+def orientation_drift_of(
+    dt: float, orientation: wp.quat, rotation_residual: wp.vec3, angular_velocity: wp.vec3
+):
+    """q <- exp(w dt) q on values, through the rotation residual [rad] (folded into the stored
+    orientation, normalised, once it exceeds ROTATION_FOLD). Returns (orientation, residual)."""
+    r = rotation_residual + angular_velocity * dt
+    q = orientation
     if wp.length(r) > ROTATION_FOLD:
-        state.node_orientation[i] = wp.normalize(quat_exp(r) * state.node_orientation[i])
+        q = wp.normalize(quat_exp(r) * orientation)
         r = wp.vec3(0.0)
+    return q, r
+
+
+@wp.func
+def node_orientation_drift(state: FibreState, dt: float, i: int):
+    """:func:`orientation_drift_of` node i."""
+    q, r = orientation_drift_of(
+        dt, state.node_orientation[i], state.node_rotation_residual[i],
+        state.node_angular_velocity[i],
+    )  # fmt: skip
+    state.node_orientation[i] = q
     state.node_rotation_residual[i] = r
+
+
+@wp.func
+def carrier_pose_of(
+    model: FibreModel,
+    carrier_origin: wp.vec3,
+    carrier_axis: wp.vec3,
+    carrier_omega: float,
+    angle: float,
+    i: int,
+):
+    """Node i at its rest pose carried to the carrier angle ``angle`` [rad] about
+    ``carrier_axis`` through ``carrier_origin``, moving with the carrier's rate
+    ``carrier_omega`` [rad/s]; at its rest pose, at rest, if its fibre is not carried. Returns
+    (position [m], orientation, velocity [m/s], angular velocity [rad/s]); both residuals of
+    such a pose are zero. The clamped root of every fibre and every node of a rigid fibre are
+    set this way."""
+    position = model.node_rest_position[i]
+    orientation = model.node_rest_orientation[i]
+    velocity = wp.vec3(0.0)
+    omega = wp.vec3(0.0)
+    if model.fibre_carried[i / model.nodes_per_fibre] != 0:
+        rotation = wp.quat_from_axis_angle(carrier_axis, angle)
+        position = carrier_point(carrier_origin, rotation, model.node_rest_position[i])
+        omega = carrier_omega * carrier_axis
+        orientation = wp.normalize(rotation * model.node_rest_orientation[i])
+        velocity = wp.cross(omega, position - carrier_origin)
+    return position, orientation, velocity, omega
 
 
 @wp.func
@@ -453,27 +568,38 @@ def node_carrier_pose(
     angle: float,
     i: int,
 ):
-    """Node i at its rest pose carried to the carrier angle ``angle`` [rad] about
-    ``carrier_axis`` through ``carrier_origin``, moving with the carrier's rate
-    ``carrier_omega`` [rad/s]; at its rest pose, at rest, if its fibre is not carried. The
-    clamped root of every fibre and every node of a rigid fibre are set this way."""
-    if model.fibre_carried[i / model.nodes_per_fibre] == 0:
-        state.node_position[i] = model.node_rest_position[i]
-        state.node_position_residual[i] = wp.vec3(0.0)
-        state.node_rotation_residual[i] = wp.vec3(0.0)
-        state.node_orientation[i] = model.node_rest_orientation[i]
-        state.node_velocity[i] = wp.vec3(0.0)
-        state.node_angular_velocity[i] = wp.vec3(0.0)
-    else:
-        rotation = wp.quat_from_axis_angle(carrier_axis, angle)
-        p = carrier_point(carrier_origin, rotation, model.node_rest_position[i])
-        omega = carrier_omega * carrier_axis
-        state.node_position[i] = p
-        state.node_position_residual[i] = wp.vec3(0.0)
-        state.node_rotation_residual[i] = wp.vec3(0.0)
-        state.node_orientation[i] = wp.normalize(rotation * model.node_rest_orientation[i])
-        state.node_velocity[i] = wp.cross(omega, p - carrier_origin)
-        state.node_angular_velocity[i] = omega
+    """:func:`carrier_pose_of` into node i's state (its residuals zeroed)."""
+    position, orientation, velocity, omega = carrier_pose_of(
+        model, carrier_origin, carrier_axis, carrier_omega, angle, i
+    )
+    state.node_position[i] = position
+    state.node_position_residual[i] = wp.vec3(0.0)
+    state.node_rotation_residual[i] = wp.vec3(0.0)
+    state.node_orientation[i] = orientation
+    state.node_velocity[i] = velocity
+    state.node_angular_velocity[i] = omega
+
+
+@wp.func
+def root_torque_of(
+    model: FibreModel,
+    carrier_origin: wp.vec3,
+    carrier_axis: wp.vec3,
+    carrier_omega: float,
+    fibre: int,
+    w_1: wp.vec3,
+    root_position: wp.vec3,
+    root_force: wp.vec3,
+    root_torque: wp.vec3,
+) -> wp.float64:
+    """Drive torque of clamped fibre ``fibre`` on values, T = -axis . ((x_0 - o) x F_0 + tau_0
+    + c_root (w_1 - w_root)) [N m] (float64): x_0 [m], F_0 [N], tau_0 [N m] of the root node
+    and node 1's solved angular velocity w_1 [rad/s]."""
+    c_root = model.bond_damping_rotation[fibre * (model.nodes_per_fibre - 1)]
+    w_rel = w_1 - root_spin(model, carrier_axis, carrier_omega, fibre)
+    tau = root_torque + c_root * w_rel
+    arm = root_position - carrier_origin
+    return -wp.float64(wp.dot(carrier_axis, wp.cross(arm, root_force) + tau))
 
 
 @wp.func
@@ -489,34 +615,14 @@ def root_torque_and_clamp(
 ) -> wp.float64:
     """Drive torque of clamped fibre ``fibre`` after its rotation solve, T = -axis . ((x_0 - o)
     x F_0 + tau_0 + c_root (w_1 - w_root)) [N m] (float64), then its root set to the clamp pose
-    at ``angle_end`` [rad] (:func:`node_carrier_pose`)."""
-    w_1 = state.node_angular_velocity[fibre * model.nodes_per_fibre + 1]
-    return root_torque_and_clamp_with(
-        model, state, loads, carrier_origin, carrier_axis, carrier_omega, angle_end, fibre, w_1
-    )
-
-
-@wp.func
-def root_torque_and_clamp_with(
-    model: FibreModel,
-    state: FibreState,
-    loads: FibreLoads,
-    carrier_origin: wp.vec3,
-    carrier_axis: wp.vec3,
-    carrier_omega: float,
-    angle_end: float,
-    fibre: int,
-    w_1: wp.vec3,
-) -> wp.float64:
-    """:func:`root_torque_and_clamp` given node 1's angular velocity w_1 [rad/s] (the per-warp
-    kernel passes it from lane 1's register)."""
-    npf = model.nodes_per_fibre
-    base = fibre * npf
-    c_root = model.bond_damping_rotation[fibre * (npf - 1)]
-    w_rel = w_1 - root_spin(model, carrier_axis, carrier_omega, fibre)
-    tau = loads.node_torque[base] + c_root * w_rel
-    arm = state.node_position[base] - carrier_origin
-    torque = -wp.float64(wp.dot(carrier_axis, wp.cross(arm, loads.node_force[base]) + tau))
+    at ``angle_end`` [rad] (:func:`node_carrier_pose`); :func:`root_torque_of` on the
+    stored values."""
+    base = fibre * model.nodes_per_fibre
+    torque = root_torque_of(
+        model, carrier_origin, carrier_axis, carrier_omega, fibre,
+        state.node_angular_velocity[base + 1], state.node_position[base],
+        loads.node_force[base], loads.node_torque[base],
+    )  # fmt: skip
     node_carrier_pose(model, state, carrier_origin, carrier_axis, carrier_omega, angle_end, base)
     return torque
 

@@ -40,18 +40,25 @@ from warpscrew.kernels.fibre import (
     FibreModel,
     FibreState,
     Wall,
+    bond_load,
     bond_load_of,
     bond_node_a,
+    carrier_pose_of,
     fibre_rotate,
     node_orientation_drift,
     node_quat,
     node_translate,
     node_wall_contact,
+    orientation_drift_of,
     root_spin,
     root_torque_and_clamp,
-    root_torque_and_clamp_with,
+    root_torque_of,
     rotation_row,
+    rotation_row_of,
     rotation_solve,
+    translate_of,
+    true_orientation,
+    wall_contact_of,
 )
 
 wp.set_module_options({"enable_backward": False})
@@ -83,11 +90,40 @@ def fibre_bond_kernel(model: FibreModel, state: FibreState, bond_loads: BondLoad
     bond_phase(model, state, bond_loads, wp.tid())
 
 
+@wp.func
+def node_loads_of(
+    model: FibreModel,
+    carrier: Carrier,
+    i: int,
+    external_force: wp.vec3,
+    external_torque: wp.vec3,
+    left_force: wp.vec3,
+    left_torque_b: wp.vec3,
+    right_force: wp.vec3,
+    right_torque_a: wp.vec3,
+):
+    """Node i's loads before contact, F = F_ext - F_left + F_right + m g [N] and tau = tau_ext
+    + tau_b(left) + tau_a(right) [N m], in the per-fibre kernel's order of additions; the left
+    bond's loads are unused on a fibre's first node, the right bond's on its last."""
+    npf = model.nodes_per_fibre
+    k = i % npf
+    force = external_force
+    torque = external_torque
+    if k > 0:  # node b of its left bond
+        force = force - left_force
+        torque = torque + left_torque_b
+    if k < npf - 1:  # node a of its right bond
+        force = force + right_force
+        torque = torque + right_torque_a
+    return force + model.node_mass[i] * carrier.gravity, torque
+
+
 @functools.cache
 def node_phase_with_bonds(with_wall: bool):
-    """The node phase given its two bonds' loads as values (one ``wp.func`` per value of
-    ``with_wall``, cached): :func:`node_phase` reads them from the bond arrays, the per-warp
-    kernel from the neighbouring lane's registers. The same additions in the same order."""
+    """The node phase on the state arrays given its two bonds' loads as values (one
+    ``wp.func`` per value of ``with_wall``, cached; :func:`node_phase` reads the loads from the
+    bond arrays): ``node_loads_of``, ``node_wall_contact`` and ``node_translate``, the value
+    functions the per-warp kernel runs on registers, in the same order."""
 
     @wp.func
     def fibre_node_phase_with_bonds(
@@ -110,16 +146,11 @@ def node_phase_with_bonds(with_wall: bool):
         npf = model.nodes_per_fibre
         fibre = i / npf
         k = i % npf
-        segments = npf - 1
-        force = loads.node_external_force[i]
-        torque = loads.node_external_torque[i]
-        if k > 0:  # node b of its left bond
-            force = force - left_force
-            torque = torque + left_torque_b
-        if k < segments:  # node a of its right bond
-            force = force + right_force
-            torque = torque + right_torque_a
-        loads.node_force[i] = force + model.node_mass[i] * carrier.gravity
+        force, torque = node_loads_of(
+            model, carrier, i, loads.node_external_force[i], loads.node_external_torque[i],
+            left_force, left_torque_b, right_force, right_torque_a,
+        )  # fmt: skip
+        loads.node_force[i] = force
         loads.node_torque[i] = torque
         if wp.static(with_wall):
             node_wall_contact(model, state, loads, wall, dt, i)
@@ -368,11 +399,21 @@ def lane_shuffle_vec3(value: wp.vec3, src_lane: int) -> wp.vec3:
     )
 
 
+@wp.func
+def lane_shuffle_quat(value: wp.quat, src_lane: int) -> wp.quat:
+    """:func:`lane_shuffle` of each component of ``value``."""
+    return wp.quat(
+        lane_shuffle(value[0], src_lane),
+        lane_shuffle(value[1], src_lane),
+        lane_shuffle(value[2], src_lane),
+        lane_shuffle(value[3], src_lane),
+    )
+
+
 @functools.cache
 def warp_kernel(with_wall: bool):
     """The per-warp kernel variant (one per value, cached): tube-wall contact compiled in or
     out."""
-    core = node_phase_with_bonds(with_wall)
 
     @wp.kernel(module="unique")
     def fibre_warp_kernel(
@@ -388,50 +429,81 @@ def warp_kernel(with_wall: bool):
     ):
         """``steps`` inner steps of length dt [s] of :func:`block_kernel`'s phases, a warp per
         fibre (launch fibres x 32 threads in blocks of 32: CUDA, or the CPU with cooperative
-        blocks), lane k = node k and bond k. What the block kernel passes through global memory
-        and ``__syncthreads()`` the lanes pass here in registers through ``__shfl_sync``:
+        blocks), lane k = node k and bond k, **with the fibre's state in registers**: each
+        lane loads its node's state and loads once, runs all inner steps on values and stores
+        them once at the end. The block kernel passes everything through global memory and
+        ``__syncthreads()``; on a GPU with one warp per fibre (100 fibres, 132 SMs) every
+        global round trip of its dependent phases is exposed latency. Here the lanes trade
+        values through ``__shfl_sync`` only:
 
-        - the left bond's loads F_(k-1), tau_b(k-1) from lane k - 1 to the node phase;
+        - the right neighbour's position, true orientation, velocity and angular velocity
+          (lane k + 1) to bond k's loads (:func:`bond_load`), each node's true orientation
+          exp(residual) q formed once, by its own lane;
+        - the left bond's loads F_(k-1), tau_b(k-1) from lane k - 1 to the node phase
+          (``node_loads_of``, ``wall_contact_of``, ``translate_of``, ``rotation_row_of``);
         - the Thomas solve of the implicit rotational damping (``rotation_solve``) as a
           relay: in the forward sweep lane j takes (c_(j-1), d_(j-1)) from lane j - 1, forms
           den_j = diag_j - lower_j c_(j-1), c_j = upper_j / den_j, d_j = (rhs_j - lower_j
           d_(j-1)) / den_j; back substitution w_j = d_j - c_j w_(j+1) from lane j + 1. The same
           operations on the same values in the same order as lane 0's loops, one lane at a
-          time, without lane 0's dependent loads and stores;
-        - w_1 from lane 1 to lane 0's drive torque and clamp (``root_torque_and_clamp_with``),
-          which then runs beside the other lanes' orientation drift (disjoint nodes).
+          time;
+        - w_1 from lane 1 to lane 0's drive torque (``root_torque_of``) and clamp pose
+          (``carrier_pose_of``), beside the other lanes' orientation drift (disjoint nodes).
 
-        One ``__syncthreads()`` per inner step remains, at its end: the next bond phase reads
-        the neighbour's node. The result is bitwise the block kernel's (on the CPU:
-        tests/verification/test_fibre_kernel.py; on CUDA: benchmarks/gpu_check.py
-        ``fibres_alone``, ``small_screw``). fibre_root_torque [N m]
-        <- the sum over the steps of the drive torque; carrier_motion[0] = (angle [rad], rate
-        [rad/s]) at the start of the outer step."""
+        The same functions on the same values in the same order as the block kernel: the
+        result is bitwise its own (on the CPU: tests/verification/test_fibre_kernel.py; on
+        CUDA: benchmarks/gpu_check.py ``fibres_alone``, ``small_screw``). Nothing is stored
+        inside the loop, so the model's constant arrays stay in cache. fibre_root_torque
+        [N m] <- the sum over the steps of the drive torque; carrier_motion[0] = (angle
+        [rad], rate [rad/s]) at the start of the outer step."""
         tid = wp.tid()
         fibre = tid / WARP_LANES
         k = tid % WARP_LANES
         npf = model.nodes_per_fibre
         segments = npf - 1
-        i = fibre * npf + k
-        bond = fibre * segments + k
+        node = k < npf  # lanes past the fibre's last node read it, trade zeros, store nothing
+        i = fibre * npf + wp.min(k, segments)
+        bond = fibre * segments + wp.min(k, segments - 1)
         motion = carrier_motion[0]
         total = wp.float64(0.0)
         start = model.fibre_clamped[fibre]
         root_omega = root_spin(model, carrier.axis, motion[1], fibre)
-        solved = k >= start and k < npf  # lanes with a row in the rotation system
+        solved = k >= start and node  # lanes with a row in the rotation system
         lower = float(0.0)
         upper = float(0.0)
         if solved and k > start:
             lower = -model.bond_damping_rotation[bond - 1]
         if solved and k < segments:
             upper = -model.bond_damping_rotation[bond]
+        # the node's state and loads, in registers over the inner steps
+        position = state.node_position[i]
+        position_residual = state.node_position_residual[i]
+        orientation = state.node_orientation[i]
+        rotation_residual = state.node_rotation_residual[i]
+        velocity = state.node_velocity[i]
+        angular_velocity = state.node_angular_velocity[i]
+        spring = state.node_wall_spring[i]
+        external_force = loads.node_external_force[i]
+        external_torque = loads.node_external_torque[i]
+        force = loads.node_force[i]
+        torque = loads.node_torque[i]
+        wall_force = loads.node_wall_force[i]
         for s in range(steps):
+            q = true_orientation(rotation_residual, orientation)
+            right_position = lane_shuffle_vec3(position, k + 1)
+            right_q = lane_shuffle_quat(q, k + 1)
+            right_velocity = lane_shuffle_vec3(velocity, k + 1)
+            right_angular_velocity = lane_shuffle_vec3(angular_velocity, k + 1)
             bond_force = wp.vec3(0.0)
             bond_torque_a = wp.vec3(0.0)
             bond_torque_b = wp.vec3(0.0)
             if k < segments:
-                q_a = node_quat(state, i)
-                load = bond_load_of(model, state, bond, i, q_a, node_quat(state, i + 1))
+                load = bond_load(
+                    position, q, velocity, angular_velocity,
+                    right_position, right_q, right_velocity, right_angular_velocity,
+                    model.bond_rest_length[bond], model.bond_stiffness_translation[bond],
+                    model.bond_damping_translation[bond], model.bond_stiffness_rotation[bond],
+                )  # fmt: skip
                 bond_force = load.force
                 bond_torque_a = load.torque_a
                 bond_torque_b = load.torque_b
@@ -439,15 +511,24 @@ def warp_kernel(with_wall: bool):
             left_torque_b = lane_shuffle_vec3(bond_torque_b, k - 1)
             diag = float(0.0)
             rhs = wp.vec3(0.0)
-            if k < npf:
-                core(
-                    model, state, loads, carrier, wall, dt, i,
+            if node:
+                force, torque = node_loads_of(
+                    model, carrier, i, external_force, external_torque,
                     left_force, left_torque_b, bond_force, bond_torque_a,
                 )  # fmt: skip
+                if wp.static(with_wall):
+                    spring, wall_force, force, torque = wall_contact_of(
+                        model, wall, dt, i, position, velocity, angular_velocity, spring,
+                        force, torque,
+                    )  # fmt: skip
+                if k >= start:
+                    velocity, position, position_residual = translate_of(
+                        model, dt, i, force, velocity, position, position_residual
+                    )
                 if solved:
-                    rotation_row(model, state, loads, root_omega, dt, fibre, k)
-                    diag = loads.scratch_c[i]
-                    rhs = loads.scratch_d[i]
+                    diag, rhs = rotation_row_of(
+                        model, root_omega, dt, fibre, k, angular_velocity, torque
+                    )
             c = float(0.0)  # forward sweep, lane j in round j
             d = wp.vec3(0.0)
             for j in range(start, npf):
@@ -468,19 +549,35 @@ def warp_kernel(with_wall: bool):
                     if j == npf - 1:
                         w_next = wp.vec3(0.0)
                     w = d - c * w_next  # c = 0 on the last node
-                    # (c, d) stay in registers: the block kernel's scratch copies of them are
-                    # read by nobody after the solve
-                    state.node_angular_velocity[i] = w
+            if solved:
+                angular_velocity = w
             w_1 = lane_shuffle_vec3(w, 1)
             if k == 0 and start == 1:
                 angle_end = motion[0] + motion[1] * dt * float(s + 1)
-                total = total + root_torque_and_clamp_with(
-                    model, state, loads, carrier.origin, carrier.axis, motion[1], angle_end,
-                    fibre, w_1,
+                total = total + root_torque_of(
+                    model, carrier.origin, carrier.axis, motion[1], fibre, w_1, position,
+                    force, torque,
                 )  # fmt: skip
+                position, orientation, velocity, angular_velocity = carrier_pose_of(
+                    model, carrier.origin, carrier.axis, motion[1], angle_end, i
+                )
+                position_residual = wp.vec3(0.0)
+                rotation_residual = wp.vec3(0.0)
             if solved:
-                node_orientation_drift(state, dt, i)
-            lane_barrier()
+                orientation, rotation_residual = orientation_drift_of(
+                    dt, orientation, rotation_residual, angular_velocity
+                )
+        if node:
+            state.node_position[i] = position
+            state.node_position_residual[i] = position_residual
+            state.node_orientation[i] = orientation
+            state.node_rotation_residual[i] = rotation_residual
+            state.node_velocity[i] = velocity
+            state.node_angular_velocity[i] = angular_velocity
+            state.node_wall_spring[i] = spring
+            loads.node_force[i] = force
+            loads.node_torque[i] = torque
+            loads.node_wall_force[i] = wall_force
         if k == 0:
             fibre_root_torque[fibre] = total
 
