@@ -594,10 +594,7 @@ class Simulation:
                 outputs=[st.particle_position],
                 device=self.device,
             )
-        if self.particle_sort != "off" and (
-            self._last_sort_step is None
-            or self.step_count - self._last_sort_step >= self.scene.settings.particle_sort_interval
-        ):
+        if self._sort_due():
             self._sort_particles()
         self._grid.build(st.particle_position, self._cell)
         old_index, old_count, old_spring, old_cap = (
@@ -671,6 +668,14 @@ class Simulation:
         self.rebuild_count += 1
         if self._lagged_checks:
             self._after_lagged_rebuild(in_step)
+
+    def _sort_due(self) -> bool:
+        """Whether a rebuild now sorts the particles first (settings.particle_sort_interval
+        steps after the last sort, or the first build)."""
+        return self.particle_sort != "off" and (
+            self._last_sort_step is None
+            or self.step_count - self._last_sort_step >= self.scene.settings.particle_sort_interval
+        )
 
     def _sort_particles(self) -> None:
         """Renumber the particles along the cells (kernels/particle_sort.py): a stable radix
@@ -1094,9 +1099,8 @@ class Simulation:
         by one: graphs on CUDA only (``settings.cuda_graphs``), with deferred host checks, and
         not on a step that reads the device flags (a check, a rebuild), nor with an open feed,
         a fixed rebuild interval or fibres other than the per-node kernel (host logic between
-        their launches). The key holds what a graph bakes in and may change: the addresses of
-        the reallocatable list arrays, the fibre coupling's spring buffer parity and the fibre
-        structs' version."""
+        their launches). The key holds what a graph bakes in and may change: the kick-drift
+        variant and the step's tail (:meth:`_tail_graph_key`)."""
         if not self._step_graphs_on:
             return None
         if self._lagged_checks:
@@ -1104,12 +1108,19 @@ class Simulation:
                 return None
         elif self._steps_to_check <= 1:
             return None
+        # the kick-drift variant (the kick itself: _end_step_kick)
+        return ("step", self._kick_pending) + self._tail_graph_key()[1:]
+
+    def _tail_graph_key(self) -> tuple:
+        """What a graph of :meth:`_step_tail` bakes in and may change: the addresses of the
+        reallocatable list arrays, the ring slot of the lagged checks' record, the fibre
+        coupling's spring buffer parity, its list arrays and the fibre structs' version."""
         st = self.state
         key: tuple = (
+            "tail",
             st.neighbour_index.ptr,
             st.neighbour_count.ptr,
             st.neighbour_spring.ptr,
-            self._kick_pending,  # which kick-drift variant (the kick itself: _end_step_kick)
             # the ring slot the lagged checks' record goes to (_pack_host_flags)
             self.step_count % 2 if self._lagged_checks else -1,
         )
@@ -1127,19 +1138,68 @@ class Simulation:
             )
         return key
 
+    def _rebuild_step_graphed(self) -> bool:
+        """A planned rebuild under lagged checks as two graphs around the uncaptured rebuild:
+        the head (kick-drift) and the tail (forces, fibres, coupling, the flag record), each
+        captured the second time its key is met. The rebuild between them (hash grid, list
+        build, its overflow check, the history carry) keeps its host reads, so a list that
+        outgrows its capacity is still grown before any step uses it. False where the step
+        must run whole and uncaptured: graphs off, a host check due (the fibre coupling's
+        overflow handling) or a spatial sort due (it renumbers the particles)."""
+        if not (
+            self._step_graphs_on
+            and self._lagged_checks
+            and self._rebuild_planned
+            and not self._host_check_due
+            and not self._sort_due()
+        ):
+            return False
+        self._graph_part(("head", self._kick_pending), self._step_head, self._after_head_replay)
+        self._rebuild_neighbours(in_step=True)
+        self._graph_part(self._tail_graph_key(), self._step_tail, self._after_tail_replay)
+        return True
+
+    def _after_head_replay(self) -> None:
+        """The host side of :meth:`_step_head` under lagged checks."""
+        self._kick_pending = False
+
+    def _after_tail_replay(self) -> None:
+        """The host side of :meth:`_step_tail` on a step without a check."""
+        self._host_check_due = False
+        if self.fibres is not None:
+            self.fibres.after_captured_step()
+        self.step_count += 1
+        self.time = self.step_count * self.dt
+
+    def _graph_part(self, key: tuple, body: Callable[[], Any], after_replay: Callable) -> None:
+        """``body`` from its graph (:meth:`_graphed`), or run plainly."""
+        if not self._graphed(key, body, after_replay):
+            body()
+
     def _step_graphed(self, key: tuple) -> bool:
-        """Run this step from its CUDA graph; False when it must run uncaptured (the first
-        time a key is met, so that every module is loaded before a capture). A step's host
-        bookkeeping (counters, the fibre spring parity) runs in Python during the capture
-        and is repeated here on every replay."""
+        """Run this step from its CUDA graph (:meth:`_graphed`)."""
+        return self._graphed(key, self._step_launches, self._after_step_replay)
+
+    def _after_step_replay(self) -> None:
+        """The host side of :meth:`_step_launches` on a step without a check or rebuild."""
+        self._steps_to_check -= 1
+        self._kick_pending = False
+        self._after_tail_replay()
+
+    def _graphed(self, key: tuple, body: Callable[[], Any], after_replay: Callable) -> bool:
+        """Run ``body``'s launches from the CUDA graph of ``key``; False when they must run
+        uncaptured (the first time a key is met, so that every module is loaded before a
+        capture, or after a failed capture). The host bookkeeping of ``body`` runs in Python
+        during the capture and ``after_replay`` repeats it on every replay."""
         fib = self.fibres
         graph = self._step_graphs.get(key)
         if graph is None:
             if key not in self._step_graphs_seen:
                 self._step_graphs_seen.add(key)
                 return False
-            # two list-array sets x two fibre spring parities x two kick-drift variants
-            if len(self._step_graphs) >= 16:  # list arrays moved more often than expected
+            # steps: two list-array sets x two fibre spring parities x two kick-drift
+            # variants; rebuild steps: two heads and their tails
+            if len(self._step_graphs) >= 32:  # list arrays moved more often than expected
                 self._step_graphs.clear()
             if fib is not None:
                 fib.set_carrier_motion(self)
@@ -1149,7 +1209,7 @@ class Simulation:
             saved = self._bookkeeping()
             try:
                 with wp.ScopedCapture(device=self.device, force_module_load=False) as capture:
-                    self._step_launches()  # its host bookkeeping runs here, once
+                    body()  # its host bookkeeping runs here, once
             except Exception as err:  # noqa: BLE001 - any capture failure
                 import warnings
 
@@ -1170,13 +1230,7 @@ class Simulation:
         if fib is not None:
             fib.set_carrier_motion(self)
         wp.capture_launch(graph)
-        # the host side of _step_launches on a step without a check or rebuild
-        self._steps_to_check -= 1
-        self._host_check_due = False
-        if fib is not None:
-            fib.after_captured_step()
-        self.step_count += 1
-        self.time = self.step_count * self.dt
+        after_replay()
         return True
 
     def _bookkeeping(self) -> tuple:
@@ -1198,7 +1252,8 @@ class Simulation:
             self._plan_step()
         key = self._step_graph_key()
         if key is None or not self._step_graphed(key):
-            self._step_launches()
+            if not self._rebuild_step_graphed():
+                self._step_launches()
         if self._lagged_checks:
             self._record_host_flags()
         self._end_step_kick()
@@ -1257,10 +1312,20 @@ class Simulation:
         return inputs, outputs
 
     def _step_launches(self) -> None:
-        from .kernels.integrate import advance_time
+        """One step's launches, in order: the head (kick-drift, the rebuild decision), the
+        list rebuild where due, the tail (forces, fibres, coupling, the flag record)."""
+        if self._step_head():
+            self._rebuild_neighbours(in_step=True)
+        self._step_tail()
 
+    def _step_head(self) -> bool:
+        """The kick-drift (with the rebuild test fused or after it) and the host's rebuild
+        decision; returns whether this step rebuilds the list. Under lagged checks it reads
+        nothing from the device (the decision was planned: _plan_step), so a graph can hold
+        it (_rebuild_step_graphed)."""
         st, md = self.state, self.model
         n = md.particle_count
+        rebuild = False
         if n:
             # host checks every step: the flag is read after this step's test (a K > 1 run
             # clears it at its checks: _deferred_check)
@@ -1304,11 +1369,21 @@ class Simulation:
                 rebuild = bool(flags[0])
             else:
                 rebuild = self._deferred_check()
-            if rebuild or (
+            rebuild = rebuild or bool(
                 self.scene.settings.rebuild_interval
                 and self.step_count % self.scene.settings.rebuild_interval == 0
-            ):
-                self._rebuild_neighbours(in_step=True)
+            )
+        return rebuild
+
+    def _step_tail(self) -> None:
+        """The step after the kick-drift and any rebuild: time, forces and fibres (on two
+        streams or CPU threads where that pays), the coupling, the flag record of lagged
+        checks and the step counter. Reads nothing from the device unless a host check is
+        due, so a graph can hold it."""
+        from .kernels.integrate import advance_time
+
+        st, md = self.state, self.model
+        n = md.particle_count
         self.launcher.run(advance_time, 1, [st.time, wp.float64(self.dt)])
         if self._overlap_fibres():
             # two CPU threads: the fibre advance (fibre arrays only) runs beside the

@@ -149,10 +149,16 @@ def test_lagged_checks_from_graphs_are_bitwise_the_plain_steps(cpu_graphs, scene
     plain = ws.Simulation(plain_scene, check_interval=16)
     graphed = ws.Simulation(graphed_scene, check_interval=16)
     plain.lagged_checks = graphed.lagged_checks = True
-    for _ in range(3):
-        plain.step(100)
-        graphed.step(100)
+    # the screw's bed settles for ~600 steps before the blade stirs it into rebuilds
+    for _ in range(5 if scene == "screw" else 3):
+        plain.step(300 if scene == "screw" else 100)
+        graphed.step(300 if scene == "screw" else 100)
     assert graphed._step_graphs  # steps were replayed from graphs
     assert plain.rebuild_count == graphed.rebuild_count > 1
+    if scene == "screw":  # and rebuild steps from a head and a tail graph around the
+        # uncaptured rebuild (Simulation._rebuild_step_graphed)
+        assert plain.rebuild_count > 20
+        parts = {key[0] for key in graphed._step_graphs}
+        assert {"step", "head", "tail"} <= parts, parts
     assert plain.stale_list_steps == graphed.stale_list_steps == 0
     assert_bitwise(snapshot(plain), snapshot(graphed))
