@@ -11,7 +11,8 @@ the host spends in Python (the GPU can only be as fast as the host feeds it).
    the lagged checks wait for the device): the Python cost of a step.
 
 ``--variant key=value`` overrides the scene (repeatable); ``--fast-fibres`` compiles the fibre
-kernel's module with fast_math (the gpu_suite experiment). Prints a table; ``--out`` gets JSON.
+kernel's module with fast_math (the gpu_suite experiment); ``--whole-rebuild-steps`` runs
+rebuild steps as before session 12, whole and uncaptured. Prints a table; ``--out`` gets JSON.
 
     python -m benchmarks.gpu_step_anatomy --device cuda:0 --out anatomy.json
 """
@@ -32,6 +33,12 @@ def main() -> None:
     p.add_argument("--sync-steps", type=int, default=400)
     p.add_argument("--variant", action="append", default=[], help="key=value scene override")
     p.add_argument("--fast-fibres", action="store_true")
+    p.add_argument(
+        "--whole-rebuild-steps",
+        action="store_true",
+        help="run rebuild steps whole and uncaptured (before session 12), not as head and "
+        "tail graphs around the rebuild (Simulation._rebuild_step_graphed)",
+    )
     p.add_argument("--out", default="gpu_step_anatomy.json")
     a = p.parse_args()
     import warp as wp
@@ -45,6 +52,8 @@ def main() -> None:
     sim = ws.Simulation(ws.load_scene("flexible_screw").with_overrides(overrides), device=a.device)
     if a.fast_fibres:
         sim.fibres.system._block_kernel.module.options["fast_math"] = True
+    if a.whole_rebuild_steps:
+        sim._rebuild_step_graphed = lambda: False
     device = wp.get_device(a.device)
     counts = {"uncaptured": 0}
     launches = sim._step_launches
@@ -101,7 +110,12 @@ def main() -> None:
             print(f"{key:<32} {value:12.4f}")
         elif isinstance(value, int):
             print(f"{key:<32} {value:12d}")
-    print(f"device {rows['device_name']}; overrides {overrides}; fast_fibres {a.fast_fibres}")
+    rows["fast_fibres"] = a.fast_fibres
+    rows["whole_rebuild_steps"] = a.whole_rebuild_steps
+    print(
+        f"device {rows['device_name']}; overrides {overrides}; fast_fibres {a.fast_fibres}; "
+        f"whole_rebuild_steps {a.whole_rebuild_steps}"
+    )
     with open(a.out, "w") as f:
         json.dump(rows, f, indent=1)
 

@@ -380,6 +380,65 @@ def make_particle_wall_loads(
     return particle_wall_loads
 
 
+@functools.cache
+def make_wall_near_kernel(planes: bool, tubes: bool, shafts: bool, precision: str = "float32"):
+    """The near-wall flags of one wall variant (cached; static walls only: planes, tubes and
+    the geometry of rotating shafts, not a helicoid, which moves).
+
+    ``wall_near_flags``: wall_near[i] <- 1 where sphere i (radius r) is within ``reach`` [m]
+    of a wall, r + reach > gap (the overlap of a sphere of radius r + reach > 0), or beyond a
+    tube's wall (escaped: the wall kernel's guard must see it); else 0, and its wall springs
+    (``slot_count`` per sphere) <- 0. With reach = the neighbour skin and the flags formed at a
+    list build (or at the current positions of a loaded list), a sphere that is not near moves
+    less than the skin before the next build (the rebuild rule, half the skin from the build
+    positions), so it touches no wall until then: the wall kernel built with ``near_only``
+    skips it, and its springs are zero as the full kernel would leave them (no overlap).
+    """
+    position_vec = position_vector(precision)
+
+    @wp.kernel(module="unique")
+    def wall_near_flags(
+        # model
+        particle_radius: wp.array(dtype=float),
+        walls: Walls,
+        # state in
+        particle_position: wp.array(dtype=position_vec),
+        # parameters
+        reach: float,
+        # outputs
+        wall_spring: wp.array(dtype=wp.vec3),
+        wall_near: wp.array(dtype=int),
+    ):
+        i = wp.tid()
+        x = particle_position[i]
+        r = particle_radius[i] + reach
+        near = int(0)
+        if wp.static(planes):
+            for w in range(walls.plane_count):
+                if plane_overlap(x, walls.plane_point[w], walls.plane_normal[w], r) > 0.0:
+                    near = 1
+        if wp.static(tubes):
+            for w in range(walls.tube_count):
+                _s, _radial, rho, overlap = tube_geometry(
+                    x, walls.tube_origin[w], walls.tube_axis[w], walls.tube_radius[w], r
+                )
+                if overlap > 0.0 or rho >= walls.tube_radius[w]:
+                    near = 1
+        if wp.static(shafts):
+            for w in range(walls.shaft_count):
+                _s, _radial, _rho, overlap = shaft_geometry(
+                    x, walls.shaft_origin[w], walls.shaft_axis[w], walls.shaft_radius[w], r
+                )
+                if overlap > 0.0:
+                    near = 1
+        if near == 0:
+            for k in range(walls.slot_count):
+                wall_spring[i * walls.slot_count + k] = wp.vec3(0.0)
+        wall_near[i] = near
+
+    return wall_near_flags
+
+
 def make_particle_force_kernel(
     tangential: str,
     rolling: bool,
@@ -388,6 +447,7 @@ def make_particle_force_kernel(
     shafts: bool,
     helicoid: bool = False,
     precision: str = "float32",
+    near_only: bool = False,
 ):
     """Build the force kernel for one physics variant.
 
@@ -398,6 +458,9 @@ def make_particle_force_kernel(
     contact count; the sphere-sphere pairs are added afterwards by the kernel of
     warpscrew/kernels/particle_pairs.py (full or half neighbour list). ``precision``:
     ``"float32"`` or ``"float64"`` particle positions (see the module docstring).
+    ``near_only``: spheres whose ``wall_near`` flag is 0 (:func:`make_wall_near_kernel`) get
+    zero sums without a wall test, bitwise what the full test gives them (no overlap, springs
+    already zero); without it ``wall_near`` is not read.
     """
     position_vec = position_vector(precision)
     wall_loads = make_particle_wall_loads(
@@ -427,9 +490,17 @@ def make_particle_force_kernel(
         particle_contacts: wp.array(dtype=int),
         shaft_torque: wp.array(dtype=wp.float64),
         guard: wp.array(dtype=int),
+        wall_near: wp.array(dtype=int),
         first: int,  # the first particle of this launch (CPU threads: warpscrew/parallel.py)
     ):
         i = wp.tid() + first
+        if wp.static(near_only):
+            if wall_near[i] == 0:  # no wall within reach until the next list build
+                particle_force[i] = wp.vec3(0.0)
+                particle_torque[i] = wp.vec3(0.0)
+                particle_rolling[i] = 0.0
+                particle_contacts[i] = 0
+                return
         force, torque, rolling_budget, contacts = wall_loads(
             i,
             particle_radius,

@@ -499,6 +499,7 @@ def load(
     # first step rebuilds it (Simulation._plan_step)
     sim._build_step = None
     sim._pair_entries_key = None  # the batched pair pass maps the loaded list again
+    sim._update_wall_near()  # the wall kernel's near-wall flags for the loaded list
     sim._host_flag_step = [-1, -1]
     pr, res = sim.probes, sim.results
     pm = header["probes"]

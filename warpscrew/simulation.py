@@ -222,6 +222,65 @@ class Simulation:
             }
 
     @property
+    def near_wall_skip(self) -> bool:
+        """Whether the wall kernel skips the spheres that no wall can reach before the next
+        list build (kernels/particle_contact.py ``make_wall_near_kernel``: flags formed at
+        each build, within the neighbour skin), bitwise the full test. The default where the
+        walls are static (no helicoid); set False for the full test of every sphere."""
+        return self._wall_near is not None
+
+    @near_wall_skip.setter
+    def near_wall_skip(self, on: bool) -> None:
+        self._select_wall_kernel(bool(on))
+
+    def _select_wall_kernel(self, near_skip: bool) -> None:
+        """The wall kernel, with the near-wall skip where asked for and applicable (walls,
+        none of them moving: no helicoid), its flags formed at once for the current list."""
+        from .kernels.particle_contact import make_particle_force_kernel, make_wall_near_kernel
+
+        variant = self._wall_variant()
+        ws = self.model.wall_set
+        walls = bool(ws.planes or ws.tubes or ws.shafts)
+        near_skip = near_skip and walls and ws.helicoid is None and self.model.particle_count > 0
+        self._k_force = make_particle_force_kernel(*variant, near_only=near_skip)
+        self._wall_near = None
+        self._k_wall_near = None
+        if near_skip:
+            self._k_wall_near = make_wall_near_kernel(*variant[2:5], variant[6])
+            self._wall_near = wp.zeros(self.model.particle_count, dtype=int, device=self.device)
+            if getattr(self, "rebuild_count", 0):  # a list exists: flag it now
+                self._update_wall_near()
+        if hasattr(self, "_step_graphs"):  # the graphs hold the previous wall kernel
+            self._step_graphs.clear()
+
+    def _wall_near_flags(self) -> wp.array:
+        """The wall kernel's ``wall_near`` argument: the flags, or a stand-in it never reads."""
+        if self._wall_near is None:
+            if getattr(self, "_no_wall_near", None) is None:
+                self._no_wall_near = wp.zeros(1, dtype=int, device=self.device)
+            return self._no_wall_near
+        return self._wall_near
+
+    def _update_wall_near(self) -> None:
+        """The near-wall flags (and far spheres' wall springs zeroed) at the current
+        positions, within the neighbour skin: at every list build, and for a loaded list."""
+        if self._wall_near is None:
+            return
+        st, md = self.state, self.model
+        n = md.particle_count
+        if self._wall_near.shape[0] != n:  # an open feed changed the particle count
+            self._wall_near = wp.zeros(max(n, 1), dtype=int, device=self.device)
+        if not n:
+            return
+        wp.launch(
+            self._k_wall_near,
+            n,
+            inputs=[md.particle_radius, md.walls, st.particle_position, self.skin],
+            outputs=[st.wall_spring, self._wall_near],
+            device=self.device,
+        )
+
+    @property
     def batch_kick_drift(self) -> bool:
         """Whether the first half kick and drift run batched for the CPU's vector units
         (kernels/integrate_batched.py: blocks of spheres in one clang-vectorised loop, bitwise
@@ -296,7 +355,6 @@ class Simulation:
 
     def _build_kernels(self) -> None:
         from .kernels.neighbours import make_neighbour_build_kernel
-        from .kernels.particle_contact import make_particle_force_kernel
         from .kernels.particle_pairs import make_pair_kernel
 
         s = self.scene.settings
@@ -312,7 +370,7 @@ class Simulation:
         self._k_build = make_neighbour_build_kernel(
             self.periodic, half=self.half_list, precision=s.precision
         )
-        self._k_force = make_particle_force_kernel(*self._wall_variant())
+        self._select_wall_kernel(True)
         self._k_pairs = make_pair_kernel(
             s.tangential_model,
             s.rolling_model != "none",
@@ -665,6 +723,7 @@ class Simulation:
         # alternate, so captured step graphs (which hold array addresses) stay few and valid
         self._list_spare = (old_index, old_count, old_spring, old_cap, n)
         wp.copy(st.position_at_build, st.particle_position)
+        self._update_wall_near()
         self.rebuild_count += 1
         if self._lagged_checks:
             self._after_lagged_rebuild(in_step)
@@ -901,6 +960,7 @@ class Simulation:
                     st.particle_contacts,
                     st.shaft_torque,
                     st.guard,
+                    self._wall_near_flags(),
                 ],
             )
 
