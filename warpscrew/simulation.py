@@ -723,8 +723,12 @@ class Simulation:
         # alternate, so captured step graphs (which hold array addresses) stay few and valid
         self._list_spare = (old_index, old_count, old_spring, old_cap, n)
         wp.copy(st.position_at_build, st.particle_position)
-        self._update_wall_near()
         self.rebuild_count += 1
+        # what derives from the list, formed here, outside any graph: a step graph's tail
+        # captured after this rebuild then holds no host logic (_rebuild_step_graphed)
+        self._update_wall_near()
+        if self.batched_pairs:
+            self._ensure_pair_entries()
         if self._lagged_checks:
             self._after_lagged_rebuild(in_step)
 
@@ -1110,7 +1114,7 @@ class Simulation:
         if self.batched_pairs:  # a thread per block of spheres (kernels/pair_batched.py)
             from .kernels.pair_batched import BATCH_BLOCK
 
-            self._ensure_pair_entries()
+            self._ensure_pair_entries()  # a no-op but after a checkpoint load
             common = self._batched_pair_arguments(common)
             kernel, dim = self._k_pairs_batched, -(-n // BATCH_BLOCK)
             chunk = max(1, chunk // BATCH_BLOCK)
