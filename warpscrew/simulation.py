@@ -1177,8 +1177,9 @@ class Simulation:
 
     def _tail_graph_key(self) -> tuple:
         """What a graph of :meth:`_step_tail` bakes in and may change: the addresses of the
-        reallocatable list arrays, the ring slot of the lagged checks' record, the fibre
-        coupling's spring buffer parity, its list arrays and the fibre structs' version."""
+        reallocatable list arrays and of the batched pair pass's entry map, the ring slot of
+        the lagged checks' record, the fibre coupling's spring buffer parity, its list arrays
+        and the fibre structs' version."""
         st = self.state
         key: tuple = (
             "tail",
@@ -1187,6 +1188,9 @@ class Simulation:
             st.neighbour_spring.ptr,
             # the ring slot the lagged checks' record goes to (_pack_host_flags)
             self.step_count % 2 if self._lagged_checks else -1,
+            # the batched pair pass's entry map and scratch, reallocated when they outgrow
+            # their capacity (_ensure_pair_entries)
+            tuple(a.ptr for a in self._pair_entries) if self.batched_pairs else (),
         )
         fib = self.fibres
         if fib is not None:

@@ -77,11 +77,16 @@ def test_screw_steps_from_graphs_are_bitwise_the_plain_steps(cpu_graphs, kernel)
     assert np.abs(plain.results.series["drive_torque"]).max() > 0.0  # fibres on the wall
 
 
-def test_bed_steps_from_graphs_are_bitwise_the_plain_steps(cpu_graphs):
-    scene = packed_box("full")
+@pytest.mark.parametrize("pair_list", ["full", "half"])
+def test_bed_steps_from_graphs_are_bitwise_the_plain_steps(cpu_graphs, pair_list):
+    # half: the CPU's batched pair pass, whose entry map is reallocated when the settling
+    # box's entries outgrow it; the graphs must follow (they replayed freed arrays before
+    # the map's addresses joined the key, session 12)
+    scene = packed_box(pair_list)
     plain = ws.Simulation(scene.with_overrides({"settings.cuda_graphs": False}), check_interval=8)
     graphed = ws.Simulation(scene, check_interval=8)
     assert graphed._step_graphs_on and graphed.fibres is None
+    assert graphed.batched_pairs == (pair_list == "half")
     plain.step(400)
     graphed.step(400)
     assert graphed._step_graphs and graphed.rebuild_count == plain.rebuild_count
