@@ -261,8 +261,21 @@ class Launcher:
 
 
 def graphs_supported(device: Any) -> bool:
-    """Whether warpscrew captures launch sequences in graphs on ``device``: CUDA always
-    (with ``settings.cuda_graphs``); the CPU only when WARPSCREW_CPU_GRAPHS=1, which the tests
-    set to run the capture and replay logic on CI machines (Warp captures CPU launches too;
-    unmeasured as a speed-up there, so off by default)."""
+    """Whether warpscrew may capture launch sequences in graphs on ``device``: CUDA always
+    (with ``settings.cuda_graphs``); the CPU when WARPSCREW_CPU_GRAPHS=1, which the tests set
+    to run the capture and replay logic on CI machines (Warp captures CPU launches too). For
+    the CPU's default see :func:`cpu_step_graphs_default`."""
     return wp.get_device(device).is_cuda or os.environ.get("WARPSCREW_CPU_GRAPHS") == "1"
+
+
+def cpu_step_graphs_default(device: Any, threads: int) -> bool:
+    """Whether a CPU run replays its steps from graphs by default: one thread (a graph replays
+    its launches on the calling thread, so the index ranges of several threads cannot be
+    captured) unless WARPSCREW_CPU_GRAPHS=0. Step graphs remove the Python cost of each launch:
+    the 10k dense bed on one thread ran 1.17-1.30 ms/step against 1.42-2.11 plain
+    (benchmarks/README.md, session 12)."""
+    return (
+        not wp.get_device(device).is_cuda
+        and threads == 1
+        and os.environ.get("WARPSCREW_CPU_GRAPHS") != "0"
+    )

@@ -96,6 +96,7 @@ class Simulation:
                 "Simulation", "device", device, "'cpu' or an available CUDA device ('cuda:0')"
             ) from None
         self.set_threads(threads)
+        self._check_interval_given = check_interval is not None
         self.check_interval = self._resolve_check_interval(check_interval)
         self.stale_list_steps = 0
         self._steps_to_check = 1  # the first look at the device flags: after the first step
@@ -161,16 +162,27 @@ class Simulation:
         # CUDA graphs of whole steps (_step_graph_key)
         self._step_graphs: dict[tuple, Any] = {}
         self._step_graphs_seen: set[tuple] = set()
-        from .parallel import graphs_supported
+        from .parallel import cpu_step_graphs_default, graphs_supported
 
-        self._step_graphs_on = (
-            graphs_supported(self.device)
-            and scene.settings.cuda_graphs
-            and self.check_interval > 1
+        graphable = (
+            scene.settings.cuda_graphs
             and not scene.settings.rebuild_interval
             and self.feed is None
             and n > 0
             and (self.fibres is None or self.fibres.system.per_node)
+        )
+        # one CPU thread: steps replayed from CPU graphs with lagged host checks by default
+        # (check_interval 16, as on CUDA), where a step can be captured at all
+        cpu_graphs = (
+            graphable
+            and not self._check_interval_given
+            and cpu_step_graphs_default(self.device, self.threads)
+        )
+        self._cpu_step_graphs = cpu_graphs
+        if cpu_graphs:
+            self.check_interval = DEFAULT_GPU_CHECK_INTERVAL
+        self._step_graphs_on = bool(
+            (graphs_supported(self.device) or cpu_graphs) and graphable and self.check_interval > 1
         )
         self._init_lagged_checks()
         if n:
@@ -471,7 +483,9 @@ class Simulation:
         self._step_estimate = 0.0  # largest one-step move |v| dt seen since that build [m]
         self._lag_speed_factor = LAGGED_SPEED_FACTOR
         self._lagged_checks = False
-        self.lagged_checks = self._lagged_checks_allowed() and wp.get_device(self.device).is_cuda
+        self.lagged_checks = self._lagged_checks_allowed() and (
+            wp.get_device(self.device).is_cuda or self._cpu_step_graphs
+        )
 
     def _lagged_checks_allowed(self) -> bool:
         s = self.scene.settings
@@ -1717,6 +1731,10 @@ class Simulation:
             if old is not None:
                 old.close()
             self.launcher = Launcher(self.device, self.threads)
+            if self.threads > 1 and getattr(self, "_step_graphs_on", False):
+                # a CPU graph replays on one thread: several threads' ranges launch plainly
+                self._step_graphs_on = False
+                self._step_graphs.clear()
         if getattr(self, "fibres", None) is not None:
             self.fibres.system.launcher = self.launcher
 

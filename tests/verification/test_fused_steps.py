@@ -37,8 +37,10 @@ def _assert_bitwise(a: ws.Simulation, b: ws.Simulation) -> None:
 
 
 def _pair(scene: ws.Scene) -> tuple[ws.Simulation, ws.Simulation]:
-    fused = ws.Simulation(scene, threads=1)
-    apart = ws.Simulation(scene, threads=1)
+    # plain launches with host checks every step (one CPU thread would replay step graphs
+    # with lagged checks by default: tests/verification/test_step_graphs.py covers those)
+    fused = ws.Simulation(scene, threads=1, check_interval=1)
+    apart = ws.Simulation(scene, threads=1, check_interval=1)
     apart.fuse_kicks = False
     apart.fuse_rebuild_test = False  # the rebuild test in its own launch too
     assert fused.fuse_kicks and fused.fuse_rebuild_test  # the CPU defaults (K = 1)

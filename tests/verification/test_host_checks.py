@@ -13,7 +13,7 @@ import warpscrew as ws
 
 
 def test_deferred_checks_keep_the_physics_of_every_step_checks() -> None:
-    every = ws.Simulation(packed_box("half"), threads=1)
+    every = ws.Simulation(packed_box("half"), threads=1, check_interval=1)
     deferred = ws.Simulation(packed_box("half"), threads=1, check_interval=16)
     assert every.check_interval == 1 and deferred.check_interval == 16
     for _ in range(4):
@@ -86,7 +86,7 @@ def _lagged(scene, **kw) -> ws.Simulation:
 def test_lagged_checks_never_let_a_particle_outrun_the_list() -> None:
     # the invariant the rebuild rule exists for: before every force pass each particle is
     # within half the skin of where the list was built, |x - x_build| < skin/2
-    every = ws.Simulation(packed_box("half"), threads=1)
+    every = ws.Simulation(packed_box("half"), threads=1, check_interval=1)
     lagged = _lagged(packed_box("half"))
     worst = 0.0
     for _ in range(400):
@@ -164,7 +164,7 @@ def test_screw_with_checks_every_k_steps(checks: str) -> None:
 
 def test_lagged_checks_are_refused_where_they_do_not_apply() -> None:
     with pytest.raises(ws.SceneError, match="lagged_checks"):
-        ws.Simulation(packed_box("half", n=8), threads=1).lagged_checks = True  # K = 1
+        ws.Simulation(packed_box("half", n=8), threads=1, check_interval=1).lagged_checks = True
 
 
 def test_lagged_checks_resume_rebuilds_once_and_goes_on(tmp_path) -> None:

@@ -26,7 +26,9 @@ def small_screw(kernel: str) -> ws.Scene:
 
 
 def run(scene: ws.Scene, replay: bool, steps: int) -> ws.Simulation:
-    sim = ws.Simulation(scene, threads=1)
+    # host checks every step: plain launches, each through the launcher (one thread would
+    # replay step graphs by default where a step can be captured, bypassing it)
+    sim = ws.Simulation(scene, threads=1, check_interval=1)
     sim.launcher.replay = replay
     sim.step(steps)
     return sim

@@ -167,3 +167,33 @@ def test_lagged_checks_from_graphs_are_bitwise_the_plain_steps(cpu_graphs, scene
         assert {"step", "head", "tail"} <= parts, parts
     assert plain.stale_list_steps == graphed.stale_list_steps == 0
     assert_bitwise(snapshot(plain), snapshot(graphed))
+
+
+def test_one_cpu_thread_replays_step_graphs_by_default(monkeypatch):
+    # where a step can be captured, one CPU thread replays it from a graph with lagged host
+    # checks (parallel.cpu_step_graphs_default); several threads, an explicit check
+    # interval, WARPSCREW_CPU_GRAPHS=0 or a step that cannot be captured keep plain launches
+    monkeypatch.delenv("WARPSCREW_CPU_GRAPHS", raising=False)
+    box = packed_box("half")
+    graphed = ws.Simulation(box, threads=1)
+    assert graphed._step_graphs_on and graphed.lagged_checks and graphed.check_interval == 16
+    every = ws.Simulation(box, threads=1, check_interval=1)
+    assert not every._step_graphs_on and not every.lagged_checks
+    assert not ws.Simulation(box, threads=2)._step_graphs_on
+    assert ws.Simulation(box, threads=2).check_interval == 1
+    assert not ws.Simulation(small_screw(True, "per_fibre"), threads=1)._step_graphs_on
+    monkeypatch.setenv("WARPSCREW_CPU_GRAPHS", "0")
+    assert not ws.Simulation(box, threads=1)._step_graphs_on
+    for _ in range(4):
+        graphed.step(100)
+        every.step(100)
+        assert graphed.contact_count() == every.contact_count() > 0
+    assert graphed._step_graphs and graphed.stale_list_steps == 0
+    assert graphed.rebuild_count >= every.rebuild_count  # lagged checks rebuild early
+    # rebuilds at other steps only reorder the float32 force sums (as in
+    # test_host_checks.py): 400 steps of dense collisions stay within 1e-9 m
+    assert np.abs(graphed.positions() - every.positions()).max() < 1e-9  # [m]
+    # several threads from now on: graph replays would run their ranges on one thread
+    graphed.set_threads(2)
+    assert not graphed._step_graphs_on
+    graphed.step(50)
