@@ -24,7 +24,7 @@ grid is float32, so the query point is the rounded centre (the grid only returns
 
 import warp as wp
 from warpscrew.kernels.contact_law import hertz_coulomb, hertz_mindlin
-from warpscrew.kernels.neighbours import image_in_reach
+from warpscrew.kernels.neighbours import displacement_exceeds, image_in_reach
 from warpscrew.kernels.particle_contact import PairParams
 from warpscrew.kernels.precision import (
     as_vec3,
@@ -170,6 +170,28 @@ def make_particle_fibre_kernel(
         particle_contacts[i] = particle_contacts[i] + contacts
 
     return particle_fibre_contact
+
+
+@wp.kernel
+def node_moved_clear_loads(
+    # state in
+    node_position: wp.array(dtype=wp.vec3),
+    node_at_build: wp.array(dtype=wp.vec3),
+    # parameters
+    threshold: float,
+    # outputs
+    exceeded: wp.array(dtype=int),
+    node_external_force: wp.array(dtype=wp.vec3),
+    node_external_torque: wp.array(dtype=wp.vec3),
+):
+    """Per fibre node: the fibre list's rebuild test (``displacement_exceeds``: exceeded[0]
+    <- 1 where |x - x_build| > threshold [m]) and its external loads zeroed [N, N m] before
+    the coupling adds this step's contacts: one launch (one graph node) instead of two memsets
+    and a kernel."""
+    i = wp.tid()
+    displacement_exceeds(node_position[i] - node_at_build[i], threshold, exceeded)
+    node_external_force[i] = wp.vec3(0.0)
+    node_external_torque[i] = wp.vec3(0.0)
 
 
 @wp.kernel

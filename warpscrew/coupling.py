@@ -270,7 +270,6 @@ class FibreCoupling:
         from .kernels.neighbours import displacement_kernel
 
         self._k_particle_moved = displacement_kernel(s.precision)
-        self._k_node_moved = displacement_kernel("float32")
         if n:
             self._kernel = make_particle_fibre_kernel(
                 s.tangential_model, s.rolling_model != "none", periodic, precision=s.precision
@@ -284,13 +283,13 @@ class FibreCoupling:
         from .kernels.fibre_coupling import add_node_loads
 
         fs = self.system
-        fs.node_external_force.zero_()
-        fs.node_external_torque.zero_()
         n = sim.model.particle_count
         if not n:
+            fs.node_external_force.zero_()
+            fs.node_external_torque.zero_()
             return
         st, md = sim.state, sim.model
-        cl = self._update_candidates(sim)
+        cl = self._update_candidates(sim)  # zeroes the node loads too
         src, dst = self.current, 1 - self.current
         common = [
             md.particle_radius,
@@ -383,7 +382,10 @@ class FibreCoupling:
         launch none of it. On CUDA it is launched every step (reading the flag would
         synchronise) and each of its kernels acts only where the flag is set: the same lists
         either way. A list overflow grows the capacity and rebuilds: read at once where host
-        reads are free (check_interval 1, the CPU), else at the next host check."""
+        reads are free (check_interval 1, the CPU), else at the next host check. The nodes'
+        test also zeroes their external loads, which the contact kernel then adds to."""
+        from .kernels.fibre_coupling import node_moved_clear_loads
+
         fs, cl = self.system, self.candidates
         st, md = sim.state, sim.model
         n = md.particle_count
@@ -396,7 +398,19 @@ class FibreCoupling:
             n,
             [st.particle_position, cl.position_at_build, half_skin, cl.rebuild],
         )
-        run(self._k_node_moved, nodes, [fs.node_position, cl.node_at_build, half_skin, cl.rebuild])
+        # the nodes' rebuild test, and their external loads zeroed for this coupling
+        run(
+            node_moved_clear_loads,
+            nodes,
+            [
+                fs.node_position,
+                cl.node_at_build,
+                half_skin,
+                cl.rebuild,
+                fs.node_external_force,
+                fs.node_external_torque,
+            ],
+        )
         device = wp.get_device(sim.device)
         while True:
             # CUDA: launched every step (reading the flag would synchronise). A conditional
