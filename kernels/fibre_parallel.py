@@ -471,8 +471,8 @@ def warp_kernel(with_wall: bool):
         solved = k >= start and node  # lanes with a row in the rotation system
         lower = float(0.0)
         upper = float(0.0)
-        if solved and k > start:
-            lower = -model.bond_damping_rotation[bond - 1]
+        if solved and k > start:  # the left bond, k - 1 (bond is clamped on the last lane)
+            lower = -model.bond_damping_rotation[fibre * segments + k - 1]
         if solved and k < segments:
             upper = -model.bond_damping_rotation[bond]
         # the node's state and loads, in registers over the inner steps

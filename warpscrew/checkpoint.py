@@ -222,12 +222,25 @@ def save(sim: Simulation, path: str | os.PathLike[str]) -> None:
         # check_interval continues it, so CPU resumes stay bitwise for K > 1 too
         "host_checks": {
             "check_interval": sim.check_interval,
+            # False: the device's default (one CPU thread: 16 with lagged checks and graphs)
+            "check_interval_given": sim._check_interval_given,
             "steps_to_check": sim._steps_to_check,
             "last_check_step": sim._last_check_step,
             "host_check_due": sim._host_check_due,
             "stale_list_steps": sim.stale_list_steps,
+            # the lagged checks' plan (Simulation._plan_step): with it a resume decides its
+            # rebuilds as the uninterrupted run does (the ring of records is in the arrays)
+            "lagged": sim.lagged_checks,
+            "build_step": -1 if sim._build_step is None else sim._build_step,
+            "step_estimate": sim._step_estimate,
+            "lag_speed_factor": sim._lag_speed_factor,
+            "host_flag_step": list(sim._host_flag_step),
         },
     }
+    if sim.lagged_checks:
+        sim.synchronize()  # the ring's records of the last two steps are complete
+        for k, ring in enumerate(sim._host_flag_ring):
+            arrays[f"checks/host_flag_ring_{k}"] = ring.numpy().copy()
     if sim.fibres is not None:
         cp, fs = sim.fibres, sim.fibres.system
         for name, a in _arrays(fs).items():
@@ -375,10 +388,12 @@ def load(
     device: str | None = None,
     scene: Scene | None = None,
     check_interval: int | None = None,
+    threads: int | None = None,
 ) -> Simulation:
     """Rebuild the simulation a checkpoint was written from (see :meth:`Simulation.resume`).
-    ``check_interval`` None: the saved one when resumed on the saved device, else that
-    device's default."""
+    ``check_interval`` None: the saved one when resumed on the saved device (the device's
+    default again where the saved run used its default), else that device's default;
+    ``threads``: CPU threads (None: the default)."""
     import warp as wp
 
     from .simulation import Simulation
@@ -400,12 +415,16 @@ def load(
         )
     checks = header.get("host_checks")  # absent in checkpoints of earlier versions
     target = device or header.get("device", "cpu")
-    if check_interval is None and checks and target == header.get("device", "cpu"):
+    same_device = target == header.get("device", "cpu")
+    given = bool(checks.get("check_interval_given", True)) if checks else True
+    if check_interval is None and checks and same_device and given:
         check_interval = int(checks["check_interval"])
     try:
         # a given scene has the same content (hash) and may differ only in the execution
         # settings (scene.EXECUTION_SETTINGS: kernel layouts, graphs), which then apply
-        sim = Simulation(scene or embedded, device=target, check_interval=check_interval)
+        sim = Simulation(
+            scene or embedded, device=target, threads=threads, check_interval=check_interval
+        )
     except SceneError as err:
         raise CheckpointError(f"checkpoint {p}: cannot rebuild the simulation: {err}") from None
     if sim.feed is not None:  # open feed: resize to the saved active count first (feed.py)
@@ -495,12 +514,29 @@ def load(
         sim._last_check_step = int(checks["last_check_step"])
         sim._host_check_due = bool(checks["host_check_due"])
         sim.stale_list_steps = int(checks["stale_list_steps"])
-    # lagged host checks: the restored list's displacement is unknown to the host, so the
-    # first step rebuilds it (Simulation._plan_step)
+    # lagged host checks: the saved plan and ring of records continue where the checks ran
+    # lagged with this interval before; else the restored list's displacement is unknown to
+    # the host, so the first step rebuilds it (Simulation._plan_step)
     sim._build_step = None
+    ring = [arrays.get(f"checks/host_flag_ring_{k}") for k in range(2)]
+    if (
+        checks
+        and checks.get("lagged")
+        and sim.lagged_checks
+        and int(checks["check_interval"]) == sim.check_interval
+        and int(checks["build_step"]) >= 0
+        and all(r is not None and r.shape == sim._host_flag_ring[0].shape for r in ring)
+    ):
+        sim._build_step = int(checks["build_step"])
+        sim._step_estimate = float(checks["step_estimate"])
+        sim._lag_speed_factor = float(checks["lag_speed_factor"])
+        for k in range(2):
+            sim._host_flag_ring[k].assign(ring[k])
     sim._pair_entries_key = None  # the batched pair pass maps the loaded list again
     sim._update_wall_near()  # the wall kernel's near-wall flags for the loaded list
     sim._host_flag_step = [-1, -1]
+    if sim._build_step is not None:  # the restored ring holds the last two steps' records
+        sim._host_flag_step = [int(v) for v in checks["host_flag_step"]]
     pr, res = sim.probes, sim.results
     pm = header["probes"]
     pr.frame = int(pm["frame"])

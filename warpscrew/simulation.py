@@ -181,6 +181,8 @@ class Simulation:
         self._cpu_step_graphs = cpu_graphs
         if cpu_graphs:
             self.check_interval = DEFAULT_GPU_CHECK_INTERVAL
+            # the CPU's rule for K > 1 (_build_kernels): the statistics kernel does the test
+            self.fuse_rebuild_test = False
         self._step_graphs_on = bool(
             (graphs_supported(self.device) or cpu_graphs) and graphable and self.check_interval > 1
         )
@@ -238,7 +240,9 @@ class Simulation:
         """Whether the wall kernel skips the spheres that no wall can reach before the next
         list build (kernels/particle_contact.py ``make_wall_near_kernel``: flags formed at
         each build, within the neighbour skin), bitwise the full test. The default where the
-        walls are static (no helicoid); set False for the full test of every sphere."""
+        walls are static (no helicoid); set False for the full test of every sphere. The
+        fused wall + pair kernel (``fuse_wall_pairs``, CUDA scenes without fibres) tests
+        every sphere; the flags are kept for the wall kernel all the same."""
         return self._wall_near is not None
 
     @near_wall_skip.setter
@@ -262,8 +266,10 @@ class Simulation:
             self._wall_near = wp.zeros(self.model.particle_count, dtype=int, device=self.device)
             if getattr(self, "rebuild_count", 0):  # a list exists: flag it now
                 self._update_wall_near()
+        self._wall_near_flags()  # the stand-in, if any, allocated here, never in a capture
         if hasattr(self, "_step_graphs"):  # the graphs hold the previous wall kernel
             self._step_graphs.clear()
+            self._step_graphs_seen.clear()  # a new kernel runs plainly once before a capture
 
     def _wall_near_flags(self) -> wp.array:
         """The wall kernel's ``wall_near`` argument: the flags, or a stand-in it never reads."""
@@ -274,7 +280,7 @@ class Simulation:
         return self._wall_near
 
     def _update_wall_near(self) -> None:
-        """The near-wall flags (and far spheres' wall springs zeroed) at the current
+        """The near-wall flags (and far spheres' wall springs zeroed) at the list's build
         positions, within the neighbour skin: at every list build, and for a loaded list."""
         if self._wall_near is None:
             return
@@ -284,10 +290,12 @@ class Simulation:
             self._wall_near = wp.zeros(max(n, 1), dtype=int, device=self.device)
         if not n:
             return
+        # at the build positions: every sphere stays within half the skin of them until the
+        # next build, so a loaded list or a mid-run switch gets the flags of its build
         wp.launch(
             self._k_wall_near,
             n,
-            inputs=[md.particle_radius, md.walls, st.particle_position, self.skin],
+            inputs=[md.particle_radius, md.walls, st.position_at_build, self.skin],
             outputs=[st.wall_spring, self._wall_near],
             device=self.device,
         )
@@ -1205,6 +1213,9 @@ class Simulation:
             # the batched pair pass's entry map and scratch, reallocated when they outgrow
             # their capacity (_ensure_pair_entries)
             tuple(a.ptr for a in self._pair_entries) if self.batched_pairs else (),
+            # and the strides a graph bakes in with them
+            st.capacity,
+            self._pair_entry_capacity,
         )
         fib = self.fibres
         if fib is not None:
@@ -1273,6 +1284,8 @@ class Simulation:
         uncaptured (the first time a key is met, so that every module is loaded before a
         capture, or after a failed capture). The host bookkeeping of ``body`` runs in Python
         during the capture and ``after_replay`` repeats it on every replay."""
+        if not self._step_graphs_on:  # a capture failed earlier in this step
+            return False
         fib = self.fibres
         graph = self._step_graphs.get(key)
         if graph is None:
@@ -1735,6 +1748,7 @@ class Simulation:
                 # a CPU graph replays on one thread: several threads' ranges launch plainly
                 self._step_graphs_on = False
                 self._step_graphs.clear()
+                self._step_graphs_seen.clear()
         if getattr(self, "fibres", None) is not None:
             self.fibres.system.launcher = self.launcher
 
@@ -1833,10 +1847,9 @@ class Simulation:
         corrupt file."""
         from .checkpoint import load
 
-        sim = load(path, device=device, scene=scene, check_interval=check_interval)
-        if threads is not None:
-            sim.set_threads(threads)
-        return sim
+        return load(
+            path, device=device, scene=scene, check_interval=check_interval, threads=threads
+        )
 
     def _preflight(self) -> None:
         """Scene checks that need the device but no allocation (warpscrew/preflight.py)."""

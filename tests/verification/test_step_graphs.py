@@ -197,3 +197,23 @@ def test_one_cpu_thread_replays_step_graphs_by_default(monkeypatch):
     graphed.set_threads(2)
     assert not graphed._step_graphs_on
     graphed.step(50)
+
+
+def test_one_cpu_thread_default_resumes_bitwise(monkeypatch, tmp_path):
+    # the checkpoint keeps the default (not K = 16 as if given) and the lagged checks' plan
+    # with its ring of records, so the resumed run rebuilds where the whole run does
+    monkeypatch.delenv("WARPSCREW_CPU_GRAPHS", raising=False)
+    box = packed_box("half")
+    whole = ws.Simulation(box, threads=1)
+    whole.step(600)
+    first = ws.Simulation(box, threads=1)
+    first.step(300)
+    path = str(tmp_path / "box.ckpt")
+    first.save_checkpoint(path)
+    second = ws.Simulation.resume(path, threads=1)
+    assert second._step_graphs_on and second.lagged_checks and second.check_interval == 16
+    assert second._build_step is not None  # the plan continues: no forced rebuild
+    second.step(300)
+    assert second.rebuild_count == whole.rebuild_count
+    for x, y in zip(snapshot(whole)[:3], snapshot(second)[:3], strict=True):
+        assert np.array_equal(x, y)  # exact: the same plan, the same launches
