@@ -231,7 +231,7 @@ def save(sim: Simulation, path: str | os.PathLike[str]) -> None:
             # the lagged checks' plan (Simulation._plan_step): with it a resume decides its
             # rebuilds as the uninterrupted run does (the ring of records is in the arrays)
             "lagged": sim.lagged_checks,
-            "build_step": -1 if sim._build_step is None else sim._build_step,
+            "build_step": sim._build_step,  # None: unknown (a rebuild comes first)
             "step_estimate": sim._step_estimate,
             "lag_speed_factor": sim._lag_speed_factor,
             "host_flag_step": list(sim._host_flag_step),
@@ -241,6 +241,9 @@ def save(sim: Simulation, path: str | os.PathLike[str]) -> None:
         sim.synchronize()  # the ring's records of the last two steps are complete
         for k, ring in enumerate(sim._host_flag_ring):
             arrays[f"checks/host_flag_ring_{k}"] = ring.numpy().copy()
+    # the device's sticky flag and displacement statistics since the last check or build
+    arrays["checks/rebuild_flag"] = sim.state.rebuild_flag.numpy()
+    arrays["checks/neighbour_stats"] = sim._neighbour_stats.numpy()
     if sim.fibres is not None:
         cp, fs = sim.fibres, sim.fibres.system
         for name, a in _arrays(fs).items():
@@ -518,13 +521,19 @@ def load(
     # lagged with this interval before; else the restored list's displacement is unknown to
     # the host, so the first step rebuilds it (Simulation._plan_step)
     sim._build_step = None
+    for name, target in (
+        ("checks/rebuild_flag", sim.state.rebuild_flag),
+        ("checks/neighbour_stats", sim._neighbour_stats),
+    ):
+        if name in arrays and arrays[name].shape == tuple(target.shape):
+            target.assign(arrays[name])
     ring = [arrays.get(f"checks/host_flag_ring_{k}") for k in range(2)]
     if (
         checks
         and checks.get("lagged")
         and sim.lagged_checks
         and int(checks["check_interval"]) == sim.check_interval
-        and int(checks["build_step"]) >= 0
+        and checks.get("build_step") is not None
         and all(r is not None and r.shape == sim._host_flag_ring[0].shape for r in ring)
     ):
         sim._build_step = int(checks["build_step"])

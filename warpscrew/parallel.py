@@ -172,6 +172,15 @@ class Launcher:
         other threads and before it runs range 0 (it must not touch what those ranges read
         or write); without a split it simply runs first."""
         parts = self.chunks(dim, min_chunk) if self._pool is not None else [(0, dim)]
+        if len(parts) > 1 and wp.get_device(self.device).is_capturing:
+            # a graph records launches in the order they are made and replays them on one
+            # thread: the ranges are recorded one after another from this thread (pool threads
+            # launching at once would record out of order, or not at all)
+            if before_first is not None:
+                before_first()
+            for k, (first, count) in enumerate(parts):
+                self.run(kernel, count, [*args(k), first], block_dim, k)
+            return len(parts)
         if len(parts) == 1:
             if before_first is not None:
                 before_first()

@@ -29,7 +29,7 @@ def spheres_in_box(n: int = 8, radius: float = 0.001, spacing: float = 0.003) ->
 
 
 def test_non_finite_state_stops_the_run() -> None:
-    sim = ws.Simulation(spheres_in_box())
+    sim = ws.Simulation(spheres_in_box(), check_interval=1)  # guards read every step
     sim.step(5)
     v = sim.state.particle_velocity.numpy()
     v[3] = (np.nan, 0.0, 0.0)
@@ -48,7 +48,7 @@ def test_non_finite_state_stops_the_run() -> None:
 
 def test_fast_particle_stops_the_run() -> None:
     """Guard: |v| dt > 0.25 r. At dt ~ 1e-5 s and r = 1 mm, 1000 m/s moves 1e-2 m = 10 r."""
-    sim = ws.Simulation(spheres_in_box())
+    sim = ws.Simulation(spheres_in_box(), check_interval=1)  # guards read every step
     v = sim.state.particle_velocity.numpy()
     v[5] = (1000.0, 0.0, 0.0)
     sim.state.particle_velocity.assign(v)
@@ -62,7 +62,7 @@ def test_fast_particle_stops_the_run() -> None:
 
 def test_fast_but_below_the_limit_runs() -> None:
     """Just under the guard (0.2 r per step) the run goes on: the guard is not trigger-happy."""
-    sim = ws.Simulation(spheres_in_box())
+    sim = ws.Simulation(spheres_in_box(), check_interval=1)  # guards read every step
     v = sim.state.particle_velocity.numpy()
     v[5] = (0.2 * 0.001 / sim.dt, 0.0, 0.0)
     sim.state.particle_velocity.assign(v)

@@ -550,7 +550,7 @@ def _inject_at(sim, step: int, particle: int, velocity) -> None:
     ids=["non_finite", "too_fast"],
 )
 def test_guard_names_particle_position_time_knob_and_keeps_results(tmp_path, velocity, words):
-    sim = ws.Simulation(falling_bed())
+    sim = ws.Simulation(falling_bed(), check_interval=1)  # the guard read every step
     _inject_at(sim, 55, 7, velocity)
     rrd = tmp_path / "run.rrd"
     with pytest.raises(ws.StabilityError) as ei:

@@ -190,7 +190,7 @@ def test_batched_kick_drift_is_bitwise_the_per_sphere_kernel(fused_test: bool) -
     positions, velocities and spins equal to the last bit after 600 steps."""
     sims = {}
     for batched in (False, True):
-        sim = ws.Simulation(packed_box("half", n=343))
+        sim = ws.Simulation(packed_box("half", n=343), check_interval=1)  # K = 1: plain steps
         sim.fuse_rebuild_test = fused_test
         sim.batch_kick_drift = batched
         assert sim.batch_kick_drift == batched and sim.fuse_kicks
@@ -223,7 +223,7 @@ def test_batched_kick_drift_guards_name_the_same_particle(velocity, message) -> 
     the same particle as the per-sphere kernel."""
     errors = []
     for batched in (False, True):
-        sim = ws.Simulation(packed_box("half", n=343))
+        sim = ws.Simulation(packed_box("half", n=343), check_interval=1)  # K = 1: plain steps
         sim.batch_kick_drift = batched
         sim.step(5)
         v = sim.state.particle_velocity.numpy()
