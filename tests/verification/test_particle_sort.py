@@ -123,7 +123,7 @@ def test_a_sorted_run_resumes_bitwise(tmp_path) -> None:
     first.step(130)
     path = tmp_path / "sorted.wsck"
     first.save_checkpoint(str(path))
-    resumed = ws.Simulation.resume(str(path))
+    resumed = ws.Simulation.resume(str(path), threads=1)  # bitwise for the same count
     assert resumed.sort_count == first.sort_count > 1
     resumed.step(100)
     assert resumed.sort_count == whole.sort_count
