@@ -119,52 +119,11 @@ def node_loads_of(
 
 
 @functools.cache
-def node_phase_with_bonds(with_wall: bool):
-    """The node phase on the state arrays given its two bonds' loads as values (one
-    ``wp.func`` per value of ``with_wall``, cached; :func:`node_phase` reads the loads from the
-    bond arrays): ``node_loads_of``, ``node_wall_contact`` and ``node_translate``, the value
-    functions the per-warp kernel runs on registers, in the same order."""
-
-    @wp.func
-    def fibre_node_phase_with_bonds(
-        model: FibreModel,
-        state: FibreState,
-        loads: FibreLoads,
-        carrier: Carrier,
-        wall: Wall,
-        dt: float,
-        i: int,
-        left_force: wp.vec3,
-        left_torque_b: wp.vec3,
-        right_force: wp.vec3,
-        right_torque_a: wp.vec3,
-    ):
-        """Node i's loads F = F_ext - F_left + F_right + m g (+ wall), tau likewise [N, N m],
-        then v += dt F/m, x += dt v if it is free (dt [s]); F_left, tau_b of its left bond
-        (unused on a fibre's first node), F_right, tau_a of its right bond (unused on its
-        last)."""
-        npf = model.nodes_per_fibre
-        fibre = i / npf
-        k = i % npf
-        force, torque = node_loads_of(
-            model, carrier, i, loads.node_external_force[i], loads.node_external_torque[i],
-            left_force, left_torque_b, right_force, right_torque_a,
-        )  # fmt: skip
-        loads.node_force[i] = force
-        loads.node_torque[i] = torque
-        if wp.static(with_wall):
-            node_wall_contact(model, state, loads, wall, dt, i)
-        if k >= model.fibre_clamped[fibre]:
-            node_translate(model, state, loads, dt, i)
-
-    return fibre_node_phase_with_bonds
-
-
-@functools.cache
 def node_phase(with_wall: bool):
-    """The node phase (one ``wp.func`` per value, cached): tube-wall contact compiled in or
-    out."""
-    core = node_phase_with_bonds(with_wall)
+    """The node phase on the state arrays (one ``wp.func`` per value of ``with_wall``,
+    cached: tube-wall contact compiled in or out): ``node_loads_of`` with its bonds' loads
+    read from the bond arrays, ``node_wall_contact`` and ``node_translate``, the value
+    functions the per-warp kernel runs on registers, in the same order."""
 
     @wp.func
     def fibre_node_phase(
@@ -177,8 +136,9 @@ def node_phase(with_wall: bool):
         dt: float,
         i: int,
     ):
-        """Node i's loads and translation (:func:`node_phase_with_bonds`), its bonds' loads
-        read from ``bond_loads`` (dt [s])."""
+        """Node i's loads F = F_ext - F_left + F_right + m g (+ wall), tau likewise [N, N m],
+        its bonds' loads read from ``bond_loads``, then v += dt F/m, x += dt v if it is free
+        (dt [s])."""
         npf = model.nodes_per_fibre
         fibre = i / npf
         k = i % npf
@@ -193,10 +153,16 @@ def node_phase(with_wall: bool):
         if k < segments:
             right_force = bond_loads.force[fibre * segments + k]
             right_torque_a = bond_loads.torque_a[fibre * segments + k]
-        core(
-            model, state, loads, carrier, wall, dt, i,
+        force, torque = node_loads_of(
+            model, carrier, i, loads.node_external_force[i], loads.node_external_torque[i],
             left_force, left_torque_b, right_force, right_torque_a,
         )  # fmt: skip
+        loads.node_force[i] = force
+        loads.node_torque[i] = torque
+        if wp.static(with_wall):
+            node_wall_contact(model, state, loads, wall, dt, i)
+        if k >= model.fibre_clamped[fibre]:
+            node_translate(model, state, loads, dt, i)
 
     return fibre_node_phase
 
@@ -379,13 +345,6 @@ def lane_shuffle(value: float, src_lane: int) -> float:
     ``wp.config.enable_cpu_blocks`` (Warp's experimental cooperative blocks, lanes as fibers
     of one OS thread), the same through a buffer between two block barriers: how the tests
     check the per-warp kernel without a GPU."""
-    ...
-
-
-@wp.func_native("#if defined(__CUDA_ARCH__)\n__syncthreads();\n#else\nWP_TILE_SYNC();\n#endif\n")
-def lane_barrier():
-    """:func:`block_barrier` for the per-warp kernel: ``__syncthreads()`` on CUDA, a block
-    barrier of a cooperative CPU block on the CPU (a no-op in a one-lane block)."""
     ...
 
 

@@ -261,23 +261,21 @@ class Simulation:
         self._k_force = make_particle_force_kernel(*variant, near_only=near_skip)
         self._wall_near = None
         self._k_wall_near = None
+        # without the skip the kernel gets a stand-in it never reads (allocated here, never
+        # inside a capture)
+        self._no_wall_near = None if near_skip else wp.zeros(1, dtype=int, device=self.device)
         if near_skip:
             self._k_wall_near = make_wall_near_kernel(*variant[2:5], variant[6])
             self._wall_near = wp.zeros(self.model.particle_count, dtype=int, device=self.device)
             if getattr(self, "rebuild_count", 0):  # a list exists: flag it now
                 self._update_wall_near()
-        self._wall_near_flags()  # the stand-in, if any, allocated here, never in a capture
         if hasattr(self, "_step_graphs"):  # the graphs hold the previous wall kernel
             self._step_graphs.clear()
             self._step_graphs_seen.clear()  # a new kernel runs plainly once before a capture
 
     def _wall_near_flags(self) -> wp.array:
         """The wall kernel's ``wall_near`` argument: the flags, or a stand-in it never reads."""
-        if self._wall_near is None:
-            if getattr(self, "_no_wall_near", None) is None:
-                self._no_wall_near = wp.zeros(1, dtype=int, device=self.device)
-            return self._no_wall_near
-        return self._wall_near
+        return self._no_wall_near if self._wall_near is None else self._wall_near
 
     def _update_wall_near(self) -> None:
         """The near-wall flags (and far spheres' wall springs zeroed) at the list's build
