@@ -133,6 +133,7 @@ class Launcher:
         self._records_lock = threading.Lock()
         self.replayed = 0  # launches replayed (a statistic for tests and benchmarks)
         self.launched = 0  # launches through run(), replayed or not
+        self._capture: SegmentedCapture | None = None  # the open segmented capture
 
     def chunks(self, dim: int, min_chunk: int = MIN_CHUNK) -> list[tuple[int, int]]:
         """The (first, count) ranges a launch of ``dim`` indices is split into (at least
@@ -172,15 +173,6 @@ class Launcher:
         other threads and before it runs range 0 (it must not touch what those ranges read
         or write); without a split it simply runs first."""
         parts = self.chunks(dim, min_chunk) if self._pool is not None else [(0, dim)]
-        if len(parts) > 1 and wp.get_device(self.device).is_capturing:
-            # a graph records launches in the order they are made and replays them on one
-            # thread: the ranges are recorded one after another from this thread (pool threads
-            # launching at once would record out of order, or not at all)
-            if before_first is not None:
-                before_first()
-            for k, (first, count) in enumerate(parts):
-                self.run(kernel, count, [*args(k), first], block_dim, k)
-            return len(parts)
         if len(parts) == 1:
             if before_first is not None:
                 before_first()
@@ -189,21 +181,51 @@ class Launcher:
         if id(kernel) not in self._loaded:  # compile once, before threads race to do it
             wp.load_module(kernel.module, device=self.device)
             self._loaded.add(id(kernel))
+        ranges = [(count, [*args(k), first]) for k, (first, count) in enumerate(parts)]
+        if self._capture is not None:
+            # a segmented capture (Launcher.capture): the split launch runs on the threads
+            # between two graphs, on every replay
+            self._capture.cut(lambda: self._launch_ranges(kernel, ranges, before_first))
+        elif wp.get_device(self.device).is_capturing:
+            # a plain graph records launches in the order they are made and replays them on
+            # one thread: the ranges are recorded one after another from this thread (pool
+            # threads launching at once would record out of order, or not at all)
+            if before_first is not None:
+                before_first()
+            for k, (count, range_args) in enumerate(ranges):
+                self.run(kernel, count, range_args, block_dim, k)
+        else:
+            self._launch_ranges(kernel, ranges, before_first)
+        return len(parts)
+
+    def _launch_ranges(
+        self, kernel: Any, ranges: list[tuple[int, list]], before_first: Callable[[], None] | None
+    ) -> None:
+        """Range k > 0 of ``ranges`` ((count, arguments) each) on the pool, then
+        ``before_first`` and range 0 on this thread; waits for all."""
         # each range replays its own recorded launch (``run`` with the range as part of the
         # key): packing a launch's arguments holds the GIL for ~50 us, which the ranges of
         # plain wp.launch calls paid one after the other
         futures = [
-            self._pool.submit(self.run, kernel, count, [*args(k), first], None, k)
-            for k, (first, count) in enumerate(parts)
+            self._pool.submit(self.run, kernel, count, range_args, None, k)
+            for k, (count, range_args) in enumerate(ranges)
             if k > 0
         ]
         if before_first is not None:
             before_first()
-        first, count = parts[0]
-        self.run(kernel, count, [*args(0), first])
+        count, range_args = ranges[0]
+        self.run(kernel, count, range_args)
         for f in futures:
             f.result()  # re-raises a launch error from a worker
-        return len(parts)
+
+    def capture(self) -> Any:
+        """A context that captures the launches made inside it into a graph (its ``graph``
+        after the context; replay with :func:`replay`). With several threads this is a
+        :class:`SegmentedCapture`, which keeps split launches on the threads; otherwise
+        ``wp.ScopedCapture``."""
+        if self._pool is None:
+            return wp.ScopedCapture(device=self.device, force_module_load=False)
+        return SegmentedCapture(self)
 
     def submit(self, fn: Callable[..., Any], *args: Any) -> Future:
         """Run ``fn(*args)`` on a worker thread (task parallelism: work on disjoint arrays
@@ -269,6 +291,82 @@ class Launcher:
         self._pool = self._task = None
 
 
+class SegmentedGraph:
+    """A captured launch sequence whose launches split over CPU threads stay split: CPU graphs
+    (a graph replays its launches on the calling thread) alternating with host parts that
+    launch the split ranges on the threads (:class:`SegmentedCapture`). Between the cuts a
+    step pays no per-launch Python; each cut costs one split launch's handoff (a few tens of
+    us), as without graphs."""
+
+    def __init__(self) -> None:
+        self.parts: list[Any] = []  # wp.Graph or a callable, in launch order
+
+    def launch(self) -> None:
+        for part in self.parts:
+            if isinstance(part, wp.Graph):
+                wp.capture_launch(part)
+            else:
+                part()
+
+
+class SegmentedCapture:
+    """Captures the launches made inside it into a :class:`SegmentedGraph` (``graph``): a CPU
+    graph up to each launch that :meth:`Launcher.launch_each` splits over threads, which
+    instead becomes a host part (its ranges and arguments fixed at capture, as a graph fixes
+    them), then a new graph. Host parts run only on replay, so nothing runs during the
+    capture, as with ``wp.ScopedCapture``."""
+
+    def __init__(self, launcher: Launcher) -> None:
+        self.launcher = launcher
+        self.graph: SegmentedGraph | None = None
+        self._parts: list[Any] = []
+
+    def __enter__(self) -> SegmentedCapture:
+        if self.launcher._capture is not None:
+            raise RuntimeError("a segmented capture is already open on this launcher")
+        self._parts = []
+        self._begin()
+        self.launcher._capture = self
+        return self
+
+    def _begin(self) -> None:
+        wp.capture_begin(device=self.launcher.device, force_module_load=False)
+
+    def _end(self) -> None:
+        graph = wp.capture_end(device=self.launcher.device)
+        recording = graph._apic_capture
+        # an empty CPU graph does not replay ("no operations recorded"): keep only the others
+        if recording is None or recording.operation_count > 0:
+            self._parts.append(graph)
+
+    def cut(self, host_part: Callable[[], None]) -> None:
+        """End the current graph, put ``host_part`` after it and open the next graph."""
+        self._end()
+        self._parts.append(host_part)
+        self._begin()
+
+    def __exit__(self, exc_type: Any, exc: Any, traceback: Any) -> None:
+        self.launcher._capture = None
+        try:
+            self._end()
+        except Exception:
+            if exc_type is None:
+                raise
+            return
+        if exc_type is None:
+            self.graph = SegmentedGraph()
+            self.graph.parts = self._parts
+
+
+def replay(graph: Any) -> None:
+    """Launch a graph of :meth:`Launcher.capture`: a ``wp.Graph`` or a
+    :class:`SegmentedGraph`."""
+    if isinstance(graph, SegmentedGraph):
+        graph.launch()
+    else:
+        wp.capture_launch(graph)
+
+
 def graphs_supported(device: Any) -> bool:
     """Whether warpscrew may capture launch sequences in graphs on ``device``: CUDA always
     (with ``settings.cuda_graphs``); the CPU when WARPSCREW_CPU_GRAPHS=1, which the tests set
@@ -277,14 +375,10 @@ def graphs_supported(device: Any) -> bool:
     return wp.get_device(device).is_cuda or os.environ.get("WARPSCREW_CPU_GRAPHS") == "1"
 
 
-def cpu_step_graphs_default(device: Any, threads: int) -> bool:
-    """Whether a CPU run replays its steps from graphs by default: one thread (a graph replays
-    its launches on the calling thread, so the index ranges of several threads cannot be
-    captured) unless WARPSCREW_CPU_GRAPHS=0. Step graphs remove the Python cost of each launch:
-    the 10k dense bed on one thread ran 1.17-1.30 ms/step against 1.42-2.11 plain
-    (benchmarks/README.md, session 12)."""
-    return (
-        not wp.get_device(device).is_cuda
-        and threads == 1
-        and os.environ.get("WARPSCREW_CPU_GRAPHS") != "0"
-    )
+def cpu_step_graphs_default(device: Any) -> bool:
+    """Whether a CPU run replays its steps from graphs by default: yes unless
+    WARPSCREW_CPU_GRAPHS=0, on any thread count (with several threads the launches split over
+    them stay split, between graphs: :class:`SegmentedCapture`). Step graphs remove the
+    Python cost of each launch: the 10k dense bed on one thread ran 1.17-1.30 ms/step against
+    1.42-2.11 plain (benchmarks/README.md, session 12)."""
+    return not wp.get_device(device).is_cuda and os.environ.get("WARPSCREW_CPU_GRAPHS") != "0"

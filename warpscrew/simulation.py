@@ -12,7 +12,7 @@ import warp as wp
 
 from .errors import CapacityError, SceneError, StabilityError
 from .model import Model
-from .parallel import MIN_CHUNK, PAIR_MIN_CHUNK
+from .parallel import MIN_CHUNK, PAIR_MIN_CHUNK, replay
 from .probes import Probes, Results
 from .recording import wall_dicts
 from .scene import Scene
@@ -171,12 +171,10 @@ class Simulation:
             and n > 0
             and (self.fibres is None or self.fibres.system.per_node)
         )
-        # one CPU thread: steps replayed from CPU graphs with lagged host checks by default
+        # the CPU: steps replayed from CPU graphs with lagged host checks by default
         # (check_interval 16, as on CUDA), where a step can be captured at all
         cpu_graphs = (
-            graphable
-            and not self._check_interval_given
-            and cpu_step_graphs_default(self.device, self.threads)
+            graphable and not self._check_interval_given and cpu_step_graphs_default(self.device)
         )
         self._cpu_step_graphs = cpu_graphs
         if cpu_graphs:
@@ -1214,6 +1212,8 @@ class Simulation:
             # and the strides a graph bakes in with them
             st.capacity,
             self._pair_entry_capacity,
+            # several CPU threads: the pair ranges' scatter buffers (_launch_pairs)
+            tuple(buffers[0].ptr for buffers in self._scatter),
         )
         fib = self.fibres
         if fib is not None:
@@ -1301,7 +1301,8 @@ class Simulation:
             # back and run the step uncaptured
             saved = self._bookkeeping()
             try:
-                with wp.ScopedCapture(device=self.device, force_module_load=False) as capture:
+                # several CPU threads: split launches stay split, between graphs
+                with self.launcher.capture() as capture:
                     body()  # its host bookkeeping runs here, once
             except Exception as err:  # noqa: BLE001 - any capture failure
                 import warnings
@@ -1318,11 +1319,11 @@ class Simulation:
                 if fib is not None:
                     fib.system.capturing = False
             self._step_graphs[key] = capture.graph
-            wp.capture_launch(capture.graph)
+            replay(capture.graph)
             return True
         if fib is not None:
             fib.set_carrier_motion(self)
-        wp.capture_launch(graph)
+        replay(graph)
         after_replay()
         return True
 
@@ -1742,9 +1743,8 @@ class Simulation:
             if old is not None:
                 old.close()
             self.launcher = Launcher(self.device, self.threads)
-            if self.threads > 1 and getattr(self, "_step_graphs_on", False):
-                # a CPU graph replays on one thread: several threads' ranges launch plainly
-                self._step_graphs_on = False
+            if getattr(self, "_step_graphs", None):
+                # the graphs hold the old count's ranges (and its launcher's host parts)
                 self._step_graphs.clear()
                 self._step_graphs_seen.clear()
         if getattr(self, "fibres", None) is not None:

@@ -16,6 +16,7 @@ import math
 
 import numpy as np
 import pytest
+import warp as wp
 from test_pair_list import packed_box
 
 import warpscrew as ws
@@ -132,7 +133,9 @@ def test_a_failed_capture_falls_back_to_plain_steps(cpu_graphs, monkeypatch):
         def __exit__(self, *exc):
             return False
 
+    # the fibres' own graphs and the step graphs (Launcher.capture, on any thread count)
     monkeypatch.setattr(ws.simulation.wp, "ScopedCapture", Refused)
+    monkeypatch.setattr(ws.parallel.Launcher, "capture", lambda self: Refused())
     plain.step(200)
     with pytest.warns(UserWarning, match="capture refused"):
         graphed.step(200)
@@ -169,9 +172,9 @@ def test_lagged_checks_from_graphs_are_bitwise_the_plain_steps(cpu_graphs, scene
     assert_bitwise(snapshot(plain), snapshot(graphed))
 
 
-def test_one_cpu_thread_replays_step_graphs_by_default(monkeypatch):
-    # where a step can be captured, one CPU thread replays it from a graph with lagged host
-    # checks (parallel.cpu_step_graphs_default); several threads, an explicit check
+def test_cpu_runs_replay_step_graphs_by_default(monkeypatch):
+    # where a step can be captured, a CPU run on any thread count replays it from a graph
+    # with lagged host checks (parallel.cpu_step_graphs_default); an explicit check
     # interval, WARPSCREW_CPU_GRAPHS=0 or a step that cannot be captured keep plain launches
     monkeypatch.delenv("WARPSCREW_CPU_GRAPHS", raising=False)
     box = packed_box("half")
@@ -179,8 +182,8 @@ def test_one_cpu_thread_replays_step_graphs_by_default(monkeypatch):
     assert graphed._step_graphs_on and graphed.lagged_checks and graphed.check_interval == 16
     every = ws.Simulation(box, threads=1, check_interval=1)
     assert not every._step_graphs_on and not every.lagged_checks
-    assert not ws.Simulation(box, threads=2)._step_graphs_on
-    assert ws.Simulation(box, threads=2).check_interval == 1
+    two = ws.Simulation(box, threads=2)
+    assert two._step_graphs_on and two.lagged_checks and two.check_interval == 16
     assert not ws.Simulation(small_screw(True, "per_fibre"), threads=1)._step_graphs_on
     monkeypatch.setenv("WARPSCREW_CPU_GRAPHS", "0")
     assert not ws.Simulation(box, threads=1)._step_graphs_on
@@ -193,10 +196,46 @@ def test_one_cpu_thread_replays_step_graphs_by_default(monkeypatch):
     # rebuilds at other steps only reorder the float32 force sums (as in
     # test_host_checks.py): 400 steps of dense collisions stay within 1e-9 m
     assert np.abs(graphed.positions() - every.positions()).max() < 1e-9  # [m]
-    # several threads from now on: graph replays would run their ranges on one thread
+    # several threads from now on: the graphs of one thread's launches are dropped and the
+    # steps captured again, split launches kept split (parallel.SegmentedCapture)
     graphed.set_threads(2)
-    assert not graphed._step_graphs_on
+    assert graphed._step_graphs_on and not graphed._step_graphs
+    graphed.launcher.min_chunk = 1  # split every launch that may split
     graphed.step(50)
+    assert graphed._step_graphs and graphed.stale_list_steps == 0
+    assert any(
+        isinstance(g, ws.parallel.SegmentedGraph) and len(g.parts) > 1
+        for g in graphed._step_graphs.values()
+    )
+
+
+@pytest.mark.parametrize("scene", ["half", "full", "screw"])
+def test_two_thread_graphs_are_bitwise_two_thread_plain_steps(cpu_graphs, scene):
+    # with several threads a capture cuts its graph at each split launch, which runs on the
+    # threads at every replay (parallel.SegmentedCapture). The replay is the same launches
+    # over the same ranges as the plain two-thread run, so the reference is exact. The
+    # range floor is lowered so that these small scenes split (as 100k spheres would).
+    base = small_screw(True) if scene == "screw" else packed_box(scene)
+    plain = ws.Simulation(
+        base.with_overrides({"settings.cuda_graphs": False}), threads=2, check_interval=16
+    )
+    graphed = ws.Simulation(base, threads=2, check_interval=16)
+    for sim in (plain, graphed):
+        sim.launcher.min_chunk = 1
+    assert graphed._step_graphs_on and not plain._step_graphs_on
+    steps = 900 if scene == "screw" else 400
+    plain.step(steps)
+    graphed.step(steps)
+    segmented = [
+        g for g in graphed._step_graphs.values() if isinstance(g, ws.parallel.SegmentedGraph)
+    ]
+    # each graph is cut at its split launches: graphs and host parts both occur
+    kinds = {isinstance(p, wp.Graph) for g in segmented for p in g.parts}
+    assert kinds == {True, False}
+    assert max(len(g.parts) for g in segmented) >= 3  # at least one cut inside a graph
+    assert graphed.rebuild_count == plain.rebuild_count > 1
+    assert plain.stale_list_steps == graphed.stale_list_steps == 0
+    assert_bitwise(snapshot(plain), snapshot(graphed))
 
 
 def test_one_cpu_thread_default_resumes_bitwise(monkeypatch, tmp_path):

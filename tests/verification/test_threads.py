@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+import warp as wp
 from screw_pitch import screw_pitch
 from test_pair_list import packed_box
 
@@ -136,3 +137,37 @@ def test_fibre_advance_beside_the_particle_forces_is_bitwise() -> None:
         assert np.array_equal(a.numpy(), getattr(two.state, name).numpy()), name
     assert np.array_equal(one.fibre_nodes(), two.fibre_nodes())
     assert np.array_equal(one.results["drive_torque"], two.results["drive_torque"])
+
+
+@wp.kernel
+def _scale_add(src: wp.array(dtype=float), factor: float, dst: wp.array(dtype=float), first: int):
+    i = wp.tid() + first
+    dst[i] = dst[i] * factor + src[i]
+
+
+def test_a_segmented_capture_replays_split_launches_in_order() -> None:
+    # parallel.SegmentedCapture: a launch split over threads becomes a host part between two
+    # graphs. Here the capture starts with a split launch (the empty graph before it is
+    # dropped: an empty CPU graph does not replay), then one plain and one split launch.
+    # dst = (((dst * 2 + src) * 3 + src) * 5 + src) per replay, in that order; replaying
+    # twice from dst = 1, src = i gives the closed form below.
+    launcher = Launcher("cpu", 2)
+    n = 2 * ws.parallel.MIN_CHUNK  # two ranges
+    src = wp.array(np.arange(n, dtype=np.float32) % 97, device="cpu")
+    dst = wp.ones(n, dtype=float, device="cpu")
+    wp.load_module(_scale_add.module, device="cpu")
+    with launcher.capture() as capture:
+        launcher.launch(_scale_add, n, inputs=[src, 2.0], outputs=[dst])
+        launcher.run(_scale_add, n, [src, 3.0, dst, 0])  # one range: into a graph
+        launcher.launch(_scale_add, n, inputs=[src, 5.0], outputs=[dst])
+    assert np.all(dst.numpy() == 1.0)  # nothing runs during a capture
+    graph = capture.graph
+    kinds = [isinstance(p, wp.Graph) for p in graph.parts]
+    assert kinds == [False, True, False]  # split, graph (the plain launch), split
+    i = np.arange(n, dtype=np.float64) % 97
+    expected = np.ones(n)
+    for _ in range(2):
+        ws.parallel.replay(graph)
+        expected = ((expected * 2 + i) * 3 + i) * 5 + i  # the three launches, in order
+        assert np.array_equal(dst.numpy(), expected.astype(np.float32))
+    launcher.close()
