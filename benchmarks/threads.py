@@ -1,6 +1,7 @@
 """CPU threads (warpscrew/parallel.py): one thread against several, timed in alternation.
 
     python -m benchmarks.threads --scene bed --n 10000 --warmup 4000 --block 300 --rounds 6
+    python -m benchmarks.threads --scene bed --n 30000 --pair-min-chunk 4096
     python -m benchmarks.threads --scene screw --warmup 3000 --block 100 --rounds 6
     python -m benchmarks.threads --scene screw --checkpoint screw.ckpt --warmup 50 --block 200
 
@@ -64,6 +65,13 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument(
         "--min-chunk", type=int, default=0, help="launcher.min_chunk (0: the engine's MIN_CHUNK)"
     )
+    ap.add_argument(
+        "--pair-min-chunk",
+        type=int,
+        default=0,
+        help="Simulation.pair_split_floor of the several-thread run (0: the engine's "
+        "PAIR_MIN_CHUNK): where splitting the sphere-pair pass starts to pay",
+    )
     ap.add_argument("--no-write", action="store_true")
     a = ap.parse_args(argv)
     counts = (1, a.threads)
@@ -71,6 +79,8 @@ def main(argv: list[str] | None = None) -> int:
     if a.min_chunk:
         for sim in sims.values():
             sim.launcher.min_chunk = a.min_chunk
+    if a.pair_min_chunk:
+        sims[a.threads].pair_split_floor = a.pair_min_chunk
     for sim in sims.values():
         sim.step(a.warmup)
     wall = {t: [] for t in counts}
@@ -115,6 +125,7 @@ def main(argv: list[str] | None = None) -> int:
                     "block_steps": a.block,
                     "rounds": a.rounds,
                     "min_chunk": sims[t].launcher.min_chunk,
+                    "pair_split_floor": sims[t].pair_split_floor,
                     "ms_per_step_median": 1e3 * statistics.median(wall[t]),
                     "cpu_share_median": statistics.median(share[t]),
                     "observable": values[t],

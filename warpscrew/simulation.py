@@ -134,6 +134,8 @@ class Simulation:
         self.step_count = 0
         self._build_kernels()
         self._scatter: list[list[wp.array]] = []  # per-thread pair loads (_launch_pairs)
+        # the fewest spheres per thread's range of the pair pass (parallel.PAIR_MIN_CHUNK)
+        self.pair_split_floor = PAIR_MIN_CHUNK
         # the batched pair pass's entry map and scratch (_ensure_pair_entries), rebuilt when
         # the list may have changed: a build, a sort, a checkpoint load (which clears the key)
         self._pair_entries_key: tuple | None = None
@@ -1127,7 +1129,7 @@ class Simulation:
         n = self.model.particle_count
         common, main = self._pair_arguments(dt)
         # the second core takes half the pairs unless it is advancing the fibres
-        chunk = MIN_CHUNK if self._overlap_fibres() else PAIR_MIN_CHUNK
+        chunk = MIN_CHUNK if self._overlap_fibres() else self.pair_split_floor
         kernel, dim = self._k_pairs, n
         if self.batched_pairs:  # a thread per block of spheres (kernels/pair_batched.py)
             from .kernels.pair_batched import BATCH_BLOCK

@@ -62,15 +62,13 @@ def test_two_thread_runs_are_bitwise_repeatable() -> None:
     assert np.array_equal(a.positions(), b.positions())
 
 
-def test_walls_beside_the_pair_ranges_are_bitwise_the_split_walls(monkeypatch) -> None:
+def test_walls_beside_the_pair_ranges_are_bitwise_the_split_walls() -> None:
     """Below the wall kernel's split size the wall kernel runs on the calling thread while the
     other thread takes its pair range (Launcher.launch_each before_first). Both kernels gather
     or write per-range buffers, so this is bitwise the path that splits both."""
-    import warpscrew.simulation as simulation
-
     both_split = split(ws.Simulation(packed_box("half")), 2)
-    monkeypatch.setattr(simulation, "PAIR_MIN_CHUNK", 1)  # pairs split, walls (32768) not
     beside = ws.Simulation(packed_box("half"), threads=2)
+    beside.pair_split_floor = 1  # pairs split, walls (32768) not
     n = beside.model.particle_count
     assert beside.launcher.ranges(n) == 1 and beside.launcher.ranges(n, 1) == 2
     calls = []
