@@ -741,9 +741,10 @@ def _make_advance_kernel(with_wall: bool, rigid: bool, with_contact: bool):
         model: FibreModel,
         state: FibreState,
         loads: FibreLoads,
-        carrier: Carrier,
+        carrier_frame: Carrier,
         wall: Wall,
         segment_loads: SegmentLoads,
+        carrier_motion: wp.array(dtype=wp.vec2),
         dt: float,
         steps: int,
         accumulate: int,
@@ -755,7 +756,17 @@ def _make_advance_kernel(with_wall: bool, rigid: bool, with_contact: bool):
         value already there when ``accumulate`` != 0 (one launch per inner step with fibre-fibre
         contact, whose segment loads are held over the ``steps`` of one launch). Fibres are
         independent here, so CPU threads may take disjoint ranges (``first_fibre``: the first
-        of this launch, warpscrew/parallel.py)."""
+        of this launch, warpscrew/parallel.py). The carrier's angle and rate at the start of
+        the launch are carrier_motion[0] = (angle [rad], rate [rad/s]), a device array rather
+        than fields of ``carrier_frame`` (whose angle and omega are ignored), so that a graph
+        of the launch replays with each step's motion (Simulation._step_graphed)."""
+        motion = carrier_motion[0]
+        carrier = Carrier()
+        carrier.origin = carrier_frame.origin
+        carrier.axis = carrier_frame.axis
+        carrier.angle = motion[0]
+        carrier.omega = motion[1]
+        carrier.gravity = carrier_frame.gravity
         fibre = wp.tid() + first_fibre
         npf = model.nodes_per_fibre
         base = fibre * npf

@@ -762,6 +762,9 @@ class FibreSystem:
         self._graphs_seen: set = set()
         self.capturing = False  # inside a step graph's capture (Simulation._step_graphed)
         self.graph_version = getattr(self, "graph_version", 0) + 1
+        # the carrier's (angle [rad], rate [rad/s]) at the start of the outer step, read by
+        # the per-node and per-fibre kernels from the device, so that a graph replays it
+        self._carrier_motion = wp.zeros(1, dtype=wp.vec2, device=self.device)
         if not self.per_node:
             return
         nbonds = self.fibre_count * self.segments
@@ -770,7 +773,6 @@ class FibreSystem:
         bl.torque_a = wp.zeros(nbonds, dtype=wp.vec3, device=self.device)
         bl.torque_b = wp.zeros(nbonds, dtype=wp.vec3, device=self.device)
         self._bond_loads = bl
-        self._carrier_motion = wp.zeros(1, dtype=wp.vec2, device=self.device)
         self._node_kernel = kp.node_kernel(bool(self.tube is not None))
         if self.per_warp:
             self._block_kernel = kp.warp_kernel(bool(self.tube is not None))
@@ -825,9 +827,16 @@ class FibreSystem:
 
     def set_carrier_motion(self, angle: float, omega: float) -> None:
         """Carrier angle [rad] at the start of the next outer step and rate [rad/s], on the
-        device, for the per-node kernel (a no-op for the per-fibre one)."""
-        if self.per_node:
-            self._carrier_motion.fill_(wp.vec2(float(angle), float(omega)))
+        device, for the per-node and per-fibre kernels (the quasi-static one takes them as
+        struct fields)."""
+        self._carrier_motion.fill_(wp.vec2(float(angle), float(omega)))
+
+    @property
+    def graphable(self) -> bool:
+        """Whether a step graph may hold this system's advance: one launch sequence per outer
+        step with no host logic between launches (the per-node kernels, or the per-fibre
+        kernel without fibre-fibre contact), not the quasi-static solve."""
+        return self._qs is None and self._contact is None
 
     def _advance_per_node(self, h: float, steps: int, angle: float, omega: float) -> None:
         """Per-node advance; on CUDA the launches of one (h, steps) are captured in a graph the
@@ -892,8 +901,11 @@ class FibreSystem:
             self._advance_per_node(h, steps, angle, omega)
             return
         if self._contact is None:  # all inner steps in one launch
+            if not self.capturing:  # a step graph's capture: the motion is set outside
+                self.set_carrier_motion(angle, omega)
             self._launch_advance(h, steps, 0)
             return
+        self.set_carrier_motion(angle, omega)
         if not self._update_contact_candidates():  # no pair can touch in this outer step
             for a in (
                 self.segment_contact_force_a,
@@ -905,7 +917,7 @@ class FibreSystem:
             self._launch_advance(h, steps, 0)
             return
         for s in range(steps):  # contact loads need every fibre's nodes: one launch per step
-            self._carrier.angle = float(angle + omega * h * s)
+            self.set_carrier_motion(angle + omega * h * s, omega)
             wp.launch(
                 self._kc.fibre_contact_forces,
                 dim=self.fibre_count * self.segments,
@@ -927,6 +939,7 @@ class FibreSystem:
                 self._carrier,
                 self._wall,
                 self._segment_loads,
+                self._carrier_motion,
                 float(h),
                 int(steps),
                 int(accumulate),

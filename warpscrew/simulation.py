@@ -171,12 +171,20 @@ class Simulation:
             and not scene.settings.rebuild_interval
             and self.feed is None
             and n > 0
-            and (self.fibres is None or self.fibres.system.per_node)
+            and (self.fibres is None or self.fibres.system.graphable)
         )
         # the CPU: steps replayed from CPU graphs with lagged host checks by default
-        # (check_interval 16, as on CUDA), where a step can be captured at all
+        # (check_interval 16, as on CUDA), where a step can be captured at all, except where
+        # two CPU threads advance the fibres beside the particle forces (_overlap_fibres),
+        # which a graph cannot hold: on the default screw (per-fibre kernel, in alternation)
+        # that overlap beat graphs, 2.44 against 2.91 ms/step (one thread: graphs 2.81, plain
+        # 2.98; session 13, benchmarks/README.md). Decided here, at this thread count.
+        fibre_overlap = self.fibres is not None and self.threads > 1
         cpu_graphs = (
-            graphable and not self._check_interval_given and cpu_step_graphs_default(self.device)
+            graphable
+            and not self._check_interval_given
+            and not fibre_overlap
+            and cpu_step_graphs_default(self.device)
         )
         self._cpu_step_graphs = cpu_graphs
         if cpu_graphs:

@@ -61,7 +61,7 @@ def assert_bitwise(a: list[np.ndarray], b: list[np.ndarray]) -> None:
         assert np.array_equal(x, y)  # exact: the replay runs the captured launches
 
 
-@pytest.mark.parametrize("kernel", ["per_node", "per_block"])
+@pytest.mark.parametrize("kernel", ["per_node", "per_block", "per_fibre"])
 def test_screw_steps_from_graphs_are_bitwise_the_plain_steps(cpu_graphs, kernel):
     plain = ws.Simulation(small_screw(False, kernel), check_interval=16)
     graphed = ws.Simulation(small_screw(True, kernel), check_interval=16)
@@ -111,12 +111,17 @@ def test_graphed_run_resumes_bitwise(cpu_graphs, tmp_path):
 
 
 def test_graphs_stay_off_where_host_logic_runs_between_launches(cpu_graphs):
-    # every-step checks, a fixed rebuild interval, the per-fibre kernel: no step graphs
+    # every-step checks, a fixed rebuild interval, fibre-fibre contact (a candidate test and
+    # a launch per inner step), the quasi-static solve: no step graphs
     assert not ws.Simulation(small_screw(True), check_interval=1)._step_graphs_on
     fixed = small_screw(True).with_overrides({"settings.rebuild_interval": 10})
     assert not ws.Simulation(fixed, check_interval=16)._step_graphs_on
-    per_fibre = small_screw(True).with_overrides({"settings.fibre_kernel": "per_fibre"})
-    assert not ws.Simulation(per_fibre, check_interval=16)._step_graphs_on
+    per_fibre = small_screw(True, "per_fibre")
+    assert ws.Simulation(per_fibre, check_interval=16)._step_graphs_on  # one launch: graphed
+    contact = per_fibre.with_overrides({"settings.fibre_fibre_contact": True})
+    assert not ws.Simulation(contact, check_interval=16)._step_graphs_on
+    static = per_fibre.with_overrides({"settings.fibre_treatment": "quasi_static"})
+    assert not ws.Simulation(static, check_interval=16)._step_graphs_on
 
 
 def test_a_failed_capture_falls_back_to_plain_steps(cpu_graphs, monkeypatch):
@@ -184,7 +189,16 @@ def test_cpu_runs_replay_step_graphs_by_default(monkeypatch):
     assert not every._step_graphs_on and not every.lagged_checks
     two = ws.Simulation(box, threads=2)
     assert two._step_graphs_on and two.lagged_checks and two.check_interval == 16
-    assert not ws.Simulation(small_screw(True, "per_fibre"), threads=1)._step_graphs_on
+    # a screw: graphs on one thread; on two the fibres advance beside the particle forces
+    # instead, plainly, with every-step checks (the faster of the two there)
+    screw = small_screw(True, "per_fibre")
+    assert ws.Simulation(screw, threads=1)._step_graphs_on
+    overlapped = ws.Simulation(screw, threads=2)
+    assert not overlapped._step_graphs_on and overlapped.check_interval == 1
+    overlapped.step(2)
+    assert overlapped._overlap_fibres()
+    contact = small_screw(True, "per_fibre").with_overrides({"settings.fibre_fibre_contact": True})
+    assert not ws.Simulation(contact, threads=1)._step_graphs_on
     monkeypatch.setenv("WARPSCREW_CPU_GRAPHS", "0")
     assert not ws.Simulation(box, threads=1)._step_graphs_on
     for _ in range(4):
