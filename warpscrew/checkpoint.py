@@ -185,10 +185,21 @@ def scene_from_dict(data: dict[str, Any]) -> Scene:
 # --------------------------------------------------------------------------------------------
 
 
+#: arrays rewritten before every use, which a checkpoint neither saves nor needs: the fibre
+#: carrier's (angle, rate) for the next outer step, written before each advance or replay
+#: (FibreSystem.set_carrier_motion). Per-fibre systems have it since session 13, so files
+#: written before then lack it, and per-node files of then hold it: both resume.
+_TRANSIENT_ARRAYS = frozenset({"_carrier_motion"})
+
+
 def _arrays(obj: Any) -> dict[str, Any]:
     import warp as wp
 
-    return {k: v for k, v in vars(obj).items() if isinstance(v, wp.array)}
+    return {
+        k: v
+        for k, v in vars(obj).items()
+        if isinstance(v, wp.array) and k not in _TRANSIENT_ARRAYS
+    }
 
 
 def _version() -> str:
@@ -222,7 +233,7 @@ def save(sim: Simulation, path: str | os.PathLike[str]) -> None:
         # check_interval continues it, so CPU resumes stay bitwise for K > 1 too
         "host_checks": {
             "check_interval": sim.check_interval,
-            # False: the device's default (one CPU thread: 16 with lagged checks and graphs)
+            # False: the device's default (16 with lagged checks where steps replay graphs)
             "check_interval_given": sim._check_interval_given,
             "steps_to_check": sim._steps_to_check,
             "last_check_step": sim._last_check_step,

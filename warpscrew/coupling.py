@@ -423,7 +423,10 @@ class FibreCoupling:
             ):
                 self._build_candidates(sim)
             else:
-                wp.capture_if(cl.rebuild, on_true=self._build_candidates, sim=sim)
+                # a cut of a segmented capture (several CPU threads) would move the body's
+                # split launches out of the condition: record them in order instead
+                with sim.launcher.no_cuts():
+                    wp.capture_if(cl.rebuild, on_true=self._build_candidates, sim=sim)
             if not (sim.check_interval == 1 or sim._host_check_due):
                 break
             need = int(cl.overflow.numpy()[0])
@@ -498,8 +501,9 @@ class FibreCoupling:
         self._torque_steps += 1
 
     def set_carrier_motion(self, sim: Simulation) -> None:
-        """Write this step's carrier motion to the device (per-node kernel), before a step
-        graph is captured or replayed (a graph cannot take it as an argument)."""
+        """Write this step's carrier motion to the device (per-node and per-fibre kernels),
+        before a step graph is captured or replayed (a graph cannot take it as an
+        argument)."""
         self.system.set_carrier_motion(*self._carrier_motion(sim))
 
     def after_captured_step(self) -> None:

@@ -21,8 +21,9 @@ from __future__ import annotations
 import os
 import threading
 from collections import OrderedDict
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from concurrent.futures import Future, ThreadPoolExecutor
+from contextlib import contextmanager
 from typing import Any
 
 import warp as wp
@@ -141,6 +142,7 @@ class Launcher:
         self.replayed = 0  # launches replayed (a statistic for tests and benchmarks)
         self.launched = 0  # launches through run(), replayed or not
         self._capture: SegmentedCapture | None = None  # the open segmented capture
+        self._no_cut = 0  # depth of no_cuts() contexts (launch_each records splits in order)
 
     def chunks(self, dim: int, min_chunk: int = MIN_CHUNK) -> list[tuple[int, int]]:
         """The (first, count) ranges a launch of ``dim`` indices is split into (at least
@@ -189,14 +191,16 @@ class Launcher:
             wp.load_module(kernel.module, device=self.device)
             self._loaded.add(id(kernel))
         ranges = [(count, [*args(k), first]) for k, (first, count) in enumerate(parts)]
-        if self._capture is not None:
+        if self._capture is not None and not self._no_cut:
             # a segmented capture (Launcher.capture): the split launch runs on the threads
-            # between two graphs, on every replay
+            # between two graphs, on every replay; ``before_first`` then runs at each replay
+            # too, so the arguments it forms are those of the replay
             self._capture.cut(lambda: self._launch_ranges(kernel, ranges, before_first))
         elif wp.get_device(self.device).is_capturing:
-            # a plain graph records launches in the order they are made and replays them on
-            # one thread: the ranges are recorded one after another from this thread (pool
-            # threads launching at once would record out of order, or not at all)
+            # a plain graph, or a part of a segmented one that must not be cut (no_cuts),
+            # records launches in the order they are made and replays them on one thread:
+            # the ranges are recorded one after another from this thread (pool threads
+            # launching at once would record out of order, or not at all)
             if before_first is not None:
                 before_first()
             for k, (count, range_args) in enumerate(ranges):
@@ -224,6 +228,18 @@ class Launcher:
         self.run(kernel, count, range_args)
         for f in futures:
             f.result()  # re-raises a launch error from a worker
+
+    @contextmanager
+    def no_cuts(self) -> Iterator[None]:
+        """Inside, a segmented capture is not cut at split launches: their ranges are
+        recorded in order into the open graph, on one thread. For launches inside a
+        conditional graph node (``wp.capture_if``), whose body a cut would move out of the
+        condition."""
+        self._no_cut += 1
+        try:
+            yield
+        finally:
+            self._no_cut -= 1
 
     def capture(self) -> Any:
         """A context that captures the launches made inside it into a graph (its ``graph``
@@ -319,9 +335,11 @@ class SegmentedGraph:
 class SegmentedCapture:
     """Captures the launches made inside it into a :class:`SegmentedGraph` (``graph``): a CPU
     graph up to each launch that :meth:`Launcher.launch_each` splits over threads, which
-    instead becomes a host part (its ranges and arguments fixed at capture, as a graph fixes
-    them), then a new graph. Host parts run only on replay, so nothing runs during the
-    capture, as with ``wp.ScopedCapture``."""
+    instead becomes a host part, then a new graph. A host part keeps the launch's ranges and
+    array arguments as a graph keeps its own (the graph keys of Simulation follow both);
+    struct arguments are re-packed at each replay (Launcher.run) and a ``before_first``
+    callable runs at each replay. Host parts run only on replay, so nothing runs during the
+    capture, as with ``wp.ScopedCapture``. Not cut inside :meth:`Launcher.no_cuts`."""
 
     def __init__(self, launcher: Launcher) -> None:
         self.launcher = launcher
@@ -341,8 +359,9 @@ class SegmentedCapture:
 
     def _end(self) -> None:
         graph = wp.capture_end(device=self.launcher.device)
-        recording = graph._apic_capture
-        # an empty CPU graph does not replay ("no operations recorded"): keep only the others
+        recording = getattr(graph, "_apic_capture", None)
+        # a graph that recorded nothing (a cut at the start, or two cuts in a row) would
+        # only cost a replay call: keep the others
         if recording is None or recording.operation_count > 0:
             self._parts.append(graph)
 

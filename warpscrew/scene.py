@@ -500,8 +500,9 @@ class Settings:
     segments tests per build) or ``"auto"`` (on CUDA all_segments, built under a conditional
     graph node, while particles x segments <= 2^24; else the grid; warpscrew/coupling.py). The same
     candidates either way, listed in another order, so the contact sums differ by rounding.
-    ``cuda_graphs``: capture repeated launch sequences in CUDA
-    graphs (no effect on the CPU; off only to measure what they save).
+    ``cuda_graphs``: capture repeated launch sequences in CUDA graphs, and on the CPU the
+    steps in Warp CPU graphs where that is the default (warpscrew/parallel.py); off only to
+    measure what they save.
     ``coarse_graining`` factor >= 1. ``particle_sort``: renumber the particles along the cells
     at a neighbour rebuild at least ``particle_sort_interval`` steps after the last sort (as
     LIGGGHTS' ``atom_modify sort``; kernels/particle_sort.py): ``"cells"`` (rows of cells, x

@@ -58,8 +58,10 @@ class Simulation:
             bitwise repeatable, and so are GPU runs of particles without fibres (the force loop
             gathers, no atomics).
         check_interval: steps between host reads of the device flags (guards, neighbour
-            rebuild, contact overflow); default 1 on the CPU (reads are free) and
-            ``DEFAULT_GPU_CHECK_INTERVAL`` on CUDA, where each read synchronises. With K > 1 the
+            rebuild, contact overflow); default ``DEFAULT_GPU_CHECK_INTERVAL`` with lagged
+            checks on CUDA, where each read synchronises, and on the CPU where its steps are
+            replayed from graphs (parallel.cpu_step_graphs_default; not a screw on several
+            threads, which advances its fibres beside the particle forces), else 1. With K > 1 the
             list is rebuilt ahead of need (see ``_deferred_check``), a guard or overflow is
             reported at the first check after it tripped (the message says so), and a list
             outrun between checks is counted in ``stale_list_steps`` and halves K. On CUDA
@@ -1187,12 +1189,13 @@ class Simulation:
             self.launcher.launch(add_particle_loads, n, inputs=buffers, outputs=main)
 
     def _step_graph_key(self) -> tuple | None:
-        """The key of this step's CUDA graph, or None when the step must run its launches one
-        by one: graphs on CUDA only (``settings.cuda_graphs``), with deferred host checks, and
-        not on a step that reads the device flags (a check, a rebuild), nor with an open feed,
-        a fixed rebuild interval or fibres other than the per-node kernel (host logic between
-        their launches). The key holds what a graph bakes in and may change: the kick-drift
-        variant and the step's tail (:meth:`_tail_graph_key`)."""
+        """The key of this step's graph (CUDA, or the CPU where its graphs are on:
+        ``_step_graphs_on``), or None when the step must run its launches one by one: with
+        deferred host checks only, not on a step that reads the device flags (a check, a
+        rebuild), nor with an open feed, a fixed rebuild interval, fibre-fibre contact or
+        quasi-static fibres (host logic between their launches). The key holds what a graph
+        bakes in and may change: the kick-drift variant and the step's tail
+        (:meth:`_tail_graph_key`)."""
         if not self._step_graphs_on:
             return None
         if self._lagged_checks:
@@ -1222,8 +1225,11 @@ class Simulation:
             # and the strides a graph bakes in with them
             st.capacity,
             self._pair_entry_capacity,
-            # several CPU threads: the pair ranges' scatter buffers (_launch_pairs)
+            # several CPU threads: the pair ranges' scatter buffers (_launch_pairs) and what
+            # sets the ranges a segmented graph's host parts keep
             tuple(buffers[0].ptr for buffers in self._scatter),
+            self.pair_split_floor,
+            self.launcher.min_chunk,
         )
         fib = self.fibres
         if fib is not None:
@@ -1744,7 +1750,10 @@ class Simulation:
     def set_threads(self, threads: int | None) -> None:
         """Use ``threads`` CPU threads from now on (None: ``WARPSCREW_THREADS`` or every
         available core; CUDA: always 1). Results are bitwise repeatable for a given count;
-        another count changes the order of some float32 sums (warpscrew/parallel.py)."""
+        another count changes the order of some float32 sums (warpscrew/parallel.py). Step
+        graphs and the check interval stay as chosen at construction (so a screw built on
+        one thread keeps its graphs on two, without the fibre overlap; build it with the
+        thread count it will run on); the graphs are captured again for the new count."""
         from .parallel import Launcher, resolve_threads
 
         old = getattr(self, "launcher", None)
@@ -1753,7 +1762,7 @@ class Simulation:
             if old is not None:
                 old.close()
             self.launcher = Launcher(self.device, self.threads)
-            if getattr(self, "_step_graphs", None):
+            if hasattr(self, "_step_graphs"):
                 # the graphs hold the old count's ranges (and its launcher's host parts)
                 self._step_graphs.clear()
                 self._step_graphs_seen.clear()

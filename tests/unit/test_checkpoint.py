@@ -95,6 +95,11 @@ def test_resume_is_bitwise(tmp_path, make, n, m):
     path = tmp_path / "run.ckpt"
     part.save_checkpoint(str(path))
     assert not (tmp_path / "run.ckpt.tmp").exists()  # atomic: the temp file was renamed
+    if scene.fibres or scene.screw is not None:
+        # the carrier motion is rewritten before every advance: not saved, so files written
+        # before per-fibre systems had it (session 13) resume too
+        with np.load(path, allow_pickle=False) as z:
+            assert not any(k.endswith("_carrier_motion") for k in z.files)
     resumed = ws.Simulation.resume(str(path), scene=scene)
     assert resumed.step_count == n
     resumed.step(m)

@@ -148,20 +148,26 @@ def test_a_failed_capture_falls_back_to_plain_steps(cpu_graphs, monkeypatch):
     assert_bitwise(snapshot(plain), snapshot(graphed))  # exact: the same plain launches
 
 
-@pytest.mark.parametrize("scene", ["screw", "bed"])
-def test_lagged_checks_from_graphs_are_bitwise_the_plain_steps(cpu_graphs, scene):
-    # the lagged host checks (the CUDA default): each step's flag record is written inside
-    # its graph, and the host's rebuild decisions read it two steps later; replayed, the
-    # records and so the decisions and the whole run are bitwise the plain run's
+@pytest.mark.parametrize(
+    "scene, threads", [("screw", 1), ("bed", 1), ("screw", 2), ("half", 2), ("bed", 2)]
+)
+def test_lagged_checks_from_graphs_are_bitwise_the_plain_steps(cpu_graphs, scene, threads):
+    # the lagged host checks (the CUDA default, and the CPU's where its steps replay graphs):
+    # each step's flag record is written inside its graph, and the host's rebuild decisions
+    # read it two steps later; replayed, the records and so the decisions and the whole run
+    # are bitwise the plain run's. On two threads every launch that may split does (the
+    # segmented graphs of parallel.SegmentedCapture, head and tail graphs included).
     if scene == "screw":
         plain_scene, graphed_scene = small_screw(False), small_screw(True)
     else:
-        box = packed_box("full")
+        box = packed_box("half" if scene == "half" else "full")
         plain_scene = box.with_overrides({"settings.cuda_graphs": False})
         graphed_scene = box
-    plain = ws.Simulation(plain_scene, check_interval=16)
-    graphed = ws.Simulation(graphed_scene, check_interval=16)
+    plain = ws.Simulation(plain_scene, check_interval=16, threads=threads)
+    graphed = ws.Simulation(graphed_scene, check_interval=16, threads=threads)
     plain.lagged_checks = graphed.lagged_checks = True
+    if threads > 1:
+        plain.launcher.min_chunk = graphed.launcher.min_chunk = 1
     # the screw's bed settles for ~600 steps before the blade stirs it into rebuilds
     for _ in range(5 if scene == "screw" else 3):
         plain.step(300 if scene == "screw" else 100)
@@ -195,8 +201,16 @@ def test_cpu_runs_replay_step_graphs_by_default(monkeypatch):
     assert ws.Simulation(screw, threads=1)._step_graphs_on
     overlapped = ws.Simulation(screw, threads=2)
     assert not overlapped._step_graphs_on and overlapped.check_interval == 1
-    overlapped.step(2)
-    assert overlapped._overlap_fibres()
+    submitted = []
+    submit = overlapped.launcher.submit
+
+    def spy(fn, *args):
+        submitted.append(fn)
+        return submit(fn, *args)
+
+    overlapped.launcher.submit = spy
+    overlapped.step(3)
+    assert submitted == [overlapped.fibres.advance] * 2  # steps 2 and 3 ran the overlap
     contact = small_screw(True, "per_fibre").with_overrides({"settings.fibre_fibre_contact": True})
     assert not ws.Simulation(contact, threads=1)._step_graphs_on
     monkeypatch.setenv("WARPSCREW_CPU_GRAPHS", "0")
@@ -223,13 +237,16 @@ def test_cpu_runs_replay_step_graphs_by_default(monkeypatch):
     )
 
 
-@pytest.mark.parametrize("scene", ["half", "full", "screw"])
+@pytest.mark.parametrize("scene", ["half", "full", "screw", "screw_per_fibre"])
 def test_two_thread_graphs_are_bitwise_two_thread_plain_steps(cpu_graphs, scene):
     # with several threads a capture cuts its graph at each split launch, which runs on the
     # threads at every replay (parallel.SegmentedCapture). The replay is the same launches
     # over the same ranges as the plain two-thread run, so the reference is exact. The
     # range floor is lowered so that these small scenes split (as 100k spheres would).
-    base = small_screw(True) if scene == "screw" else packed_box(scene)
+    if scene.startswith("screw"):
+        base = small_screw(True, "per_fibre" if scene.endswith("per_fibre") else "per_node")
+    else:
+        base = packed_box(scene)
     plain = ws.Simulation(
         base.with_overrides({"settings.cuda_graphs": False}), threads=2, check_interval=16
     )
@@ -237,7 +254,7 @@ def test_two_thread_graphs_are_bitwise_two_thread_plain_steps(cpu_graphs, scene)
     for sim in (plain, graphed):
         sim.launcher.min_chunk = 1
     assert graphed._step_graphs_on and not plain._step_graphs_on
-    steps = 900 if scene == "screw" else 400
+    steps = 1500 if scene.startswith("screw") else 400
     plain.step(steps)
     graphed.step(steps)
     segmented = [

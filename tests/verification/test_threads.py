@@ -146,7 +146,7 @@ def _scale_add(src: wp.array(dtype=float), factor: float, dst: wp.array(dtype=fl
 def test_a_segmented_capture_replays_split_launches_in_order() -> None:
     # parallel.SegmentedCapture: a launch split over threads becomes a host part between two
     # graphs. Here the capture starts with a split launch (the empty graph before it is
-    # dropped: an empty CPU graph does not replay), then one plain and one split launch.
+    # dropped), then one plain and one split launch.
     # dst = (((dst * 2 + src) * 3 + src) * 5 + src) per replay, in that order; replaying
     # twice from dst = 1, src = i gives the closed form below.
     launcher = Launcher("cpu", 2)
