@@ -196,9 +196,7 @@ def _arrays(obj: Any) -> dict[str, Any]:
     import warp as wp
 
     return {
-        k: v
-        for k, v in vars(obj).items()
-        if isinstance(v, wp.array) and k not in _TRANSIENT_ARRAYS
+        k: v for k, v in vars(obj).items() if isinstance(v, wp.array) and k not in _TRANSIENT_ARRAYS
     }
 
 

@@ -48,12 +48,13 @@ MIN_CHUNK = 32768
 # add lost (70 -> 170 us): the handoff costs ~50-100 us and the VM's two vCPUs share memory
 # bandwidth. Used only where the second core is free (not beside the fibre overlap).
 # Session 13 (the batched pair pass of session 11, about twice as fast per sphere, and CPU
-# step graphs on both threads; /work/main benchmark runs, settled dense beds, 2 threads,
+# step graphs on both threads; settled dense beds of benchmarks/peers/bed.py, 2 threads,
 # ms/step, median of 3 x 300-500 steps, split at 4096 against never): 10k 1.386-1.446 vs
 # 1.096-1.100 (the split loses 1.3x: its handoff, the scatter buffers' zeroing and their
 # sum cost more than half the pair pass), 20k 2.25-2.31 vs 2.30-3.26 (even), 30k 3.58 vs
 # 3.71, 100k 14.4 vs 19.6 (the split wins 1.36x). So ranges of >= 10240 spheres: the 10k bed
-# runs on one thread from its graphs, from 20 480 spheres the pairs split.
+# runs on one thread from its graphs; from about 20 000 spheres the pairs split (20 225 with
+# the batched pass, whose ranges are whole blocks of 256 spheres).
 PAIR_MIN_CHUNK = 10240
 
 
