@@ -530,12 +530,12 @@ def load(
     # lagged with this interval before; else the restored list's displacement is unknown to
     # the host, so the first step rebuilds it (Simulation._plan_step)
     sim._build_step = None
-    for name, target in (
+    for name, flags in (
         ("checks/rebuild_flag", sim.state.rebuild_flag),
         ("checks/neighbour_stats", sim._neighbour_stats),
     ):
-        if name in arrays and arrays[name].shape == tuple(target.shape):
-            target.assign(arrays[name])
+        if name in arrays and arrays[name].shape == tuple(flags.shape):
+            flags.assign(arrays[name])
     ring = [arrays.get(f"checks/host_flag_ring_{k}") for k in range(2)]
     if (
         checks

@@ -838,13 +838,13 @@ class FibreSystem:
         kernel without fibre-fibre contact), not the quasi-static solve."""
         return self._qs is None and self._contact is None
 
-    def _advance_per_node(self, h: float, steps: int, angle: float, omega: float) -> None:
-        """Per-node advance; on CUDA the launches of one (h, steps) are captured in a graph the
-        second time they are met (the first run loads the modules) and replayed after."""
-        if self.capturing:  # the step graph holds these launches; the motion is set outside
+    def _advance_per_node(self, h: float, steps: int) -> None:
+        """Per-node advance (the carrier motion already on the device: _advance); on CUDA the
+        launches of one (h, steps) are captured in a graph the second time they are met (the
+        first run loads the modules) and replayed after."""
+        if self.capturing:  # the step graph holds these launches
             self._launch_per_node(h, steps)
             return
-        self.set_carrier_motion(angle, omega)
         key = (float(h), int(steps))
         graph = self._graphs.get(key)
         if graph is None and self.use_graphs and key in self._graphs_seen:
@@ -878,9 +878,10 @@ class FibreSystem:
         self.graph_version += 1
 
     def _advance(self, h: float, steps: int, angle: float, omega: float) -> None:
-        self._carrier.angle = float(angle)
-        self._carrier.omega = float(omega)
         if self._qs is not None:  # one equilibrium solve at the end of the whole interval
+            # the static kernel takes the carrier motion as struct fields
+            self._carrier.angle = float(angle)
+            self._carrier.omega = float(omega)
             wp.launch(
                 self._kernel,
                 dim=self.fibre_count,
@@ -897,15 +898,16 @@ class FibreSystem:
                 ],
             )
             return
+        # the other kernels read it from the device; inside a step graph's capture it is
+        # written outside the graph, before each replay (Simulation._graphed)
+        if not self.capturing:
+            self.set_carrier_motion(angle, omega)
         if self.per_node:  # the GPU variant (kernels/fibre_parallel.py)
-            self._advance_per_node(h, steps, angle, omega)
+            self._advance_per_node(h, steps)
             return
         if self._contact is None:  # all inner steps in one launch
-            if not self.capturing:  # a step graph's capture: the motion is set outside
-                self.set_carrier_motion(angle, omega)
             self._launch_advance(h, steps, 0)
             return
-        self.set_carrier_motion(angle, omega)
         if not self._update_contact_candidates():  # no pair can touch in this outer step
             for a in (
                 self.segment_contact_force_a,
@@ -917,7 +919,8 @@ class FibreSystem:
             self._launch_advance(h, steps, 0)
             return
         for s in range(steps):  # contact loads need every fibre's nodes: one launch per step
-            self.set_carrier_motion(angle + omega * h * s, omega)
+            if s:  # inner step s starts at this angle (step 0's is set above)
+                self.set_carrier_motion(angle + omega * h * s, omega)
             wp.launch(
                 self._kc.fibre_contact_forces,
                 dim=self.fibre_count * self.segments,

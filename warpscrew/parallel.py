@@ -322,8 +322,8 @@ class SegmentedGraph:
     step pays no per-launch Python; each cut costs one split launch's handoff (a few tens of
     us), as without graphs."""
 
-    def __init__(self) -> None:
-        self.parts: list[Any] = []  # wp.Graph or a callable, in launch order
+    def __init__(self, parts: list[Any]) -> None:
+        self.parts = parts  # wp.Graph or a callable, in launch order
 
     def launch(self) -> None:
         for part in self.parts:
@@ -381,8 +381,7 @@ class SegmentedCapture:
                 raise
             return
         if exc_type is None:
-            self.graph = SegmentedGraph()
-            self.graph.parts = self._parts
+            self.graph = SegmentedGraph(self._parts)
 
 
 def replay(graph: Any) -> None:
