@@ -9,7 +9,8 @@
 # profile (the default screw's step on the GPU, kernel by kernel), bedprofile (the same for the
 # 1M dense bed; LAYOUTS="particle_major slot_major" for both lists), pairtune (the pair kernel's register cap and
 # block size on the settled 1M bed: benchmarks/gpu_pair_tuning.py),
-# stability (default screw at 0.2 and 0.15 T_R), nbNN (notebook NN at the paper's size, run as
+# second (one simulated second of the default screw through `warpscrew run`, wall time;
+# SECOND_SETS, SECOND_TAG, SECOND_DURATION), stability (default screw at 0.2 and 0.15 T_R), nbNN (notebook NN at the paper's size, run as
 # a script: notebooks/run_as_script.py). Every stage prints a table last; "nb03+nb05" runs
 # two stages at once.
 set -uo pipefail
@@ -59,6 +60,18 @@ run_stage() {
     pairtune)
       python3 -m benchmarks.gpu_pair_tuning --device cuda:0 --n "${BED_N:-1000000}" --warmup 8000 \
         ${PAIRTUNE_ARGS:-} --out "$OUT/pairtune.json" 2>&1 | tee "$OUT/pairtune.log" ;;
+    second)
+      # one simulated second of the default screw as a user runs it (issue 7's screw target);
+      # a 0.01 s run first compiles the kernels into the cache, so the timed run's wall time
+      # is stepping (plus its own set-up), not NVRTC. SECOND_SETS: "--set k=v ..." variants
+      python3 -m warpscrew.cli run --device cuda:0 --duration 0.01 --quiet ${SECOND_SETS:-} > /dev/null 2>&1
+      t0=$(date +%s.%N)
+      python3 -m warpscrew.cli run --device cuda:0 --duration "${SECOND_DURATION:-1}" --quiet --json \
+        ${SECOND_SETS:-} > "$OUT/second${SECOND_TAG:-}.json" 2> "$OUT/second${SECOND_TAG:-}.err"
+      rc=$?; t1=$(date +%s.%N)
+      python3 -c "import json,sys; d=json.load(open(sys.argv[1])); print('second${SECOND_TAG:-}: rc $rc, process %.2f s, wall_time %.2f s, dt %.4g s, torque %.4f N m' % (float(sys.argv[3])-float(sys.argv[2]), d.get('wall_time',0), d.get('dt',0), d.get('mean_torque',float('nan'))))" \
+        "$OUT/second${SECOND_TAG:-}.json" "$t0" "$t1" 2>&1 | tee -a "$OUT/second.txt"
+      tail -3 "$OUT/second${SECOND_TAG:-}.err" ;;
     stability)
       python3 -m benchmarks.gpu_suite --device cuda:0 --sizes "" --screw-steps 0 \
         --fractions 0.2,0.15 --stability-duration 0.15 --out "$OUT/stability.json" 2>&1 | tee "$OUT/stability.log" ;;
