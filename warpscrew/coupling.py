@@ -276,10 +276,13 @@ class FibreCoupling:
             )
 
     # ------------------------------------------------------------------------------------
-    def couple(self, sim: Simulation, history_dt: float | None = None) -> None:
+    def couple(
+        self, sim: Simulation, history_dt: float | None = None, particles_tested: bool = False
+    ) -> None:
         """Particle-fibre contact at the current positions: adds to the particle forces and
         sets the fibres' external node loads for the next fibre advance. ``history_dt`` [s]:
-        how far the tangential springs advance (default sim.dt; 0 at set-up)."""
+        how far the tangential springs advance (default sim.dt; 0 at set-up);
+        ``particles_tested``: :meth:`test_particles` already ran for these positions."""
         from .kernels.fibre_coupling import add_node_loads
 
         fs = self.system
@@ -289,7 +292,7 @@ class FibreCoupling:
             fs.node_external_torque.zero_()
             return
         st, md = sim.state, sim.model
-        cl = self._update_candidates(sim)  # zeroes the node loads too
+        cl = self._update_candidates(sim, particles_tested)  # zeroes the node loads too
         src, dst = self.current, 1 - self.current
         common = [
             md.particle_radius,
@@ -373,7 +376,22 @@ class FibreCoupling:
             )
         self.current = dst
 
-    def _update_candidates(self, sim: Simulation) -> FibreCandidates:
+    def test_particles(self, sim: Simulation) -> None:
+        """The particles' half of the fibre list's rebuild test (a particle moved more than
+        skin/2 since the build sets ``rebuild``): it reads particle positions only, so on
+        CUDA it runs before the coupling waits for the fibre advance (Simulation._step_tail).
+        """
+        cl = self.candidates
+        cl.ensure(sim.model.particle_count)
+        sim.launcher.run(
+            self._k_particle_moved,
+            sim.model.particle_count,
+            [sim.state.particle_position, cl.position_at_build, 0.5 * self.skin, cl.rebuild],
+        )
+
+    def _update_candidates(
+        self, sim: Simulation, particles_tested: bool = False
+    ) -> FibreCandidates:
         """Rebuild the Verlet list of fibre segments where the device says so: the flag is set
         when a particle or a fibre node moved more than skin/2 since the last build (or at
         the first coupling, or after a resize). On the CPU the build (:meth:`_build_candidates`:
@@ -387,17 +405,12 @@ class FibreCoupling:
         from .kernels.fibre_coupling import node_moved_clear_loads
 
         fs, cl = self.system, self.candidates
-        st, md = sim.state, sim.model
-        n = md.particle_count
-        cl.ensure(n)
+        cl.ensure(sim.model.particle_count)
         nodes = fs.node_position.shape[0]
         half_skin = 0.5 * self.skin
         run = sim.launcher.run  # replays recorded launches (warpscrew/parallel.py)
-        run(
-            self._k_particle_moved,
-            n,
-            [st.particle_position, cl.position_at_build, half_skin, cl.rebuild],
-        )
+        if not particles_tested:
+            self.test_particles(sim)
         # the nodes' rebuild test, and their external loads zeroed for this coupling
         run(
             node_moved_clear_loads,
@@ -494,9 +507,20 @@ class FibreCoupling:
         return angle, omega
 
     def advance(self, sim: Simulation) -> None:
-        """Advance the fibres over the particle step that just started at sim.time."""
+        """Advance the fibres over the particle step that just started at sim.time, and add
+        the step's mean drive torque to the device sum (:meth:`advance_nodes`, then
+        :meth:`accumulate_torque`)."""
+        self.advance_nodes(sim)
+        self.accumulate_torque()
+
+    def advance_nodes(self, sim: Simulation) -> None:
+        """The fibre advance alone: what the next coupling needs (the nodes), not the torque
+        sum, so that on CUDA the coupling need not wait for the sum (Simulation._step_tail)."""
         angle, omega = self._carrier_motion(sim)
         self.system.substep(sim.dt, angle, omega)
+
+    def accumulate_torque(self) -> None:
+        """Add the last advance's mean root torque to the device sum the probes read [N m]."""
         self.system.accumulate_root_torque(self._torque_device)
         self._torque_steps += 1
 

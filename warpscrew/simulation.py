@@ -933,6 +933,8 @@ class Simulation:
             return None
         if self._fibre_stream_cache is None:
             self._fibre_stream_cache = wp.Stream(self.device)
+            # recorded on it after each fibre advance: the coupling waits for this event
+            self._fibre_nodes_event = wp.Event(self.device)
         return self._fibre_stream_cache
 
     def _overlap_fibres(self) -> bool:
@@ -1423,10 +1425,39 @@ class Simulation:
 
     def _step_launches(self) -> None:
         """One step's launches, in order: the head (kick-drift, the rebuild decision), the
-        list rebuild where due, the tail (forces, fibres, coupling, the flag record)."""
+        list rebuild where due, the tail (forces, fibres, coupling, the flag record). On CUDA
+        with the fibre stream the fibre advance is launched first, on its own stream
+        (:meth:`_fork_fibre_advance`), so that it runs beside the head and any rebuild too."""
+        forked = self._fork_fibre_advance()
         if self._step_head():
             self._rebuild_neighbours(in_step=True)
-        self._step_tail()
+        self._step_tail(fibres_forked=forked)
+
+    def _fibre_stream_due(self) -> bool:
+        """Whether this step advances the fibres on the CUDA fibre stream: not at step 0,
+        which loads every kernel module and stays on one stream (as since session 7)."""
+        return (
+            self._fibre_stream is not None
+            and bool(self.model.particle_count)
+            and (self.step_count > 0)
+        )
+
+    def _fork_fibre_advance(self) -> bool:
+        """CUDA, fibre stream due: launch the fibre advance on the fibre stream, then record
+        ``_fibre_nodes_event`` (what the coupling waits for) and add the root torque to its
+        sum there, after the event, so the coupling does not wait for that one-thread sum.
+        Entering the stream's scope makes it wait for the main stream's work so far (the
+        previous step's coupling wrote the node loads this advance reads). The fibre advance
+        touches fibre arrays only, the head, rebuild and particle forces particle arrays
+        only: bitwise the one-stream order. Returns whether it launched; the tail joins."""
+        if not self._fibre_stream_due():
+            return False
+        stream = self._fibre_stream
+        with wp.ScopedStream(stream):
+            self.fibres.advance_nodes(self)
+            stream.record_event(self._fibre_nodes_event)
+            self.fibres.accumulate_torque()
+        return True
 
     def _step_head(self) -> bool:
         """The kick-drift (with the rebuild test fused or after it) and the host's rebuild
@@ -1485,11 +1516,13 @@ class Simulation:
             )
         return rebuild
 
-    def _step_tail(self) -> None:
+    def _step_tail(self, fibres_forked: bool = False) -> None:
         """The step after the kick-drift and any rebuild: time, forces and fibres (on two
         streams or CPU threads where that pays), the coupling, the flag record of lagged
         checks and the step counter. Reads nothing from the device unless a host check is
-        due, so a graph can hold it."""
+        due, so a graph can hold it. ``fibres_forked``: :meth:`_fork_fibre_advance` already
+        launched the fibre advance (else, on CUDA, it is forked here: a rebuild step's tail
+        graph, _rebuild_step_graphed, cannot join a fork made in its head graph)."""
         from .kernels.integrate import advance_time
 
         st, md = self.state, self.model
@@ -1503,17 +1536,21 @@ class Simulation:
             self._particle_forces()
             advancing.result()
             self.fibres.couple(self, history_dt=self.dt)
-        elif self._fibre_stream is not None and n and self.step_count > 0:
+        elif fibres_forked or self._fibre_stream_due():
             # CUDA: the same split on two streams. The fibre sub-steps are a chain of small
             # latency-bound kernels on a few SMs, so the wall and pair kernels fill the rest
-            # of the GPU meanwhile; inside a step graph's capture the fork and join become
-            # graph edges. Entering the scope makes the fibre stream wait for the kick-drift.
+            # of the GPU meanwhile; inside a step graph's capture the fork and joins become
+            # graph edges. The critical path is the fibre advance and the coupling: the
+            # coupling's particle test runs before it waits for the nodes, the torque sum
+            # after (it is joined at the end of the step).
             main = wp.get_stream(self.device)
-            with wp.ScopedStream(self._fibre_stream):
-                self.fibres.advance(self)
+            if not fibres_forked:
+                self._fork_fibre_advance()
             self._particle_forces()
+            self.fibres.test_particles(self)
+            main.wait_event(self._fibre_nodes_event)
+            self.fibres.couple(self, history_dt=self.dt, particles_tested=True)
             main.wait_stream(self._fibre_stream)
-            self.fibres.couple(self, history_dt=self.dt)
         else:
             if self.fibres is not None:
                 self.fibres.advance(self)
