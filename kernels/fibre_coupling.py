@@ -51,8 +51,7 @@ def make_particle_fibre_kernel(
         particle_material: wp.array(dtype=int),
         node_mass: wp.array(dtype=float),
         node_radius: wp.array(dtype=float),
-        segment_node_a: wp.array(dtype=int),
-        segment_node_b: wp.array(dtype=int),
+        segments_per_fibre: int,
         fibre_material: int,
         pairs: PairParams,
         # state in
@@ -102,8 +101,12 @@ def make_particle_fibre_kernel(
             xi = xi0
             if wp.static(periodic):
                 xi = xi0 - image_shift(image, period)
-            a = segment_node_a[s]
-            b = segment_node_b[s]
+            # segment s of fibre f = s // segments_per_fibre joins nodes a and a + 1,
+            # a = f (segments_per_fibre + 1) + s mod segments_per_fibre = s + f (FibreSystem
+            # stores each fibre's nodes contiguously): arithmetic, not a load that the node
+            # loads would wait for (on the GPU this loop is a chain of dependent loads)
+            a = s + s // segments_per_fibre
+            b = a + 1
             xa = node_position[a]
             ab = node_position[b] - xa
             t = segment_parameter(xi, xa, ab)
