@@ -756,8 +756,15 @@ class FibreSystem:
         # "auto" on CUDA since session 7: the default screw on the H200, 0.402 against 0.806
         # ms/step for per_node with graphs, bitwise the same (benchmarks/README.md)
         self.per_block = self.per_node and choice != "per_node"
-        # per_warp: the per-block phases with the lanes trading values through shuffles
-        self.per_warp = self.per_block and choice == "per_warp"
+        # per_warp: the per-block phases with the lanes trading values through shuffles;
+        # "auto" on CUDA since session 14 where a fibre fits a warp: the default screw on the
+        # H200 (step graphs, lagged checks), 0.1391 against 0.1509 ms/step as run and one
+        # simulated second in 12.14 against 13.47 s, bitwise per_block (gpu_check;
+        # benchmarks/README.md, session 14)
+        self.per_warp = self.per_block and (
+            choice == "per_warp"
+            or (choice == "auto" and self.device.is_cuda and self.nodes_per_fibre <= kp.WARP_LANES)
+        )
         self._graphs: dict = {}
         self._graphs_seen: set = set()
         self.capturing = False  # inside a step graph's capture (Simulation._step_graphed)

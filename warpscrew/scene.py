@@ -490,11 +490,12 @@ class Settings:
     ``wp.config.enable_cpu_blocks`` for testing; at most 32 nodes per fibre: the per-block
     phases with a warp per fibre, its lanes trading bond loads and the tridiagonal solve's
     relay through shuffles instead of memory and barriers; bitwise per_block) or ``"auto"``
-    (per_block on CUDA where it applies: substep and axial_scaled
-    without fibre-fibre contact). ``fibre_list_skin`` [fraction of the largest particle radius]:
-    the skin of the particle-fibre Verlet list, rebuilt when a particle or a fibre node moved
-    half of it (complete at any value: a cost knob; the fibre tips sweep about 16 um per step
-    at 400 rpm, so the neighbour list's 0.3 rebuilt it every 2 steps, 1.2 every ~16).
+    (on CUDA where it applies, substep and axial_scaled without fibre-fibre contact:
+    per_warp for fibres of at most 32 nodes, else per_block). ``fibre_list_skin``
+    [fraction of the largest particle radius]: the skin of the particle-fibre Verlet list,
+    rebuilt when a particle or a fibre node moved half of it (complete at any value: a cost
+    knob; the fibre tips sweep about 16 um per step at 400 rpm, so the neighbour list's 0.3
+    rebuilt it every 2 steps, 1.2 every ~16).
     ``fibre_candidate_search``: how that list is built: ``"grid"`` (a hash grid of the segment
     midpoints), ``"all_segments"`` (every particle tests every midpoint: no grid, particles x
     segments tests per build) or ``"auto"`` (on CUDA all_segments, built under a conditional

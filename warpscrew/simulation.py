@@ -1444,8 +1444,8 @@ class Simulation:
 
     def _fork_fibre_advance(self) -> bool:
         """CUDA, fibre stream due: launch the fibre advance on the fibre stream, then record
-        ``_fibre_nodes_event`` (what the coupling waits for) and add the root torque to its
-        sum there, after the event, so the coupling does not wait for that one-thread sum.
+        ``_fibre_nodes_event``, which the coupling waits for: that joins the fork (the tail
+        adds the root torque to its sum on the main stream, after the coupling).
         Entering the stream's scope makes it wait for the main stream's work so far (the
         previous step's coupling wrote the node loads this advance reads). The fibre advance
         touches fibre arrays only, the head, rebuild and particle forces particle arrays
@@ -1456,7 +1456,6 @@ class Simulation:
         with wp.ScopedStream(stream):
             self.fibres.advance_nodes(self)
             stream.record_event(self._fibre_nodes_event)
-            self.fibres.accumulate_torque()
         return True
 
     def _step_head(self) -> bool:
@@ -1550,7 +1549,10 @@ class Simulation:
             self.fibres.test_particles(self)
             main.wait_event(self._fibre_nodes_event)
             self.fibres.couple(self, history_dt=self.dt, particles_tested=True)
-            main.wait_stream(self._fibre_stream)
+            # on the main stream, after the coupling: the build's conditional node pauses the
+            # capture, which CUDA refuses while a forked stream has unjoined work (error 904)
+            # and after which that stream is outside the capture (error 905; both H200)
+            self.fibres.accumulate_torque()
         else:
             if self.fibres is not None:
                 self.fibres.advance(self)
