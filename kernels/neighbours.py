@@ -288,6 +288,7 @@ HOST_FLAG_DISPLACEMENT_SQ = 3
 HOST_FLAG_STEP_SQ = 4
 HOST_FLAG_FIBRE_OVERFLOW = 5
 HOST_FLAG_CANDIDATE_OVERFLOW = 6
+HOST_FLAG_LIST_OVERFLOW = 7
 HOST_FLAG_COUNT = 8
 
 
@@ -299,6 +300,7 @@ def pack_host_flags(
     stats: wp.array(dtype=float),
     fibre_overflow: wp.array(dtype=int),
     candidate_overflow: wp.array(dtype=int),
+    list_overflow: wp.array(dtype=int),
     # outputs
     record: wp.array(dtype=wp.float64),
 ):
@@ -308,7 +310,8 @@ def pack_host_flags(
     (Simulation.lagged_checks) instead of synchronising. ``stats`` as
     :func:`displacement_stats` writes them [m^2]; ``fibre_overflow`` the particle-fibre contact
     list's (count, particle), ``candidate_overflow`` its candidate list's need (one-element
-    zero arrays without fibres)."""
+    zero arrays without fibres); ``list_overflow`` the contact list's (need, particle) of
+    the last build (Simulation.lagged_list_reads)."""
     record[0] = wp.float64(guard[0])
     record[1] = wp.float64(guard[1])
     record[2] = wp.float64(exceeded[0])
@@ -316,4 +319,4 @@ def pack_host_flags(
     record[4] = wp.float64(stats[1])
     record[5] = wp.float64(fibre_overflow[0])
     record[6] = wp.float64(candidate_overflow[0])
-    record[7] = wp.float64(0.0)
+    record[7] = wp.float64(list_overflow[0])

@@ -237,6 +237,7 @@ def save(sim: Simulation, path: str | os.PathLike[str]) -> None:
             "last_check_step": sim._last_check_step,
             "host_check_due": sim._host_check_due,
             "stale_list_steps": sim.stale_list_steps,
+            "list_overflow_steps": sim.list_overflow_steps,
             # the lagged checks' plan (Simulation._plan_step): with it a resume decides its
             # rebuilds as the uninterrupted run does (the ring of records is in the arrays)
             "lagged": sim.lagged_checks,
@@ -244,10 +245,13 @@ def save(sim: Simulation, path: str | os.PathLike[str]) -> None:
             "step_estimate": sim._step_estimate,
             "lag_speed_factor": sim._lag_speed_factor,
             "host_flag_step": list(sim._host_flag_step),
+            # the statistics copied at the last build, not yet read (lagged_list_reads)
+            "stats_at_build_pending": sim._stats_at_build_pending,
         },
     }
     if sim.lagged_checks:
         sim.synchronize()  # the ring's records of the last two steps are complete
+        arrays["checks/stats_at_build"] = sim._stats_at_build.numpy().copy()
         for k, ring in enumerate(sim._host_flag_ring):
             arrays[f"checks/host_flag_ring_{k}"] = ring.numpy().copy()
     # the device's sticky flag and displacement statistics since the last check or build
@@ -526,6 +530,7 @@ def load(
         sim._last_check_step = int(checks["last_check_step"])
         sim._host_check_due = bool(checks["host_check_due"])
         sim.stale_list_steps = int(checks["stale_list_steps"])
+        sim.list_overflow_steps = int(checks.get("list_overflow_steps", 0))
     # lagged host checks: the saved plan and ring of records continue where the checks ran
     # lagged with this interval before; else the restored list's displacement is unknown to
     # the host, so the first step rebuilds it (Simulation._plan_step)
@@ -550,6 +555,12 @@ def load(
         sim._lag_speed_factor = float(checks["lag_speed_factor"])
         for k in range(2):
             sim._host_flag_ring[k].assign(ring[k])
+        stats = arrays.get("checks/stats_at_build")
+        sim._stats_at_build_pending = bool(checks.get("stats_at_build_pending")) and (
+            stats is not None
+        )
+        if sim._stats_at_build_pending:
+            sim._stats_at_build.assign(stats)
     sim._pair_entries_key = None  # the batched pair pass maps the loaded list again
     sim._update_wall_near()  # the wall kernel's near-wall flags for the loaded list
     sim._host_flag_step = [-1, -1]

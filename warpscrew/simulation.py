@@ -101,6 +101,7 @@ class Simulation:
         self._check_interval_given = check_interval is not None
         self.check_interval = self._resolve_check_interval(check_interval)
         self.stale_list_steps = 0
+        self._capacity_wanted = 0  # a lagged overflow's capacity for the next build
         self._steps_to_check = 1  # the first look at the device flags: after the first step
         self._last_check_step = 0
         self._host_check_due = True  # read device flags this step (always when K = 1)
@@ -498,6 +499,13 @@ class Simulation:
         self._build_step: int | None = None  # the step whose positions the list was built at
         self._step_estimate = 0.0  # largest one-step move |v| dt seen since that build [m]
         self._lag_speed_factor = LAGGED_SPEED_FACTOR
+        # in-step rebuilds read nothing from the device at once (lagged_list_reads): the
+        # displacement statistics at the build go to this host copy, read once the build's
+        # step has its record (_plan_step); the list's overflow comes in the records
+        self.lagged_list_reads = cuda
+        self._stats_at_build = wp.zeros(2, dtype=float, device="cpu", pinned=cuda)
+        self._stats_at_build_pending = False
+        self.list_overflow_steps = 0  # steps that ran on a list that had overflowed
         self._lagged_checks = False
         self.lagged_checks = self._lagged_checks_allowed() and (
             wp.get_device(self.device).is_cuda or self._cpu_step_graphs
@@ -558,6 +566,7 @@ class Simulation:
                 self._neighbour_stats,
                 self._no_flags if fib is None else fib.overflow,
                 self._no_flags if fib is None else fib.candidates.overflow,
+                st.overflow,
                 slot if self._host_flags is None else self._host_flags,
             ],
         )
@@ -606,6 +615,9 @@ class Simulation:
                 self._raise_guard(code, int(record[kn.HOST_FLAG_GUARD_PARTICLE]))
             if record[kn.HOST_FLAG_FIBRE_OVERFLOW] or record[kn.HOST_FLAG_CANDIDATE_OVERFLOW]:
                 self._host_check_due = True  # the coupling reads and handles them this step
+            if record[kn.HOST_FLAG_LIST_OVERFLOW] and c >= self._build_step:
+                self._list_overflowed(int(record[kn.HOST_FLAG_LIST_OVERFLOW]), n, c)
+                return
             if record[kn.HOST_FLAG_EXCEEDED]:  # step c ran on a list a particle had outrun
                 self.stale_list_steps += 1
                 import warnings
@@ -624,6 +636,10 @@ class Simulation:
         # the displacement statistics count only for the current list: a record from before
         # the last build is of the previous one, and right after a build d = 0 is known
         d = 0.0
+        if self._stats_at_build_pending and record is not None and c >= self._build_step:
+            # the build's step is complete, so is the copy of its statistics
+            self._step_estimate = self._estimate_from_stats(self._stats_at_build.numpy())
+            self._stats_at_build_pending = False
         if record is None or c < self._build_step:
             c = max(c, self._build_step)
         else:
@@ -638,14 +654,69 @@ class Simulation:
         new list, the step estimate from the last cycle's (or, at set-up, the initial speeds).
         ``in_step``: rebuilt inside step n, at x^(n); else before the next step."""
         st = self.state
-        s = math.sqrt(max(0.0, float(self._neighbour_stats.numpy()[1])))
-        if self._build_step is None:
-            v = st.particle_velocity.numpy().astype(np.float64)
-            s = max(s, float(np.sqrt((v * v).sum(1).max())) * self.dt)
-        self._step_estimate = s
+        if in_step and self.lagged_list_reads and self._build_step is not None:
+            # no synchronisation: the statistics are copied (pinned memory on CUDA) and read
+            # by _plan_step from the first record of the new list on, two steps later; until
+            # then the last cycle's estimate stands (a step right after a build plans no
+            # rebuild unless a particle moves a quarter skin per step)
+            wp.copy(self._stats_at_build, self._neighbour_stats)
+            self._stats_at_build_pending = True
+        else:
+            s = self._estimate_from_stats(self._neighbour_stats.numpy())
+            if self._build_step is None:
+                v = st.particle_velocity.numpy().astype(np.float64)
+                s = max(s, float(np.sqrt((v * v).sum(1).max())) * self.dt)
+            self._step_estimate = s
+            self._stats_at_build_pending = False
         self._build_step = self.step_count if in_step else self.step_count - 1
         st.rebuild_flag.zero_()
         self._neighbour_stats.zero_()
+
+    @staticmethod
+    def _estimate_from_stats(stats: np.ndarray) -> float:
+        """The largest one-step move [m] from the displacement statistics (squares)."""
+        return math.sqrt(max(0.0, float(stats[1])))
+
+    def _list_overflowed(self, need: int, n: int, c: int) -> None:
+        """_plan_step found in the record of step ``c`` that the list built at step
+        ``_build_step`` (lagged_list_reads) lacked room for ``need`` entries of a particle:
+        the steps from the build to n - 1 ran without those pairs. Reported (warning,
+        ``list_overflow_steps``), the capacity grown as a synchronous build grows it, and
+        the list rebuilt at step n; beyond MAX_CAPACITY the CapacityError of a synchronous
+        build."""
+        import warnings
+
+        st = self.state
+        if need > MAX_CAPACITY:
+            self.synchronize()
+            self._raise_list_capacity(need, int(st.overflow.numpy()[1]))
+        self.list_overflow_steps += n - self._build_step
+        warnings.warn(
+            f"the contact list built at step {self._build_step} had room for {st.capacity} "
+            f"entries per particle where one needed {need} (found at step {n} in the record "
+            f"of step {c}, t = {self.time:.6g} s): its pairs beyond the capacity were missed "
+            f"until now; the list is rebuilt with capacity "
+            f"{min(MAX_CAPACITY, max(need, 2 * st.capacity))}",
+            stacklevel=4,
+        )
+        self._capacity_wanted = min(MAX_CAPACITY, max(need, 2 * st.capacity))
+        self._rebuild_planned = True
+
+    def _raise_list_capacity(self, need: int, who: int) -> None:
+        """The CapacityError of a list that needs more than MAX_CAPACITY entries."""
+        md = self.model
+        x = self.state.particle_position.numpy()[who]
+        who = self.particle_index(who)
+        self.probes.flush()
+        raise CapacityError(
+            f"particle contact list overflow at t = {self.time:.6g} s (step "
+            f"{self.step_count}): particle {who} at {x.tolist()} (radius "
+            f"{float(md.init.radius[who]):.3g} m) has more neighbours within the skin "
+            f"than the hard limit {MAX_CAPACITY} (largest count {need}); the packing "
+            f"is unphysical (initial overlaps?), the radii span too wide a range for "
+            f"one list, or settings.neighbour_skin "
+            f"({self.scene.settings.neighbour_skin}) is too large"
+        )
 
     def _rebuild_neighbours(self, in_step: bool = False) -> None:
         """Rebuild the contact list at the current positions; ``in_step``: called inside a
@@ -691,7 +762,11 @@ class Simulation:
             st.neighbour_spring,
             st.capacity,
         )
-        cap = st.capacity
+        cap = max(st.capacity, self._capacity_wanted)
+        self._capacity_wanted = 0
+        # under lagged_list_reads an in-step build reads no overflow here: the flag record
+        # brings it two steps later (_plan_step, _list_overflowed)
+        lagged = in_step and self._lagged_checks and self.lagged_list_reads
         while True:
             new_index, new_count, new_spring = self._list_buffers(n, cap)
             st.overflow.zero_()
@@ -711,22 +786,13 @@ class Simulation:
                 ],
                 outputs=[new_index, new_count, st.overflow],
             )
+            if lagged:
+                break
             need, who = (int(v) for v in st.overflow.numpy())
             if need == 0:
                 break
             if need > MAX_CAPACITY:
-                x = st.particle_position.numpy()[who]
-                who = self.particle_index(who)
-                self.probes.flush()
-                raise CapacityError(
-                    f"particle contact list overflow at t = {self.time:.6g} s (step "
-                    f"{self.step_count}): particle {who} at {x.tolist()} (radius "
-                    f"{float(md.init.radius[who]):.3g} m) has more neighbours within the skin "
-                    f"than the hard limit {MAX_CAPACITY} (largest count {need}); the packing "
-                    f"is unphysical (initial overlaps?), the radii span too wide a range for "
-                    f"one list, or settings.neighbour_skin "
-                    f"({self.scene.settings.neighbour_skin}) is too large"
-                )
+                self._raise_list_capacity(need, who)
             cap = min(MAX_CAPACITY, max(need, 2 * cap))  # grow, never drop contacts
         wp.launch(
             make_carry_history_kernel(self.half_list),

@@ -186,3 +186,57 @@ def test_lagged_checks_resume_rebuilds_once_and_goes_on(tmp_path) -> None:
     assert second.contact_count() == first.contact_count() > 0
     # the extra rebuild only reorders float32 sums (as in the tests above): within 1e-9 m
     assert np.abs(first.positions() - second.positions()).max() < 1e-9  # [m]
+
+
+# --------------------------------------------------------------------------------------------
+# lagged list reads (Simulation.lagged_list_reads, the CUDA default): an in-step rebuild reads
+# neither its overflow nor the displacement statistics at once (each read would synchronise)
+# --------------------------------------------------------------------------------------------
+
+
+def test_lagged_list_reads_leave_the_run_bitwise() -> None:
+    # with room in the list the only difference is when the host reads the statistics at a
+    # build: two steps later, from a copy; the rebuild rule gives the same steps, so the run
+    # is bitwise the synchronous one
+    runs = []
+    for lagged_reads in (False, True):
+        sim = _lagged(packed_box("half"))
+        sim.lagged_list_reads = lagged_reads
+        pending_seen = False
+        for _ in range(400):
+            rebuilds = sim.rebuild_count
+            sim.step(1)
+            if sim.rebuild_count > rebuilds and sim._stats_at_build_pending:
+                pending_seen = True  # the build did not read its statistics
+        assert pending_seen == lagged_reads
+        runs.append(sim)
+    sync, lagged = runs
+    assert lagged.rebuild_count == sync.rebuild_count > 3
+    assert lagged.list_overflow_steps == sync.list_overflow_steps == 0
+    assert lagged.stale_list_steps == 0
+    assert np.array_equal(lagged.positions(), sync.positions())
+
+
+def test_a_lagged_list_overflow_is_reported_grown_and_rebuilt() -> None:
+    """Spheres settling in a box, list capacity 1: the set-up build grows it at once (to 2);
+    builds inside steps then find particles with more neighbours as the box packs. Without
+    a synchronous read the overflow comes in the flag record two steps later: the steps in
+    between ran without the pairs beyond the capacity, which is reported (warning, counted
+    in list_overflow_steps: 2 per overflow) and the list is rebuilt, grown as a synchronous
+    build grows it (max(need, 2 x capacity)). Afterwards every pair in reach is listed."""
+    sync = _lagged(packed_box("half", contacts_per_particle=1))
+    sync.lagged_list_reads = False
+    sim = _lagged(packed_box("half", contacts_per_particle=1))
+    sim.lagged_list_reads = True
+    assert sim.state.capacity == sync.state.capacity == 2  # the set-up build's growth
+    with pytest.warns(UserWarning, match="pairs beyond the capacity were missed") as caught:
+        sim.step(2000)
+    sync.step(2000)
+    overflows = [w for w in caught if "pairs beyond the capacity" in str(w.message)]
+    assert sim.list_overflow_steps == 2 * len(overflows) > 0
+    assert sim.state.capacity == sync.state.capacity == 8  # grown as the synchronous run
+    counts = sim.state.neighbour_count.numpy()
+    assert counts.max() <= sim.state.capacity
+    assert int(sim.state.overflow.numpy()[0]) == 0  # the last build fitted
+    # the missed pairs of those few steps moved the packing only slightly
+    assert np.abs(sim.positions() - sync.positions()).max() < 1e-4  # [m], radii ~1 mm
