@@ -789,6 +789,14 @@ class Simulation:
             if lagged:
                 break
             need, who = (int(v) for v in st.overflow.numpy())
+            if need == 0 and self.lagged_list_reads and n and cap < MAX_CAPACITY:
+                # a synchronous build (set-up, resume) before lagged in-step builds leaves
+                # room for twice the largest count, so that an overflow they would find only
+                # two steps late stays rare (the default screw on CUDA: a count of 17 within
+                # 0.03 s where set-up had 16 entries; session 14, H200)
+                peak = int(new_count.numpy()[:n].max())
+                if 2 * peak > cap:
+                    need = min(2 * peak, MAX_CAPACITY)
             if need == 0:
                 break
             if need > MAX_CAPACITY:

@@ -240,3 +240,15 @@ def test_a_lagged_list_overflow_is_reported_grown_and_rebuilt() -> None:
     assert int(sim.state.overflow.numpy()[0]) == 0  # the last build fitted
     # the missed pairs of those few steps moved the packing only slightly
     assert np.abs(sim.positions() - sync.positions()).max() < 1e-4  # [m], radii ~1 mm
+
+
+def test_a_synchronous_build_leaves_room_for_lagged_builds() -> None:
+    # with lagged list reads a set-up (synchronous) build sizes the list for twice the
+    # largest count it finds, so the lagged in-step builds rarely overflow
+    sim = _lagged(packed_box("half", contacts_per_particle=1))
+    sim.step(300)  # the spheres settle: counts rise
+    sim.lagged_list_reads = True
+    sim._rebuild_neighbours()  # as at set-up or a resume
+    peak = int(sim.state.neighbour_count.numpy().max())
+    assert peak > 1
+    assert sim.state.capacity >= 2 * peak
