@@ -39,6 +39,13 @@ def main() -> None:
         help="run rebuild steps whole and uncaptured (before session 12), not as head and "
         "tail graphs around the rebuild (Simulation._rebuild_step_graphed)",
     )
+    p.add_argument(
+        "--attr",
+        action="append",
+        default=[],
+        help="NAME=0|1: set a Simulation attribute after construction, dotted through "
+        "its members (e.g. lagged_list_reads=0, fibres.split_candidate_build=0)",
+    )
     p.add_argument("--out", default="gpu_step_anatomy.json")
     a = p.parse_args()
     import warp as wp
@@ -54,6 +61,15 @@ def main() -> None:
         sim.fibres.system._block_kernel.module.options["fast_math"] = True
     if a.whole_rebuild_steps:
         sim._rebuild_step_graphed = lambda: False
+    for item in a.attr:
+        name, value = item.split("=", 1)
+        *path, last = name.split(".")
+        owner = sim
+        for part in path:
+            owner = getattr(owner, part)
+        if not hasattr(owner, last):
+            raise SystemExit(f"--attr {item}: {type(owner).__name__} has no attribute {last!r}")
+        setattr(owner, last, bool(int(value)))
     device = wp.get_device(a.device)
     counts = {"uncaptured": 0}
     launches = sim._step_launches
@@ -112,9 +128,10 @@ def main() -> None:
             print(f"{key:<32} {value:12d}")
     rows["fast_fibres"] = a.fast_fibres
     rows["whole_rebuild_steps"] = a.whole_rebuild_steps
+    rows["attrs"] = a.attr
     print(
         f"device {rows['device_name']}; overrides {overrides}; fast_fibres {a.fast_fibres}; "
-        f"whole_rebuild_steps {a.whole_rebuild_steps}"
+        f"whole_rebuild_steps {a.whole_rebuild_steps}; attrs {a.attr}"
     )
     with open(a.out, "w") as f:
         json.dump(rows, f, indent=1)

@@ -338,6 +338,149 @@ def _make_candidate_kernels(periodic: bool, precision: str, search: str):
     return fibre_candidates
 
 
+#: lanes per particle of the split all-segments build (:func:`split_candidate_kernels`)
+CANDIDATE_SPLIT_LANES = 16
+
+
+def split_candidate_kernels(periodic: bool, precision: str = "float32"):
+    """The all-segments build split over ``lanes`` threads per particle, cached: (count, fill).
+
+    The single-thread build walks every (image, segment) pair of a particle in turn, a chain
+    of particles x 3 x segments dependent tests that on the GPU leaves most SMs idle (10 000
+    particles are 40 blocks) and runs about 0.13 ms on the default screw (H200, session 14).
+    Here lane t of particle i walks the t-th of ``lanes`` contiguous ranges of the flat index
+    k = (image + 1) S + s (S segments), in order: the ``count`` kernel counts its hits, the
+    ``fill`` kernel writes them from slot sum_{u < t} count_u on. The concatenation in lane
+    order is the single-thread order, so the list is the same, entry for entry, as are the
+    count, the overflow report and the kept entries on overflow (the first ``capacity``).
+    Both act only where ``rebuild`` is set (as the single-thread kernel)."""
+    key = ("split", bool(periodic), precision)
+    if key not in _CANDIDATE_KERNELS:
+        _CANDIDATE_KERNELS[key] = _make_split_candidate_kernels(bool(periodic), precision)
+    return _CANDIDATE_KERNELS[key]
+
+
+def _make_split_candidate_kernels(periodic: bool, precision: str):
+    position_vec = position_vector(precision)
+    images = 3 if periodic else 1
+
+    @wp.func
+    def lane_hits(
+        lane: int,
+        lanes: int,
+        xi0: position_vec,
+        reach: float,
+        midpoint: wp.array(dtype=wp.vec3),
+        period: position_vec,
+        period_origin: position_vec,
+        image_reach: float,
+        slot0: int,
+        offset: int,
+        capacity: int,
+        write: int,
+        candidate: wp.array(dtype=int),
+    ) -> int:
+        """Hits of this lane's range of k (written from slot ``offset`` on when ``write``)."""
+        segments = midpoint.shape[0]
+        total = images * segments
+        per_lane = (total + lanes - 1) // lanes
+        k0 = lane * per_lane
+        k1 = wp.min(total, k0 + per_lane)
+        count = int(0)
+        k = k0
+        while k < k1:
+            image_index = k // segments
+            image = image_index - wp.static(1 if periodic else 0)
+            s_end = wp.min(k1, (image_index + 1) * segments)
+            skip = False
+            if wp.static(periodic):
+                if image != 0:
+                    skip = not image_in_reach(xi0, period, period_origin, image_reach, image)
+            if not skip:
+                xi = as_vec3(xi0 - image_shift(image, period))
+                for kk in range(k, s_end):
+                    sg = kk - image_index * segments
+                    d = xi - midpoint[sg]
+                    if wp.dot(d, d) <= reach * reach:
+                        if write != 0 and offset + count < capacity:
+                            candidate[slot0 + offset + count] = 3 * sg + image + 1
+                        count += 1
+            k = s_end
+        return count
+
+    @wp.kernel(module="unique", enable_backward=False)
+    def fibre_candidate_counts(
+        # state in
+        rebuild: wp.array(dtype=int),
+        midpoint: wp.array(dtype=wp.vec3),
+        particle_radius: wp.array(dtype=float),
+        particle_position: wp.array(dtype=position_vec),
+        # parameters
+        reach_extra: float,
+        period: position_vec,
+        period_origin: position_vec,
+        image_reach: float,
+        lanes: int,
+        # outputs
+        lane_count: wp.array(dtype=int),
+        candidate: wp.array(dtype=int),
+    ):
+        tid = wp.tid()
+        if rebuild[0] == 0:
+            return
+        i = tid // lanes
+        lane = tid - i * lanes
+        reach = particle_radius[i] + reach_extra
+        lane_count[tid] = lane_hits(
+            lane, lanes, particle_position[i], reach, midpoint, period, period_origin,
+            image_reach, 0, 0, 0, 0, candidate,
+        )  # fmt: skip
+
+    @wp.kernel(module="unique", enable_backward=False)
+    def fibre_candidate_fill(
+        # state in
+        rebuild: wp.array(dtype=int),
+        midpoint: wp.array(dtype=wp.vec3),
+        particle_radius: wp.array(dtype=float),
+        particle_position: wp.array(dtype=position_vec),
+        lane_count: wp.array(dtype=int),
+        # parameters
+        reach_extra: float,
+        period: position_vec,
+        period_origin: position_vec,
+        image_reach: float,
+        lanes: int,
+        capacity: int,
+        # outputs
+        candidate: wp.array(dtype=int),
+        candidate_count: wp.array(dtype=int),
+        position_at_build: wp.array(dtype=position_vec),
+        overflow: wp.array(dtype=int),
+    ):
+        tid = wp.tid()
+        if rebuild[0] == 0:
+            return
+        i = tid // lanes
+        lane = tid - i * lanes
+        offset = int(0)
+        for u in range(lane):
+            offset += lane_count[i * lanes + u]
+        xi0 = particle_position[i]
+        if offset < capacity and lane_count[tid] > 0:
+            lane_hits(
+                lane, lanes, xi0, particle_radius[i] + reach_extra, midpoint, period,
+                period_origin, image_reach, i * capacity, offset, capacity, 1, candidate,
+            )  # fmt: skip
+        if lane == lanes - 1:  # the last lane knows the total
+            count = offset + lane_count[tid]
+            candidate_count[i] = wp.min(count, capacity)
+            position_at_build[i] = xi0
+            if count > capacity:
+                wp.atomic_max(overflow, 0, count)
+
+    return fibre_candidate_counts, fibre_candidate_fill
+
+
 @wp.kernel(enable_backward=False)
 def fibre_node_snapshot(
     rebuild: wp.array(dtype=int),

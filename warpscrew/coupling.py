@@ -245,7 +245,7 @@ class FibreCoupling:
             dev,
         )
         self._kernel = None
-        from .kernels.fibre_coupling import fibre_candidate_kernels
+        from .kernels.fibre_coupling import fibre_candidate_kernels, split_candidate_kernels
 
         periodic = sim.screw is not None and sim.screw.periodic
         # "auto": on CUDA the grid-free search where its particles x segments tests per build
@@ -266,6 +266,11 @@ class FibreCoupling:
         # such a step graph (session 7); the all_segments build has only kernels in its body.
         # Measured in session 11 (above); benchmarks/gpu_suite.py "conditional" A/Bs it.
         self.conditional_build_on_cuda = self.candidate_search == "all_segments"
+        # CUDA: the all-segments build split over CANDIDATE_SPLIT_LANES threads per particle
+        # (kernels/fibre_coupling.py split_candidate_kernels; the same list, entry for entry)
+        self.split_candidate_build = cuda and self.candidate_search == "all_segments"
+        self._k_split_candidates = split_candidate_kernels(periodic, s.precision)
+        self._lane_count = wp.zeros(1, dtype=int, device=sim.device)
         # the rebuild flag is set by the neighbour list's own displacement tests
         from .kernels.neighbours import displacement_kernel
 
@@ -464,7 +469,6 @@ class FibreCoupling:
         from .kernels.fibre_coupling import clear_flag, fibre_node_snapshot, segment_midpoints
 
         fs, cl = self.system, self.candidates
-        st, md = sim.state, sim.model
         sim.launcher.run(
             segment_midpoints,
             self.segment_count,
@@ -472,6 +476,59 @@ class FibreCoupling:
         )
         if self.candidate_search == "grid":
             self.grid.build(self.midpoint, self.cell)
+        if self.split_candidate_build and self.candidate_search == "all_segments":
+            self._build_candidates_split(sim)
+        else:
+            self._build_candidates_single(sim)
+        sim.launcher.run(
+            fibre_node_snapshot,
+            fs.node_position.shape[0],
+            [cl.rebuild, fs.node_position, cl.node_at_build, cl.build_count],
+        )
+        # a kernel, not a memset: the body of a conditional graph node holds kernels only
+        sim.launcher.run(clear_flag, 1, [cl.rebuild])
+
+    def _build_candidates_split(self, sim: Simulation) -> None:
+        """The all-segments candidate kernels, CANDIDATE_SPLIT_LANES threads per particle."""
+        from .kernels.fibre_coupling import CANDIDATE_SPLIT_LANES as lanes
+
+        cl, st, md = self.candidates, sim.state, sim.model
+        n = md.particle_count
+        if self._lane_count.shape[0] < n * lanes:
+            self._lane_count = wp.zeros(n * lanes, dtype=int, device=sim.device)
+        counts, fill = self._k_split_candidates
+        common = [
+            cl.rebuild,
+            self.midpoint,
+            md.particle_radius,
+            st.particle_position,
+        ]
+        params = [
+            self.query_extra + self.skin,
+            sim.period,
+            sim.period_origin,
+            self.image_reach + self.skin,
+            lanes,
+        ]
+        sim.launcher.run(counts, n * lanes, [*common, *params, self._lane_count, cl.candidate])
+        sim.launcher.run(
+            fill,
+            n * lanes,
+            [
+                *common,
+                self._lane_count,
+                *params,
+                cl.capacity,
+                cl.candidate,
+                cl.candidate_count,
+                cl.position_at_build,
+                cl.overflow,
+            ],
+        )
+
+    def _build_candidates_single(self, sim: Simulation) -> None:
+        """The candidate kernel, a thread per particle (the grid's, or all segments)."""
+        cl, st, md = self.candidates, sim.state, sim.model
         sim.launcher.launch(
             self._k_candidates,
             md.particle_count,
@@ -489,13 +546,6 @@ class FibreCoupling:
             ],
             outputs=[cl.candidate, cl.candidate_count, cl.position_at_build, cl.overflow],
         )
-        sim.launcher.run(
-            fibre_node_snapshot,
-            fs.node_position.shape[0],
-            [cl.rebuild, fs.node_position, cl.node_at_build, cl.build_count],
-        )
-        # a kernel, not a memset: the body of a conditional graph node holds kernels only
-        sim.launcher.run(clear_flag, 1, [cl.rebuild])
 
     def _carrier_motion(self, sim: Simulation) -> tuple[float, float]:
         """Carrier angle at the start of the particle step [rad] and its rate at mid-step

@@ -102,3 +102,34 @@ def test_all_segments_search_runs_the_same_screw() -> None:
     a, b = runs["grid"], runs["all_segments"]
     assert a.contact_count() == b.contact_count() > 0
     assert np.abs(a.positions() - b.positions()).max() < 1e-9  # [m]
+
+
+@pytest.mark.parametrize("capacity", [32, 3])  # room for every candidate; an overflow
+def test_split_all_segments_build_is_the_single_thread_build(capacity: int) -> None:
+    """The CUDA build (CANDIDATE_SPLIT_LANES threads per particle, each over a contiguous
+    range of (image, segment), written from the sum of the lower lanes' counts on) lists the
+    same candidates in the same order as the one-thread walk, keeps the same first
+    ``capacity`` on overflow and reports the same largest count."""
+    scene = ws.load_scene("flexible_screw").with_overrides(
+        {"fills.0.count": 2000, "settings.fibre_candidate_search": "all_segments"}
+    )
+    sim = ws.Simulation(scene, threads=1)
+    sim.step(150)  # particles among the fibres, near the periodic seams too
+    cp = sim.fibres
+    cl = cp.candidates
+    cl.resize(capacity)
+    lists = []
+    for build in (cp._build_candidates_single, cp._build_candidates_split):
+        cl.rebuild.fill_(1)
+        cl.overflow.zero_()
+        cl.candidate.zero_()
+        build(sim)
+        lists.append(
+            (cl.candidate.numpy().copy(), cl.candidate_count.numpy().copy(), cl.overflow.numpy()[0])
+        )
+    (single, single_count, single_over), (split, split_count, split_over) = lists
+    assert single_count.sum() > 500  # many particles have candidates
+    assert np.array_equal(split_count, single_count)
+    assert np.array_equal(split, single)
+    assert split_over == single_over
+    assert (single_over > capacity) == (capacity == 3)  # the overflow case does overflow
