@@ -10,7 +10,8 @@
 # 1M dense bed; LAYOUTS="particle_major slot_major" for both lists), pairtune (the pair kernel's register cap and
 # block size on the settled 1M bed: benchmarks/gpu_pair_tuning.py),
 # second (one simulated second of the default screw through `warpscrew run`, wall time;
-# SECOND_SETS, SECOND_TAG, SECOND_DURATION), stability (default screw at 0.2 and 0.15 T_R), nbNN (notebook NN at the paper's size, run as
+# SECOND_SETS, SECOND_TAG, SECOND_DURATION), rebuildcheck (rebuild steps as whole graphs against
+# head and tail graphs: benchmarks/gpu_rebuild_check.py), stability (default screw at 0.2 and 0.15 T_R), nbNN (notebook NN at the paper's size, run as
 # a script: notebooks/run_as_script.py). Every stage prints a table last; "nb03+nb05" runs
 # two stages at once.
 set -uo pipefail
@@ -72,6 +73,9 @@ run_stage() {
       python3 -c "import json,sys; d=json.load(open(sys.argv[1])); print('second${SECOND_TAG:-}: rc $rc, process %.2f s, wall_time %.2f s, dt %.4g s, torque %.4f N m' % (float(sys.argv[3])-float(sys.argv[2]), d.get('wall_time',0), d.get('dt',0), d.get('mean_torque',float('nan'))))" \
         "$OUT/second${SECOND_TAG:-}.json" "$t0" "$t1" 2>&1 | tee -a "$OUT/second.txt"
       tail -3 "$OUT/second${SECOND_TAG:-}.err" ;;
+    rebuildcheck)
+      python3 -m benchmarks.gpu_rebuild_check --device cuda:0 --steps "${REBUILD_STEPS:-3000}" \
+        --out "$OUT/rebuildcheck.json" 2>&1 | tee "$OUT/rebuildcheck.log" ;;
     stability)
       python3 -m benchmarks.gpu_suite --device cuda:0 --sizes "" --screw-steps 0 \
         --fractions 0.2,0.15 --stability-duration 0.15 --out "$OUT/stability.json" 2>&1 | tee "$OUT/stability.log" ;;

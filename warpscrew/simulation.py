@@ -503,6 +503,7 @@ class Simulation:
         # displacement statistics at the build go to this host copy, read once the build's
         # step has its record (_plan_step); the list's overflow comes in the records
         self.lagged_list_reads = cuda
+        self._capture_rebuild_steps = cuda  # (capture_rebuild_steps)
         self._stats_at_build = wp.zeros(2, dtype=float, device="cpu", pinned=cuda)
         self._stats_at_build_pending = False
         self.list_overflow_steps = 0  # steps that ran on a list that had overflowed
@@ -1337,10 +1338,68 @@ class Simulation:
             and not self._sort_due()
         ):
             return False
+        if self.capture_rebuild_steps:
+            key = self._rebuild_graph_key()
+            if key is not None:  # else the rebuild allocates: as below
+                # the whole step in one graph; False (first meeting, a failed capture): the
+                # caller runs it whole and uncaptured
+                return self._graphed(key, self._step_launches, self._after_rebuild_replay)
         self._graph_part(("head", self._kick_pending), self._step_head, self._after_head_replay)
         self._rebuild_neighbours(in_step=True)
         self._graph_part(self._tail_graph_key(), self._step_tail, self._after_tail_replay)
         return True
+
+    @property
+    def capture_rebuild_steps(self) -> bool:
+        """Whether a planned rebuild step replays one graph, the rebuild (hash grid, list
+        build, history carry) included: CUDA with lagged list reads (the build then reads
+        nothing from the device), not the batched pair pass (its entry map is sized on the
+        host). On the CPU a graph would not replay the hash grid's build (a native call, not
+        a kernel launch), so the CPU keeps the head and tail graphs around a plain rebuild.
+        Set False to do the same on CUDA (gpu_step_anatomy --attr)."""
+        return self._capture_rebuild_steps and self.lagged_list_reads and not self.batched_pairs
+
+    @capture_rebuild_steps.setter
+    def capture_rebuild_steps(self, on: bool) -> None:
+        self._capture_rebuild_steps = bool(on)
+
+    def _rebuild_graph_key(self) -> tuple | None:
+        """The key of a rebuild step's graph: the step's (the tail's, whose list is the
+        current one) and the spare list set the build fills (two sets alternate, so two
+        graphs per kick variant and ring slot); None when the build would allocate (no spare
+        of this size yet, a capacity to grow, a count the grid was not built for)."""
+        st = self.state
+        spare = getattr(self, "_list_spare", None)
+        n = self.model.particle_count
+        if (
+            spare is None
+            or spare[3] != st.capacity
+            or spare[4] != n
+            or self._capacity_wanted
+            or self._grid is None
+        ):
+            return None
+        return ("rebuild", self._kick_pending, *self._tail_graph_key()[1:]) + (
+            spare[0].ptr,
+            spare[1].ptr,
+            spare[2].ptr,
+            n,
+        )
+
+    def _after_rebuild_replay(self) -> None:
+        """The host side of a rebuild step replayed from its graph: the head's, the
+        rebuild's (_rebuild_neighbours with a spare set of the current capacity: the sets
+        swap; _after_lagged_rebuild under lagged list reads) and the tail's."""
+        st = self.state
+        self._kick_pending = False
+        current = (st.neighbour_index, st.neighbour_count, st.neighbour_spring)
+        spare = self._list_spare
+        st.neighbour_index, st.neighbour_count, st.neighbour_spring = spare[:3]
+        self._list_spare = (*current, st.capacity, self.model.particle_count)
+        self.rebuild_count += 1
+        self._stats_at_build_pending = True
+        self._build_step = self.step_count
+        self._after_tail_replay()
 
     def _after_head_replay(self) -> None:
         """The host side of :meth:`_step_head` under lagged checks."""
@@ -1383,8 +1442,10 @@ class Simulation:
                 self._step_graphs_seen.add(key)
                 return False
             # steps: two list-array sets x two fibre spring parities x two kick-drift
-            # variants; rebuild steps: two heads and their tails
-            if len(self._step_graphs) >= 32:  # list arrays moved more often than expected
+            # variants x two ring slots of the lagged checks' record (16); rebuild steps as
+            # many again as whole graphs (capture_rebuild_steps), else two heads and their
+            # tails
+            if len(self._step_graphs) >= 64:  # list arrays moved more often than expected
                 self._step_graphs.clear()
             if fib is not None:
                 fib.set_carrier_motion(self)
@@ -1400,10 +1461,15 @@ class Simulation:
                 import warnings
 
                 self._restore_bookkeeping(saved)
-                self._step_graphs_on = False
+                if key[0] == "rebuild":  # only the rebuild steps lose their graphs
+                    self._capture_rebuild_steps = False
+                    what = "rebuild steps run as head and tail graphs around a plain rebuild"
+                else:
+                    self._step_graphs_on = False
+                    what = "the run goes on with plain launches"
                 warnings.warn(
-                    f"graph capture of step {self.step_count} failed ({err}); the run goes "
-                    f"on with plain launches (settings.cuda_graphs = false silences this)",
+                    f"graph capture of step {self.step_count} failed ({err}); {what} "
+                    f"(settings.cuda_graphs = false silences this)",
                     stacklevel=4,
                 )
                 return False
@@ -1424,14 +1490,37 @@ class Simulation:
         fib = self.fibres
         extra = () if fib is None else (fib.current, fib._torque_steps, fib.system._substeps_done)
         base = (self._steps_to_check, self._host_check_due, self.step_count, self.time)
-        return base + (self._kick_pending,) + extra
+        st = self.state
+        # a rebuild step's graph (capture_rebuild_steps) also swaps the list sets
+        lists = (
+            st.neighbour_index,
+            st.neighbour_count,
+            st.neighbour_spring,
+            st.capacity,
+            getattr(self, "_list_spare", None),
+            self.rebuild_count,
+            getattr(self, "_build_step", None),
+            getattr(self, "_stats_at_build_pending", False),
+        )
+        return base + (self._kick_pending, lists) + extra
 
     def _restore_bookkeeping(self, saved: tuple) -> None:
         self._steps_to_check, self._host_check_due, self.step_count, self.time = saved[:4]
         self._kick_pending = saved[4]
+        st = self.state
+        (
+            st.neighbour_index,
+            st.neighbour_count,
+            st.neighbour_spring,
+            st.capacity,
+            self._list_spare,
+            self.rebuild_count,
+            self._build_step,
+            self._stats_at_build_pending,
+        ) = saved[5]
         if self.fibres is not None:
             fib = self.fibres
-            fib.current, fib._torque_steps, fib.system._substeps_done = saved[5:]
+            fib.current, fib._torque_steps, fib.system._substeps_done = saved[6:]
 
     def _step_once(self) -> None:
         if self._lagged_checks:
