@@ -44,7 +44,7 @@ def main() -> None:
         action="append",
         default=[],
         help="NAME=0|1: set a Simulation attribute after construction, dotted through "
-        "its members (e.g. lagged_list_reads=0, fibres.split_candidate_build=0)",
+        "its members (e.g. lagged_list_reads=0, fibres.split_candidate_build=1)",
     )
     p.add_argument("--out", default="gpu_step_anatomy.json")
     a = p.parse_args()

@@ -13,7 +13,9 @@ deterministic on the GPU); a *half* list stores each pair once, in the list of i
 better layout for the single-threaded CPU backend, where the scatter is a plain add).
 The tangential spring of the contact (i, k) sits in the same slot of ``neighbour_spring``.
 When a particle has more candidates than K, ``overflow[0]`` receives the largest count seen and
-the list is rebuilt with a larger K by the host -- contacts are never dropped silently.
+the list is rebuilt with a larger K by the host -- contacts are never dropped silently;
+``overflow[2]`` is set where a count passed 3/4 of K, so that the host can grow K at the next
+build before any list overflows (Simulation.lagged_list_reads).
 
 Precision (``settings.precision = "float64"``, kernels/precision.py): positions, the period and
 the hash grid are float64 (Warp's ``HashGrid(dtype=wp.float64)``), so the distance test of a
@@ -127,6 +129,8 @@ def make_neighbour_build_kernel(periodic: bool, half: bool = False, precision: s
                             neighbour_index[list_slot(i, count, slot_stride)] = 3 * j + image + 1
                         count += 1
         neighbour_count[i] = wp.min(count, capacity)
+        if 4 * count > 3 * capacity:  # nearly full: grow before it overflows (lagged reads)
+            overflow[2] = 1
         if count > capacity:
             # overflow[1]: a particle that overflows (the one that raised the maximum, up to
             # the order of racing writes), so the error can name it
@@ -289,7 +293,8 @@ HOST_FLAG_STEP_SQ = 4
 HOST_FLAG_FIBRE_OVERFLOW = 5
 HOST_FLAG_CANDIDATE_OVERFLOW = 6
 HOST_FLAG_LIST_OVERFLOW = 7
-HOST_FLAG_COUNT = 8
+HOST_FLAG_LIST_NEAR_FULL = 8
+HOST_FLAG_COUNT = 9
 
 
 @wp.kernel(enable_backward=False)
@@ -310,8 +315,8 @@ def pack_host_flags(
     (Simulation.lagged_checks) instead of synchronising. ``stats`` as
     :func:`displacement_stats` writes them [m^2]; ``fibre_overflow`` the particle-fibre contact
     list's (count, particle), ``candidate_overflow`` its candidate list's need (one-element
-    zero arrays without fibres); ``list_overflow`` the contact list's (need, particle) of
-    the last build (Simulation.lagged_list_reads)."""
+    zero arrays without fibres); ``list_overflow`` the contact list's (need, particle,
+    nearly full) of the last build (Simulation.lagged_list_reads)."""
     record[0] = wp.float64(guard[0])
     record[1] = wp.float64(guard[1])
     record[2] = wp.float64(exceeded[0])
@@ -320,3 +325,4 @@ def pack_host_flags(
     record[5] = wp.float64(fibre_overflow[0])
     record[6] = wp.float64(candidate_overflow[0])
     record[7] = wp.float64(list_overflow[0])
+    record[8] = wp.float64(list_overflow[2])

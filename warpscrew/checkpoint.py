@@ -460,6 +460,9 @@ def load(
         old = current.get(name)
         if old is None:
             raise CheckpointError(f"checkpoint {p}: unknown state array {name!r}")
+        if name == "overflow":
+            # zeroed before every list build, and older files hold two of its three entries
+            continue
         host = old.numpy()
         if name in _LIST_ARRAYS:
             data = _list_layout(sim, data, to_run=True, path=p)

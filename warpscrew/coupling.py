@@ -266,9 +266,11 @@ class FibreCoupling:
         # such a step graph (session 7); the all_segments build has only kernels in its body.
         # Measured in session 11 (above); benchmarks/gpu_suite.py "conditional" A/Bs it.
         self.conditional_build_on_cuda = self.candidate_search == "all_segments"
-        # CUDA: the all-segments build split over CANDIDATE_SPLIT_LANES threads per particle
-        # (kernels/fibre_coupling.py split_candidate_kernels; the same list, entry for entry)
-        self.split_candidate_build = cuda and self.candidate_search == "all_segments"
+        # opt-in: the all-segments build split over CANDIDATE_SPLIT_LANES threads per particle
+        # (kernels/fibre_coupling.py split_candidate_kernels; the same list, entry for entry).
+        # Not shown faster on the default screw (H200, session 14: 0.1308 against 0.1277 ms
+        # per step as run, one run each, within the calls' noise), so off by default
+        self.split_candidate_build = False
         self._k_split_candidates = split_candidate_kernels(periodic, s.precision)
         self._lane_count = wp.zeros(1, dtype=int, device=sim.device)
         # the rebuild flag is set by the neighbour list's own displacement tests

@@ -507,6 +507,9 @@ class Simulation:
         self._stats_at_build = wp.zeros(2, dtype=float, device="cpu", pinned=cuda)
         self._stats_at_build_pending = False
         self.list_overflow_steps = 0  # steps that ran on a list that had overflowed
+        # a build whose largest count passed 3/4 of the capacity has the next build double
+        # it (lagged list reads); False only to test the overflow path
+        self.grow_nearly_full_lists = True
         self._lagged_checks = False
         self.lagged_checks = self._lagged_checks_allowed() and (
             wp.get_device(self.device).is_cuda or self._cpu_step_graphs
@@ -619,6 +622,17 @@ class Simulation:
             if record[kn.HOST_FLAG_LIST_OVERFLOW] and c >= self._build_step:
                 self._list_overflowed(int(record[kn.HOST_FLAG_LIST_OVERFLOW]), n, c)
                 return
+            if (
+                record[kn.HOST_FLAG_LIST_NEAR_FULL]
+                and c >= self._build_step
+                and self.lagged_list_reads
+                and self.grow_nearly_full_lists
+            ):
+                # a count passed 3/4 of the capacity: the next build doubles it, before a
+                # list overflows (which lagged list reads would find only two steps late)
+                self._capacity_wanted = max(
+                    self._capacity_wanted, min(MAX_CAPACITY, 2 * self.state.capacity)
+                )
             if record[kn.HOST_FLAG_EXCEEDED]:  # step c ran on a list a particle had outrun
                 self.stale_list_steps += 1
                 import warnings
@@ -789,7 +803,7 @@ class Simulation:
             )
             if lagged:
                 break
-            need, who = (int(v) for v in st.overflow.numpy())
+            need, who = (int(v) for v in st.overflow.numpy()[:2])
             if need == 0 and self.lagged_list_reads and n and cap < MAX_CAPACITY:
                 # a synchronous build (set-up, resume) before lagged in-step builds leaves
                 # room for twice the largest count, so that an overflow they would find only

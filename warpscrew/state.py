@@ -72,7 +72,9 @@ class State:
             self.shaft_torque = wp.zeros(max(n * shafts, 1), dtype=wp.float64)
             self.time = wp.zeros(1, dtype=wp.float64)
             self.guard = wp.zeros(2, dtype=int)
-            self.overflow = wp.zeros(2, dtype=int)  # (largest count, a particle index)
+            # (largest count past the capacity, a particle index, 1 where a count passed
+            # 3/4 of the capacity: the lagged list reads grow the list at the next build)
+            self.overflow = wp.zeros(3, dtype=int)
             self.rebuild_flag = wp.zeros(1, dtype=int)
 
     def arrays(self) -> dict[str, wp.array]:

@@ -228,6 +228,7 @@ def test_a_lagged_list_overflow_is_reported_grown_and_rebuilt() -> None:
     sync.lagged_list_reads = False
     sim = _lagged(packed_box("half", contacts_per_particle=1))
     sim.lagged_list_reads = True
+    sim.grow_nearly_full_lists = False  # else the list grows before it overflows (below)
     assert sim.state.capacity == sync.state.capacity == 2  # the set-up build's growth
     with pytest.warns(UserWarning, match="pairs beyond the capacity were missed") as caught:
         sim.step(2000)
@@ -252,3 +253,18 @@ def test_a_synchronous_build_leaves_room_for_lagged_builds() -> None:
     peak = int(sim.state.neighbour_count.numpy().max())
     assert peak > 1
     assert sim.state.capacity >= 2 * peak
+
+
+def test_a_nearly_full_list_is_grown_at_the_next_build() -> None:
+    # with lagged list reads a build whose largest count passed 3/4 of the capacity has the
+    # next build double it, so the settling box of the overflow test above never overflows
+    # once its capacity had room at the start
+    sim = _lagged(packed_box("half", contacts_per_particle=4))
+    sim.lagged_list_reads = True
+    assert sim.state.capacity == 4
+    sim.step(2000)
+    assert sim.list_overflow_steps == 0  # grown before any overflow
+    # the counts passed 4 x 3/4 = 3, then 8 x 3/4 = 6: doubled twice
+    assert sim.state.capacity == 16
+    peak = int(sim.state.neighbour_count.numpy().max())
+    assert 6 < peak <= 12
