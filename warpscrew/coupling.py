@@ -272,7 +272,11 @@ class FibreCoupling:
         # per step as run, one run each, within the calls' noise), so off by default
         self.split_candidate_build = False
         self._k_split_candidates = split_candidate_kernels(periodic, s.precision)
-        self._lane_count = wp.zeros(1, dtype=int, device=sim.device)
+        from .kernels.fibre_coupling import CANDIDATE_SPLIT_LANES
+
+        # allocated here, not at the first split build, which may be inside a conditional
+        # graph node's body (kernels only); set split_candidate_build before the first step
+        self._lane_count = wp.zeros(max(n, 1) * CANDIDATE_SPLIT_LANES, dtype=int, device=dev)
         # the rebuild flag is set by the neighbour list's own displacement tests
         from .kernels.neighbours import displacement_kernel
 

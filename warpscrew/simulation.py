@@ -175,6 +175,7 @@ class Simulation:
             and self.feed is None
             and n > 0
             and (self.fibres is None or self.fibres.system.graphable)
+            and not self._hash_grid_descriptors_alias()
         )
         # the CPU: steps replayed from CPU graphs with lagged host checks by default
         # (check_interval 16, as on CUDA), where a step can be captured at all, except where
@@ -201,6 +202,24 @@ class Simulation:
         if n:
             self._rebuild_neighbours()
             self._compute_forces(history_dt=0.0)
+
+    def _hash_grid_descriptors_alias(self) -> bool:
+        """CUDA, a fibre list built on a hash grid of the same dtype as the particles' grid:
+        then no step may be captured. Warp 1.20.1 copies a grid's descriptor to the device
+        from one static host struct per dtype (native/hashgrid.cpp
+        ``hash_grid_update_device_impl``), so a captured build replays the descriptor of
+        whichever grid of that dtype the host built last: the particle grid, built at every
+        plain rebuild, would overwrite the fibre grid's at every replay (found in review,
+        session 14; such scenes, over 2^24 particles x segments or with
+        ``fibre_candidate_search = "grid"``, have run uncaptured since). The CPU records a
+        build and replays it per grid."""
+        fib = self.fibres
+        return bool(
+            wp.get_device(self.device).is_cuda
+            and fib is not None
+            and fib.candidate_search == "grid"
+            and self.scene.settings.precision != "float64"  # the particle grid is float32
+        )
 
     # ------------------------------------------------------------------------------------
     @property
@@ -619,14 +638,15 @@ class Simulation:
                 self._raise_guard(code, int(record[kn.HOST_FLAG_GUARD_PARTICLE]))
             if record[kn.HOST_FLAG_FIBRE_OVERFLOW] or record[kn.HOST_FLAG_CANDIDATE_OVERFLOW]:
                 self._host_check_due = True  # the coupling reads and handles them this step
-            if record[kn.HOST_FLAG_LIST_OVERFLOW] and c >= self._build_step:
+            list_overflow = bool(record[kn.HOST_FLAG_LIST_OVERFLOW]) and c >= self._build_step
+            if list_overflow:  # plans the rebuild; an outrun in the same record is still read
                 self._list_overflowed(int(record[kn.HOST_FLAG_LIST_OVERFLOW]), n, c)
-                return
             if (
                 record[kn.HOST_FLAG_LIST_NEAR_FULL]
                 and c >= self._build_step
                 and self.lagged_list_reads
                 and self.grow_nearly_full_lists
+                and self.state.capacity < MAX_CAPACITY
             ):
                 # a count passed 3/4 of the capacity: the next build doubles it, before a
                 # list overflows (which lagged list reads would find only two steps late)
@@ -648,6 +668,9 @@ class Simulation:
                 if c >= self._build_step:
                     self._rebuild_planned = True
                     return
+            if list_overflow:
+                self._rebuild_planned = True
+                return
         # the displacement statistics count only for the current list: a record from before
         # the last build is of the previous one, and right after a build d = 0 is known
         d = 0.0
@@ -804,7 +827,13 @@ class Simulation:
             if lagged:
                 break
             need, who = (int(v) for v in st.overflow.numpy()[:2])
-            if need == 0 and self.lagged_list_reads and n and cap < MAX_CAPACITY:
+            if (
+                need == 0
+                and self.lagged_list_reads
+                and self._lagged_checks
+                and n
+                and cap < MAX_CAPACITY
+            ):
                 # a synchronous build (set-up, resume) before lagged in-step builds leaves
                 # room for twice the largest count, so that an overflow they would find only
                 # two steps late stays rare (the default screw on CUDA: a count of 17 within
@@ -1337,13 +1366,16 @@ class Simulation:
         return key
 
     def _rebuild_step_graphed(self) -> bool:
-        """A planned rebuild under lagged checks as two graphs around the uncaptured rebuild:
-        the head (kick-drift) and the tail (forces, fibres, coupling, the flag record), each
-        captured the second time its key is met. The rebuild between them (hash grid, list
-        build, its overflow check, the history carry) keeps its host reads, so a list that
-        outgrows its capacity is still grown before any step uses it. False where the step
-        must run whole and uncaptured: graphs off, a host check due (the fibre coupling's
-        overflow handling) or a spatial sort due (it renumbers the particles)."""
+        """A planned rebuild under lagged checks: on CUDA with lagged list reads one graph of
+        the whole step, rebuild included (``capture_rebuild_steps``); else two graphs around
+        the uncaptured rebuild, the head (kick-drift) and the tail (forces, fibres, coupling,
+        the flag record), each captured the second time its key is met. The plain rebuild
+        between them (hash grid, list build, the history carry) reads its overflow at once
+        where list reads are synchronous (the CPU), so a list that outgrows its capacity is
+        grown before any step uses it; with lagged list reads the record brings it two steps
+        later (_list_overflowed). False where the step must run whole and uncaptured: graphs
+        off, a host check due (the fibre coupling's overflow handling), a spatial sort due
+        (it renumbers the particles), or a rebuild graph met for the first time."""
         if not (
             self._step_graphs_on
             and self._lagged_checks
@@ -1371,7 +1403,12 @@ class Simulation:
         host). On the CPU a graph would not replay the hash grid's build (a native call, not
         a kernel launch), so the CPU keeps the head and tail graphs around a plain rebuild.
         Set False to do the same on CUDA (gpu_step_anatomy --attr)."""
-        return self._capture_rebuild_steps and self.lagged_list_reads and not self.batched_pairs
+        return (
+            self._capture_rebuild_steps
+            and self.lagged_list_reads
+            and not self.batched_pairs
+            and wp.get_device(self.device).is_cuda
+        )
 
     @capture_rebuild_steps.setter
     def capture_rebuild_steps(self, on: bool) -> None:
@@ -1391,6 +1428,7 @@ class Simulation:
             or spare[4] != n
             or self._capacity_wanted
             or self._grid is None
+            or self._build_step is None  # the rebuild then reads the velocities: plainly
         ):
             return None
         return ("rebuild", self._kick_pending, *self._tail_graph_key()[1:]) + (
