@@ -266,17 +266,9 @@ class FibreCoupling:
         # such a step graph (session 7); the all_segments build has only kernels in its body.
         # Measured in session 11 (above); benchmarks/gpu_suite.py "conditional" A/Bs it.
         self.conditional_build_on_cuda = self.candidate_search == "all_segments"
-        # opt-in: the all-segments build split over CANDIDATE_SPLIT_LANES threads per particle
-        # (kernels/fibre_coupling.py split_candidate_kernels; the same list, entry for entry).
-        # Not shown faster on the default screw (H200, session 14: 0.1308 against 0.1277 ms
-        # per step as run, one run each, within the calls' noise), so off by default
-        self.split_candidate_build = False
         self._k_split_candidates = split_candidate_kernels(periodic, s.precision)
-        from .kernels.fibre_coupling import CANDIDATE_SPLIT_LANES
-
-        # allocated here, not at the first split build, which may be inside a conditional
-        # graph node's body (kernels only); set split_candidate_build before the first step
-        self._lane_count = wp.zeros(max(n, 1) * CANDIDATE_SPLIT_LANES, dtype=int, device=dev)
+        self._split_candidate_build = False  # (split_candidate_build)
+        self._lane_count: wp.array | None = None
         # the rebuild flag is set by the neighbour list's own displacement tests
         from .kernels.neighbours import displacement_kernel
 
@@ -284,6 +276,29 @@ class FibreCoupling:
         if n:
             self._kernel = make_particle_fibre_kernel(
                 s.tangential_model, s.rolling_model != "none", periodic, precision=s.precision
+            )
+
+    @property
+    def split_candidate_build(self) -> bool:
+        """Opt-in: the all-segments build split over CANDIDATE_SPLIT_LANES threads per
+        particle (kernels/fibre_coupling.py split_candidate_kernels; the same list, entry for
+        entry). Not shown faster on the default screw (H200, session 14: 0.1308 against
+        0.1277 ms per step as run, one run each, within the calls' noise), so off by
+        default. Set it before the first step: its lane counts are allocated here, not at a
+        build, which may be inside a conditional graph node's body (kernels only)."""
+        return self._split_candidate_build
+
+    @split_candidate_build.setter
+    def split_candidate_build(self, on: bool) -> None:
+        from .kernels.fibre_coupling import CANDIDATE_SPLIT_LANES
+
+        self._split_candidate_build = bool(on)
+        n = max(self.candidates.n, 1)
+        if on and (
+            self._lane_count is None or self._lane_count.shape[0] < n * CANDIDATE_SPLIT_LANES
+        ):
+            self._lane_count = wp.zeros(
+                n * CANDIDATE_SPLIT_LANES, dtype=int, device=self.candidates.device
             )
 
     # ------------------------------------------------------------------------------------
@@ -500,7 +515,9 @@ class FibreCoupling:
 
         cl, st, md = self.candidates, sim.state, sim.model
         n = md.particle_count
-        if self._lane_count.shape[0] < n * lanes:
+        if self._lane_count is None or self._lane_count.shape[0] < n * lanes:
+            # outside a capture only: the setter allocates before any step (an open feed,
+            # which grows n, runs its steps uncaptured)
             self._lane_count = wp.zeros(n * lanes, dtype=int, device=sim.device)
         counts, fill = self._k_split_candidates
         common = [

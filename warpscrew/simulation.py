@@ -729,15 +729,14 @@ class Simulation:
             self.synchronize()
             self._raise_list_capacity(need, int(st.overflow.numpy()[1]))
         self.list_overflow_steps += n - self._build_step
+        self._capacity_wanted = min(MAX_CAPACITY, max(need, 2 * st.capacity))
         warnings.warn(
             f"the contact list built at step {self._build_step} had room for {st.capacity} "
             f"entries per particle where one needed {need} (found at step {n} in the record "
             f"of step {c}, t = {self.time:.6g} s): its pairs beyond the capacity were missed "
-            f"until now; the list is rebuilt with capacity "
-            f"{min(MAX_CAPACITY, max(need, 2 * st.capacity))}",
+            f"until now; the list is rebuilt with capacity {self._capacity_wanted}",
             stacklevel=4,
         )
-        self._capacity_wanted = min(MAX_CAPACITY, max(need, 2 * st.capacity))
         self._rebuild_planned = True
 
     def _raise_list_capacity(self, need: int, who: int) -> None:
@@ -1400,9 +1399,9 @@ class Simulation:
         """Whether a planned rebuild step replays one graph, the rebuild (hash grid, list
         build, history carry) included: CUDA with lagged list reads (the build then reads
         nothing from the device), not the batched pair pass (its entry map is sized on the
-        host). On the CPU a graph would not replay the hash grid's build (a native call, not
-        a kernel launch), so the CPU keeps the head and tail graphs around a plain rebuild.
-        Set False to do the same on CUDA (gpu_step_anatomy --attr)."""
+        host). The CPU, whose host reads cost no synchronisation, keeps its synchronous list
+        reads and so the head and tail graphs around a plain rebuild. Set False to do the
+        same on CUDA (gpu_step_anatomy --attr)."""
         return (
             self._capture_rebuild_steps
             and self.lagged_list_reads
@@ -1443,7 +1442,7 @@ class Simulation:
         rebuild's (_rebuild_neighbours with a spare set of the current capacity: the sets
         swap; _after_lagged_rebuild under lagged list reads) and the tail's."""
         st = self.state
-        self._kick_pending = False
+        self._after_head_replay()
         current = (st.neighbour_index, st.neighbour_count, st.neighbour_spring)
         spare = self._list_spare
         st.neighbour_index, st.neighbour_count, st.neighbour_spring = spare[:3]
@@ -1549,10 +1548,10 @@ class Simulation:
             st.neighbour_count,
             st.neighbour_spring,
             st.capacity,
-            getattr(self, "_list_spare", None),
+            getattr(self, "_list_spare", None),  # set by the first build
             self.rebuild_count,
-            getattr(self, "_build_step", None),
-            getattr(self, "_stats_at_build_pending", False),
+            self._build_step,
+            self._stats_at_build_pending,
         )
         return base + (self._kick_pending, lists) + extra
 
@@ -1755,8 +1754,8 @@ class Simulation:
             # latency-bound kernels on a few SMs, so the wall and pair kernels fill the rest
             # of the GPU meanwhile; inside a step graph's capture the fork and joins become
             # graph edges. The critical path is the fibre advance and the coupling: the
-            # coupling's particle test runs before it waits for the nodes, the torque sum
-            # after (it is joined at the end of the step).
+            # coupling's particle test runs before it waits for the nodes' event (which
+            # joins the fork), the torque sum after the coupling.
             main = wp.get_stream(self.device)
             if not fibres_forked:
                 self._fork_fibre_advance()
