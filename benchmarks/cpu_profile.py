@@ -5,6 +5,7 @@ when its kernel is done, so the host time is the kernel time; replayed launches,
 ``wp.launch``, are timed through ``wp.Launch.launch``).
 
     python -m benchmarks.cpu_profile --n 10000 --threads 1
+    python -m benchmarks.cpu_profile --scene screw --warmup 300 --steps 200   # the default screw
 """
 
 from __future__ import annotations
@@ -20,6 +21,16 @@ def main() -> None:
     p.add_argument("--threads", type=int, default=1)
     p.add_argument("--warmup", type=int, default=3000)
     p.add_argument("--steps", type=int, default=500)
+    p.add_argument(
+        "--scene", choices=("bed", "screw"), default="bed",
+        help="bed: the peer benchmark's dense bed of --n spheres; screw: the packaged default "
+        "scene (flexible fibres, --n ignored)",
+    )  # fmt: skip
+    p.add_argument(
+        "--no-graphs", action="store_true",
+        help="settings.cuda_graphs = false: every launch through wp.launch, so each is timed "
+        "(replayed CPU graphs are timed as one; the step then carries Python's launch cost)",
+    )  # fmt: skip
     a = p.parse_args()
     import warp as wp
 
@@ -28,7 +39,14 @@ def main() -> None:
     from benchmarks.common import write_result
     from benchmarks.peers import bed as bedmod
 
-    scene = sb.build_scene(bedmod.make_bed(a.n)).with_overrides({"output.every_steps": 10**9})
+    if a.scene == "screw":
+        from warpscrew.cli import DEFAULT_SCENE
+
+        scene = ws.load_scene(DEFAULT_SCENE).with_overrides({"output.every_steps": 10**9})
+    else:
+        scene = sb.build_scene(bedmod.make_bed(a.n)).with_overrides({"output.every_steps": 10**9})
+    if a.no_graphs:
+        scene = scene.with_overrides({"settings.cuda_graphs": False})
     sim = ws.Simulation(scene, device="cpu", threads=a.threads)
     sim.step(a.warmup)
     t0 = time.perf_counter()
@@ -70,6 +88,7 @@ def main() -> None:
         "cpu_profile",
         {
             "code": "warpscrew",
+            "scene": a.scene,
             "device": "cpu",
             "threads": a.threads,
             "n_spheres": n,

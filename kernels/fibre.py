@@ -1456,6 +1456,21 @@ for _position, _period in ((wp.vec3, wp.vec3), (wp.vec3d, wp.vec3d), (wp.vec3d, 
     )
 
 
+@wp.func
+def add_mean_root_torque(
+    fibre_root_torque: wp.array(dtype=wp.float64),
+    fibre_count: int,
+    substeps: int,
+    torque_sum: wp.array(dtype=wp.float64),
+):
+    """torque_sum[0] += (sum of fibre_root_torque over the fibres, in index order) / substeps
+    [N m] (one thread, fixed order, float64)."""
+    total = wp.float64(0.0)
+    for f in range(fibre_count):
+        total = total + fibre_root_torque[f]
+    torque_sum[0] = torque_sum[0] + total / wp.float64(substeps)
+
+
 @wp.kernel(module="unique", enable_backward=False)
 def fibre_torque_accumulate(
     fibre_root_torque: wp.array(dtype=wp.float64),
@@ -1467,7 +1482,4 @@ def fibre_torque_accumulate(
     [N m]: the mean drive torque of the last outer step, added on the device so that no
     device-to-host copy is needed per step. One thread, fixed order, float64: bitwise equal to
     the host loop it replaces."""
-    total = wp.float64(0.0)
-    for f in range(fibre_count):
-        total = total + fibre_root_torque[f]
-    torque_sum[0] = torque_sum[0] + total / wp.float64(substeps)
+    add_mean_root_torque(fibre_root_torque, fibre_count, substeps, torque_sum)

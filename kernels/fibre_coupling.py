@@ -24,7 +24,12 @@ grid is float32, so the query point is the rounded centre (the grid only returns
 
 import warp as wp
 from warpscrew.kernels.contact_law import hertz_coulomb, hertz_mindlin
-from warpscrew.kernels.neighbours import displacement_exceeds, image_in_reach
+from warpscrew.kernels.fibre import add_mean_root_torque
+from warpscrew.kernels.neighbours import (
+    displacement_exceeds,
+    image_in_reach,
+    write_host_flags,
+)
 from warpscrew.kernels.particle_contact import PairParams
 from warpscrew.kernels.precision import (
     as_vec3,
@@ -36,10 +41,22 @@ from warpscrew.kernels.precision import (
 
 
 def make_particle_fibre_kernel(
-    tangential: str, rolling: bool, periodic: bool, precision: str = "float32"
+    tangential: str,
+    rolling: bool,
+    periodic: bool,
+    precision: str = "float32",
+    prefetch: bool = True,
 ):
     """The particle-fibre kernel for one variant: ``tangential`` ``"mindlin"`` or ``"coulomb"``,
-    ``rolling`` on/off, ``periodic`` images, ``precision`` of the particle positions."""
+    ``rolling`` on/off, ``periodic`` images, ``precision`` of the particle positions.
+
+    ``prefetch``: the candidate loop is software-pipelined. On a GPU each candidate costs a
+    chain of dependent loads (its code, then its segment's two nodes and radius) before any
+    arithmetic, and the compiler will not hoist the next candidate's loads above this one's
+    atomic adds (they might alias). So the code of candidate k + 2 and the nodes of k + 1 are
+    loaded at the top of iteration k, and their latency hides behind its contact. The same
+    values reach the same arithmetic in the same order: the results are bitwise those of the
+    plain loop (tests/verification/test_fibre_list.py)."""
     position_vec = position_vector(precision)
     pair_law = hertz_mindlin if tangential == "mindlin" else hertz_coulomb
 
@@ -94,8 +111,44 @@ def make_particle_fibre_kernel(
         rolling_budget = float(0.0)
         count = int(0)
         contacts = int(0)
-        for slot in range(candidate_count[i]):
-            code = candidate[i * candidate_capacity + slot]
+        n_candidates = candidate_count[i]
+        first_slot = i * candidate_capacity
+        # the pipeline (prefetch): candidate k's code, nodes and radius, candidate k + 1's
+        # code, nodes and radius; candidate k + 2's code
+        next_code = int(1)
+        next_xa = wp.vec3(0.0)
+        next_xb = wp.vec3(0.0)
+        next_rf = float(0.0)
+        after_code = int(1)
+        if wp.static(prefetch):
+            if n_candidates > 0:
+                next_code = candidate[first_slot]
+                na = next_code // 3 + (next_code // 3) // segments_per_fibre
+                next_xa = node_position[na]
+                next_xb = node_position[na + 1]
+                next_rf = node_radius[na]
+            if n_candidates > 1:
+                after_code = candidate[first_slot + 1]
+        for slot in range(n_candidates):
+            code = int(0)
+            xa = wp.vec3(0.0)
+            xb = wp.vec3(0.0)
+            rf = float(0.0)
+            if wp.static(prefetch):
+                code = next_code
+                xa = next_xa
+                xb = next_xb
+                rf = next_rf
+                if slot + 1 < n_candidates:  # issue candidate k + 1's loads now
+                    next_code = after_code
+                    na = next_code // 3 + (next_code // 3) // segments_per_fibre
+                    next_xa = node_position[na]
+                    next_xb = node_position[na + 1]
+                    next_rf = node_radius[na]
+                if slot + 2 < n_candidates:
+                    after_code = candidate[first_slot + slot + 2]
+            else:
+                code = candidate[first_slot + slot]
             s = code // 3
             image = code - 3 * s - 1
             xi = xi0
@@ -107,13 +160,15 @@ def make_particle_fibre_kernel(
             # loads would wait for (on the GPU this loop is a chain of dependent loads)
             a = s + s // segments_per_fibre
             b = a + 1
-            xa = node_position[a]
-            ab = node_position[b] - xa
+            if wp.static(not prefetch):
+                xa = node_position[a]
+                xb = node_position[b]
+                rf = node_radius[a]
+            ab = xb - xa
             t = segment_parameter(xi, xa, ab)
             c = xa + t * ab
             d = segment_offset(xi, xa, ab, t)  # xi - c
             dist = wp.length(d)
-            rf = node_radius[a]
             overlap = ri + rf - dist
             if overlap > 0.0 and dist > 0.0:
                 if count >= capacity:
@@ -163,8 +218,8 @@ def make_particle_fibre_kernel(
                     fb = -t * cf.force
                     wp.atomic_add(node_external_force, a, fa)
                     wp.atomic_add(node_external_force, b, fb)
-                    wp.atomic_add(node_external_torque, a, wp.cross(surface - node_position[a], fa))
-                    wp.atomic_add(node_external_torque, b, wp.cross(surface - node_position[b], fb))
+                    wp.atomic_add(node_external_torque, a, wp.cross(surface - xa, fa))
+                    wp.atomic_add(node_external_torque, b, wp.cross(surface - xb, fb))
         for k in range(count, capacity):
             slot_segment_out[i * capacity + k] = -1
         particle_force[i] = particle_force[i] + force
@@ -209,6 +264,38 @@ def segment_midpoints(
 
 
 @wp.kernel
+def fibre_bounds(
+    # state in
+    node_position: wp.array(dtype=wp.vec3),
+    # parameters
+    segments_per_fibre: int,
+    # outputs
+    midpoint: wp.array(dtype=wp.vec3),
+    fibre_center: wp.array(dtype=wp.vec3),
+    fibre_bound: wp.array(dtype=float),
+):
+    """One thread per fibre f (nodes f (S + 1) .. f (S + 1) + S, segments f S .. f S + S - 1,
+    S = ``segments_per_fibre``): the segment midpoints m_s = (x_a + x_b) / 2 [m] (the values
+    of :func:`segment_midpoints`), their mean c_f [m] and the bounding radius R_f = max_s |m_s
+    - c_f| [m], padded by 1e-5 (R_f + |c_f|) so that float32 rounding of the distance tests
+    cannot let the fibre test reject a segment the segment test would keep (1e-5 |c_f| is over
+    a hundred ulps of a coordinate)."""
+    f = wp.tid()
+    first_node = f * (segments_per_fibre + 1)
+    center = wp.vec3(0.0)
+    for k in range(segments_per_fibre):
+        m = 0.5 * (node_position[first_node + k] + node_position[first_node + k + 1])
+        midpoint[f * segments_per_fibre + k] = m
+        center = center + m
+    center = center / float(segments_per_fibre)
+    bound = float(0.0)
+    for k in range(segments_per_fibre):
+        bound = wp.max(bound, wp.length(midpoint[f * segments_per_fibre + k] - center))
+    fibre_center[f] = center
+    fibre_bound[f] = bound + 1.0e-5 * (bound + wp.length(center))
+
+
+@wp.kernel
 def add_node_loads(
     extra_force: wp.array(dtype=wp.vec3),
     extra_torque: wp.array(dtype=wp.vec3),
@@ -221,18 +308,48 @@ def add_node_loads(
     node_torque[k] = node_torque[k] + extra_torque[k]
 
 
+@wp.kernel(enable_backward=False)
+def pack_host_flags_and_torque(
+    # state in (sticky device flags, kernels/neighbours.py pack_host_flags)
+    guard: wp.array(dtype=int),
+    exceeded: wp.array(dtype=int),
+    stats: wp.array(dtype=float),
+    fibre_overflow: wp.array(dtype=int),
+    candidate_overflow: wp.array(dtype=int),
+    list_overflow: wp.array(dtype=int),
+    fibre_root_torque: wp.array(dtype=wp.float64),
+    # parameters
+    fibre_count: int,
+    substeps: int,
+    # outputs
+    torque_sum: wp.array(dtype=wp.float64),
+    record: wp.array(dtype=wp.float64),
+):
+    """The end of a CUDA step with fibres in one thread and one graph node instead of two
+    (Simulation._step_tail): ``fibre_torque_accumulate`` (torque_sum[0] += sum of
+    fibre_root_torque / substeps [N m]) and ``pack_host_flags`` (the lagged checks' float64
+    record, shape (HOST_FLAG_COUNT,)), the same operations on the same values."""
+    add_mean_root_torque(fibre_root_torque, fibre_count, substeps, torque_sum)
+    write_host_flags(
+        guard, exceeded, stats, fibre_overflow, candidate_overflow, list_overflow, record
+    )
+
+
 _CANDIDATE_KERNELS = {}
 
 CANDIDATE_SEARCHES = ("grid", "all_segments")
 
 
-def fibre_candidate_kernels(periodic: bool, precision: str = "float32", search: str = "grid"):
+def fibre_candidate_kernels(
+    periodic: bool, precision: str = "float32", search: str = "grid", fibre_bounds: bool = True
+):
     """The candidate build for one variant, cached; see :func:`_make_candidate_kernels`. The
     displacement tests that set its flag are the neighbour list's own
-    (kernels/neighbours.py ``displacement_kernel``)."""
+    (kernels/neighbours.py ``displacement_kernel``). ``fibre_bounds`` (all_segments only):
+    test each fibre's bounding sphere before its segments (the same list, fewer tests)."""
     if search not in CANDIDATE_SEARCHES:
         raise ValueError(f"candidate search {search!r}: expected one of {CANDIDATE_SEARCHES}")
-    key = (bool(periodic), precision, search)
+    key = (bool(periodic), precision, search, bool(fibre_bounds) and search == "all_segments")
     if key not in _CANDIDATE_KERNELS:
         _CANDIDATE_KERNELS[key] = _make_candidate_kernels(*key)
     return _CANDIDATE_KERNELS[key]
@@ -259,7 +376,7 @@ def offer_candidate(
     return count
 
 
-def _make_candidate_kernels(periodic: bool, precision: str, search: str):
+def _make_candidate_kernels(periodic: bool, precision: str, search: str, fibre_bounds: bool):
     """A Verlet list of fibre segments per particle.
 
     Segment s (periodic image k) is a candidate of particle i when |x_i - k L a - m_s| <= r_i
@@ -274,10 +391,16 @@ def _make_candidate_kernels(periodic: bool, precision: str, search: str):
     ``search``: ``"grid"`` walks the hash grid of the midpoints (``grid``, built beforehand);
     ``"all_segments"`` tests every midpoint, in segment order, and needs no grid. The same test
     on the same values, so the same candidates; only their order in a list differs (grid order
-    against segment order), hence the order of the contact sums. all_segments costs particles x
-    segments tests per build, nothing between builds, and saves the grid's own launches (cell
-    indices, a radix sort, two memsets, the cell offsets and a descriptor copy) on every step
-    of a CUDA step graph, where the build cannot be skipped (warpscrew/coupling.py).
+    against segment order), hence the order of the contact sums. all_segments saves the grid's
+    own launches (cell indices, a radix sort, two memsets, the cell offsets and a descriptor
+    copy) on every step of a CUDA step graph, where the build cannot be skipped
+    (warpscrew/coupling.py). It first tests each fibre's bounding sphere (``fibre_center``,
+    ``fibre_bound``: :func:`fibre_bounds`) and only the segments of a fibre whose sphere is
+    within reach: a midpoint m_s of fibre f has |m_s - c_f| <= R_f, so |x - m_s| >= |x - c_f| -
+    R_f > reach for every segment of a fibre that fails, and the list is the full walk's, entry
+    for entry (tests/verification/test_fibre_list.py). Particles x fibres tests plus 8 per
+    fibre in reach, instead of particles x segments (default screw: 1.0e6 plus a few thousand
+    instead of 8.0e6 per build); ``fibre_bounds`` False walks every segment.
     """
     position_vec = position_vector(precision)
     use_grid = search == "grid"
@@ -288,9 +411,12 @@ def _make_candidate_kernels(periodic: bool, precision: str, search: str):
         rebuild: wp.array(dtype=int),
         grid: wp.uint64,
         midpoint: wp.array(dtype=wp.vec3),
+        fibre_center: wp.array(dtype=wp.vec3),
+        fibre_bound: wp.array(dtype=float),
         particle_radius: wp.array(dtype=float),
         particle_position: wp.array(dtype=position_vec),
         # parameters
+        segments_per_fibre: int,
         reach_extra: float,
         period: position_vec,
         period_origin: position_vec,
@@ -325,12 +451,24 @@ def _make_candidate_kernels(periodic: bool, precision: str, search: str):
                         xi, midpoint[s], reach, 3 * s + image + 1, i * capacity, capacity,
                         count, candidate,
                     )  # fmt: skip
-            else:
+            elif wp.static(not fibre_bounds):
                 for s in range(midpoint.shape[0]):
                     count = offer_candidate(
                         xi, midpoint[s], reach, 3 * s + image + 1, i * capacity, capacity,
                         count, candidate,
                     )  # fmt: skip
+            else:
+                for f in range(fibre_center.shape[0]):
+                    d = xi - fibre_center[f]
+                    bound = reach + fibre_bound[f]
+                    if wp.dot(d, d) > bound * bound:
+                        continue  # no segment of fibre f within reach
+                    for k in range(segments_per_fibre):
+                        s = f * segments_per_fibre + k
+                        count = offer_candidate(
+                            xi, midpoint[s], reach, 3 * s + image + 1, i * capacity, capacity,
+                            count, candidate,
+                        )  # fmt: skip
         candidate_count[i] = wp.min(count, capacity)
         if count > capacity:
             wp.atomic_max(overflow, 0, count)

@@ -204,6 +204,13 @@ def advance_time(time: wp.array(dtype=wp.float64), dt: wp.float64):
 
 
 @wp.kernel
+def write_probe(target: wp.array(dtype=wp.float64), value: wp.float64):
+    """target[0] = value: one write, to test that a device view of pinned host memory reaches
+    the host (Simulation._mapped_views)."""
+    target[0] = value
+
+
+@wp.kernel
 def wrap_periodic(
     origin: wp.vec3,
     axis: wp.vec3,

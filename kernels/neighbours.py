@@ -297,6 +297,28 @@ HOST_FLAG_LIST_NEAR_FULL = 8
 HOST_FLAG_COUNT = 9
 
 
+@wp.func
+def write_host_flags(
+    guard: wp.array(dtype=int),
+    exceeded: wp.array(dtype=int),
+    stats: wp.array(dtype=float),
+    fibre_overflow: wp.array(dtype=int),
+    candidate_overflow: wp.array(dtype=int),
+    list_overflow: wp.array(dtype=int),
+    record: wp.array(dtype=wp.float64),
+):
+    """The record of :func:`pack_host_flags` (slots ``HOST_FLAG_*``)."""
+    record[0] = wp.float64(guard[0])
+    record[1] = wp.float64(guard[1])
+    record[2] = wp.float64(exceeded[0])
+    record[3] = wp.float64(stats[0])
+    record[4] = wp.float64(stats[1])
+    record[5] = wp.float64(fibre_overflow[0])
+    record[6] = wp.float64(candidate_overflow[0])
+    record[7] = wp.float64(list_overflow[0])
+    record[8] = wp.float64(list_overflow[2])
+
+
 @wp.kernel(enable_backward=False)
 def pack_host_flags(
     # state in (sticky device flags)
@@ -317,12 +339,6 @@ def pack_host_flags(
     list's (count, particle), ``candidate_overflow`` its candidate list's need (one-element
     zero arrays without fibres); ``list_overflow`` the contact list's (need, particle,
     nearly full) of the last build (Simulation.lagged_list_reads)."""
-    record[0] = wp.float64(guard[0])
-    record[1] = wp.float64(guard[1])
-    record[2] = wp.float64(exceeded[0])
-    record[3] = wp.float64(stats[0])
-    record[4] = wp.float64(stats[1])
-    record[5] = wp.float64(fibre_overflow[0])
-    record[6] = wp.float64(candidate_overflow[0])
-    record[7] = wp.float64(list_overflow[0])
-    record[8] = wp.float64(list_overflow[2])
+    write_host_flags(
+        guard, exceeded, stats, fibre_overflow, candidate_overflow, list_overflow, record
+    )

@@ -188,8 +188,10 @@ def scene_from_dict(data: dict[str, Any]) -> Scene:
 #: arrays rewritten before every use, which a checkpoint neither saves nor needs: the fibre
 #: carrier's (angle, rate) for the next outer step, written before each advance or replay
 #: (FibreSystem.set_carrier_motion). Per-fibre systems have it since session 13, so files
-#: written before then lack it, and per-node files of then hold it: both resume.
-_TRANSIENT_ARRAYS = frozenset({"_carrier_motion"})
+#: written before then lack it, and per-node files of then hold it: both resume. The fibres'
+#: bounding spheres of the all-segments list build (FibreCoupling.fibre_center, fibre_bound,
+#: session 15) are rewritten by every build before it reads them.
+_TRANSIENT_ARRAYS = frozenset({"_carrier_motion", "fibre_center", "fibre_bound"})
 
 
 def _arrays(obj: Any) -> dict[str, Any]:

@@ -231,6 +231,9 @@ class FibreCoupling:
         ]
         self.current = 0
         self.midpoint = wp.zeros(self.segment_count, dtype=wp.vec3, device=dev)
+        # each fibre's bounding sphere of its midpoints at the last build (all_segments)
+        self.fibre_center = wp.zeros(fs.fibre_count, dtype=wp.vec3, device=dev)
+        self.fibre_bound = wp.zeros(fs.fibre_count, dtype=float, device=dev)
         self.grid = wp.HashGrid(32, 32, 32, device=dev)
         self.overflow = wp.zeros(2, dtype=int, device=dev)  # (largest count, a particle)
         s = sim.scene.settings
@@ -259,6 +262,9 @@ class FibreCoupling:
             self.candidate_search = "all_segments" if cuda and few else "grid"
         else:
             self.candidate_search = s.fibre_candidate_search
+        self._periodic = periodic
+        self._settings = s
+        self._fibre_bounds_test = True  # (fibre_bounds_test)
         self._k_candidates = fibre_candidate_kernels(periodic, s.precision, self.candidate_search)
         # CUDA: build the list under a conditional graph node (wp.capture_if) on the device
         # flag, as the CPU does, so the steps between builds launch none of it. For the
@@ -273,10 +279,48 @@ class FibreCoupling:
         from .kernels.neighbours import displacement_kernel
 
         self._k_particle_moved = displacement_kernel(s.precision)
+        self._contact_prefetch = True  # (contact_prefetch)
         if n:
             self._kernel = make_particle_fibre_kernel(
                 s.tangential_model, s.rolling_model != "none", periodic, precision=s.precision
             )
+
+    @property
+    def contact_prefetch(self) -> bool:
+        """The contact kernel's candidate loop loads the next candidates' codes and nodes
+        ahead (kernels/fibre_coupling.py ``make_particle_fibre_kernel``): bitwise the plain
+        loop. On by default; off only to measure it (``--attr fibres.contact_prefetch=0``)."""
+        return self._contact_prefetch
+
+    @contact_prefetch.setter
+    def contact_prefetch(self, on: bool) -> None:
+        from .kernels.fibre_coupling import make_particle_fibre_kernel
+
+        self._contact_prefetch = bool(on)
+        if self._kernel is not None:
+            s = self._settings
+            self._kernel = make_particle_fibre_kernel(
+                s.tangential_model, s.rolling_model != "none", self._periodic,
+                precision=s.precision, prefetch=self._contact_prefetch,
+            )  # fmt: skip
+
+    @property
+    def fibre_bounds_test(self) -> bool:
+        """The all-segments build tests each fibre's bounding sphere before its segments
+        (kernels/fibre_coupling.py ``fibre_bounds``): the same list, entry for entry, from
+        about an eighth of the tests on the default screw. On by default; off only to measure
+        it (benchmarks/gpu_step_anatomy.py ``--attr fibres.fibre_bounds_test=0``)."""
+        return self._fibre_bounds_test
+
+    @fibre_bounds_test.setter
+    def fibre_bounds_test(self, on: bool) -> None:
+        from .kernels.fibre_coupling import fibre_candidate_kernels
+
+        self._fibre_bounds_test = bool(on)
+        precision = "float64" if self.candidates.position_dtype == wp.vec3d else "float32"
+        self._k_candidates = fibre_candidate_kernels(
+            self._periodic, precision, self.candidate_search, self._fibre_bounds_test
+        )
 
     @property
     def split_candidate_build(self) -> bool:
@@ -487,14 +531,27 @@ class FibreCoupling:
         """Segment midpoints, their hash grid and the candidate lists (kernels/fibre_coupling.py
         ``fibre_candidates``), then the fibre nodes' positions at this build; each kernel
         acts only where ``rebuild`` is set, which is cleared last."""
-        from .kernels.fibre_coupling import clear_flag, fibre_node_snapshot, segment_midpoints
+        from .kernels.fibre_coupling import (
+            clear_flag,
+            fibre_bounds,
+            fibre_node_snapshot,
+            segment_midpoints,
+        )
 
         fs, cl = self.system, self.candidates
-        sim.launcher.run(
-            segment_midpoints,
-            self.segment_count,
-            [fs.node_position, fs.segment_node_a, fs.segment_node_b, self.midpoint],
-        )
+        if self.candidate_search == "all_segments" and self._fibre_bounds_test:
+            # the midpoints and each fibre's bounding sphere, which the build tests first
+            sim.launcher.run(
+                fibre_bounds,
+                fs.fibre_count,
+                [fs.node_position, fs.segments, self.midpoint, self.fibre_center, self.fibre_bound],
+            )
+        else:
+            sim.launcher.run(
+                segment_midpoints,
+                self.segment_count,
+                [fs.node_position, fs.segment_node_a, fs.segment_node_b, self.midpoint],
+            )
         if self.candidate_search == "grid":
             self.grid.build(self.midpoint, self.cell)
         if self.split_candidate_build and self.candidate_search == "all_segments":
@@ -559,8 +616,11 @@ class FibreCoupling:
                 cl.rebuild,
                 self.grid.id,
                 self.midpoint,
+                self.fibre_center,
+                self.fibre_bound,
                 md.particle_radius,
                 st.particle_position,
+                self.system.segments,
                 self.query_extra + self.skin,
                 sim.period,
                 sim.period_origin,
@@ -595,6 +655,17 @@ class FibreCoupling:
         """Add the last advance's mean root torque to the device sum the probes read [N m]."""
         self.system.accumulate_root_torque(self._torque_device)
         self._torque_steps += 1
+
+    def torque_sum_arguments(self) -> list | None:
+        """:meth:`accumulate_torque` for a kernel that does the sum itself
+        (``pack_host_flags_and_torque``): its arguments (fibre_root_torque, fibre_count,
+        substeps, torque_sum), with the host's count advanced as accumulate_torque does; None
+        where the last advance ran no substep (then accumulate_torque adds nothing either)."""
+        fs = self.system
+        if fs._substeps_done == 0:
+            return None
+        self._torque_steps += 1
+        return [fs.fibre_root_torque, fs.fibre_count, int(fs._substeps_done), self._torque_device]
 
     def set_carrier_motion(self, sim: Simulation) -> None:
         """Write this step's carrier motion to the device (per-node and per-fibre kernels),

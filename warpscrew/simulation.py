@@ -509,6 +509,12 @@ class Simulation:
             wp.zeros(HOST_FLAG_COUNT, dtype=wp.float64, device="cpu", pinned=cuda) for _ in range(2)
         ]
         self._host_flag_step = [-1, -1]  # the step whose record each slot holds
+        # CUDA: device views of the pinned slots, so the record kernel writes the host memory
+        # itself (mapped pinned memory, unified addressing) and a step graph holds no copy
+        self._host_flag_views = self._mapped_views(self._host_flag_ring) if cuda else None
+        # the record's kernel adds the fibre torque sum too (_step_tail); False only to
+        # measure it (benchmarks/gpu_step_anatomy.py --attr fuse_torque_record=0)
+        self.fuse_torque_record = True
         # one reusable event per slot (creating one per step would cost the host a driver call)
         self._host_flag_events: list[Any] = (
             [wp.Event(self.device) for _ in range(2)] if cuda else []
@@ -533,6 +539,48 @@ class Simulation:
         self.lagged_checks = self._lagged_checks_allowed() and (
             wp.get_device(self.device).is_cuda or self._cpu_step_graphs
         )
+
+    @property
+    def mapped_host_records(self) -> bool:
+        """CUDA: the lagged checks' record kernel writes the pinned host slots through device
+        views (no copy node per step). Set False to copy them instead (to measure it: the
+        anatomy's ``--attr mapped_host_records=0``); set it before the first step."""
+        return self._host_flag_views is not None
+
+    @mapped_host_records.setter
+    def mapped_host_records(self, on: bool) -> None:
+        cuda = wp.get_device(self.device).is_cuda
+        self._host_flag_views = self._mapped_views(self._host_flag_ring) if (on and cuda) else None
+
+    def _mapped_views(self, host_arrays: list[wp.array]) -> list[wp.array] | None:
+        """CUDA device views of pinned host arrays (cudaMallocHost memory is mapped, at the
+        same address, under unified addressing), or None where a test write through a view
+        does not reach the host (then the records are copied as before)."""
+        from .kernels.integrate import write_probe
+
+        views = [
+            wp.array(ptr=a.ptr, dtype=a.dtype, shape=a.shape, device=self.device)
+            for a in host_arrays
+        ]
+        try:
+            for k, v in enumerate(views):
+                wp.launch(write_probe, 1, inputs=[v, wp.float64(k + 0.5)], device=self.device)
+            wp.synchronize_device(self.device)
+            ok = all(float(a.numpy()[0]) == k + 0.5 for k, a in enumerate(host_arrays))
+        except Exception:  # noqa: BLE001 - any failure: keep the copies
+            ok = False
+        for a in host_arrays:
+            a.zero_()
+        if not ok:
+            import warnings
+
+            warnings.warn(
+                "this CUDA device does not write pinned host memory through a device view; "
+                "the lagged checks' records are copied to the host instead (one copy per step)",
+                stacklevel=3,
+            )
+            return None
+        return views
 
     def _lagged_checks_allowed(self) -> bool:
         s = self.scene.settings
@@ -572,28 +620,42 @@ class Simulation:
         self._lagged_checks = bool(on)
         self._host_flag_step = [-1, -1]
 
-    def _pack_host_flags(self) -> None:
-        """The step's flag record into ring slot step_count % 2 (a kernel and one copy, both
-        captured in a step graph)."""
+    def _pack_host_flags(self, torque: list | None = None) -> None:
+        """The step's flag record into ring slot step_count % 2, captured in a step graph: on
+        CUDA written by the kernel straight into the pinned slot through its device view
+        (``_host_flag_views``), else packed on the device and copied (a kernel and a copy);
+        the CPU writes the slot. ``torque``: the fibre torque sum's arguments
+        (FibreCoupling.torque_sum_arguments), done by the same kernel."""
+        from .kernels.fibre_coupling import pack_host_flags_and_torque
         from .kernels.neighbours import pack_host_flags
 
         st = self.state
         fib = self.fibres
-        slot = self._host_flag_ring[self.step_count % 2]
-        self.launcher.run(
-            pack_host_flags,
-            1,
-            [
-                st.guard,
-                st.rebuild_flag,
-                self._neighbour_stats,
-                self._no_flags if fib is None else fib.overflow,
-                self._no_flags if fib is None else fib.candidates.overflow,
-                st.overflow,
-                slot if self._host_flags is None else self._host_flags,
-            ],
-        )
-        if self._host_flags is not None:
+        parity = self.step_count % 2
+        slot = self._host_flag_ring[parity]
+        views = self._host_flag_views
+        if views is not None:
+            record = views[parity]
+        else:
+            record = slot if self._host_flags is None else self._host_flags
+        flags = [
+            st.guard,
+            st.rebuild_flag,
+            self._neighbour_stats,
+            self._no_flags if fib is None else fib.overflow,
+            self._no_flags if fib is None else fib.candidates.overflow,
+            st.overflow,
+        ]
+        if torque is None:
+            self.launcher.run(pack_host_flags, 1, [*flags, record])
+        else:
+            root_torque, fibres, substeps, torque_sum = torque
+            self.launcher.run(
+                pack_host_flags_and_torque,
+                1,
+                [*flags, root_torque, fibres, substeps, torque_sum, record],
+            )
+        if views is None and self._host_flags is not None:
             wp.copy(slot, self._host_flags)
 
     def _record_host_flags(self) -> None:
@@ -1740,15 +1802,21 @@ class Simulation:
 
         st, md = self.state, self.model
         n = md.particle_count
+        fib = self.fibres
+        # with lagged checks the record's kernel also adds the fibre torque sum (one launch
+        # and one graph node instead of two): the advance is then the nodes' alone
+        fused_torque = self._lagged_checks and fib is not None and self.fuse_torque_record
         self.launcher.run(advance_time, 1, [st.time, wp.float64(self.dt)])
         if self._overlap_fibres():
             # two CPU threads: the fibre advance (fibre arrays only) runs beside the
             # particles' wall and pair forces (particle arrays only); the coupling, which
             # reads both, waits for it. Disjoint writes: bitwise the sequential order.
-            advancing = self.launcher.submit(self.fibres.advance, self)
+            advancing = self.launcher.submit(
+                fib.advance_nodes if fused_torque else fib.advance, self
+            )
             self._particle_forces()
             advancing.result()
-            self.fibres.couple(self, history_dt=self.dt)
+            fib.couple(self, history_dt=self.dt)
         elif fibres_forked or self._fibre_stream_due():
             # CUDA: the same split on two streams. The fibre sub-steps are a chain of small
             # latency-bound kernels on a few SMs, so the wall and pair kernels fill the rest
@@ -1760,20 +1828,25 @@ class Simulation:
             if not fibres_forked:
                 self._fork_fibre_advance()
             self._particle_forces()
-            self.fibres.test_particles(self)
+            fib.test_particles(self)
             main.wait_event(self._fibre_nodes_event)
-            self.fibres.couple(self, history_dt=self.dt, particles_tested=True)
-            # on the main stream, after the coupling: the build's conditional node pauses the
-            # capture, which CUDA refuses while a forked stream has unjoined work (error 904)
-            # and after which that stream is outside the capture (error 905; both H200)
-            self.fibres.accumulate_torque()
+            fib.couple(self, history_dt=self.dt, particles_tested=True)
+            # the torque sum on the main stream, after the coupling: the build's conditional
+            # node pauses the capture, which CUDA refuses while a forked stream has unjoined
+            # work (error 904) and after which that stream is outside the capture (error 905;
+            # both H200)
+            if not fused_torque:
+                fib.accumulate_torque()
         else:
-            if self.fibres is not None:
-                self.fibres.advance(self)
+            if fib is not None:
+                (fib.advance_nodes if fused_torque else fib.advance)(self)
             if n:
                 self._compute_forces()
+        torque = fib.torque_sum_arguments() if fused_torque else None
+        if fused_torque and torque is None:
+            fib.accumulate_torque()  # (no substep ran: it adds nothing, counts the step)
         if self._lagged_checks:
-            self._pack_host_flags()
+            self._pack_host_flags(torque)
         self.step_count += 1
         self.time = self.step_count * self.dt
 

@@ -107,9 +107,10 @@ def test_all_segments_search_runs_the_same_screw() -> None:
 @pytest.mark.parametrize("capacity", [32, 3])  # room for every candidate; an overflow
 def test_split_all_segments_build_is_the_single_thread_build(capacity: int) -> None:
     """The CUDA build (CANDIDATE_SPLIT_LANES threads per particle, each over a contiguous
-    range of (image, segment), written from the sum of the lower lanes' counts on) lists the
-    same candidates in the same order as the one-thread walk, keeps the same first
-    ``capacity`` on overflow and reports the same largest count."""
+    range of (image, segment), written from the sum of the lower lanes' counts on) and the
+    one-thread walk that tests each fibre's bounding sphere first (the default) list the same
+    candidates in the same order as the one-thread walk over every segment, keep the same
+    first ``capacity`` on overflow and report the same largest count."""
     scene = ws.load_scene("flexible_screw").with_overrides(
         {"fills.0.count": 2000, "settings.fibre_candidate_search": "all_segments"}
     )
@@ -119,7 +120,14 @@ def test_split_all_segments_build_is_the_single_thread_build(capacity: int) -> N
     cl = cp.candidates
     cl.resize(capacity)
     lists = []
-    for build in (cp._build_candidates_single, cp._build_candidates_split):
+
+    def every_segment(sim: ws.Simulation) -> None:
+        cp.fibre_bounds_test = False
+        cp._build_candidates(sim)
+        cp.fibre_bounds_test = True
+
+    assert cp.fibre_bounds_test  # the default
+    for build in (every_segment, cp._build_candidates, cp._build_candidates_split):
         cl.rebuild.fill_(1)
         cl.overflow.zero_()
         cl.candidate.zero_()
@@ -127,9 +135,30 @@ def test_split_all_segments_build_is_the_single_thread_build(capacity: int) -> N
         lists.append(
             (cl.candidate.numpy().copy(), cl.candidate_count.numpy().copy(), cl.overflow.numpy()[0])
         )
-    (single, single_count, single_over), (split, split_count, split_over) = lists
+    (single, single_count, single_over), *others = lists
     assert single_count.sum() > 500  # many particles have candidates
-    assert np.array_equal(split_count, single_count)
-    assert np.array_equal(split, single)
-    assert split_over == single_over
+    for other, other_count, other_over in others:
+        assert np.array_equal(other_count, single_count)
+        assert np.array_equal(other, single)
+        assert other_over == single_over
     assert (single_over > capacity) == (capacity == 3)  # the overflow case does overflow
+
+
+def test_prefetching_contact_loop_is_the_plain_loop() -> None:
+    """``FibreCoupling.contact_prefetch``: the contact kernel's software-pipelined candidate
+    loop (the next candidates' codes and nodes loaded ahead) gives the plain loop's results
+    bit for bit (the same values reach the same arithmetic in the same order), over a run
+    with particles pressing on the fibres."""
+    scene = ws.load_scene("flexible_screw").with_overrides({"fills.0.count": 1000})
+    runs = []
+    for prefetch in (False, True):
+        sim = ws.Simulation(scene, threads=1)
+        sim.fibres.contact_prefetch = prefetch
+        sim.step(200)
+        assert sim.fibres.contact_prefetch == prefetch
+        runs.append((sim.positions(), sim.fibre_nodes(), sim.contact_count()))
+    (x0, n0, c0), (x1, n1, c1) = runs
+    assert c0 == c1
+    assert int((sim.fibres.slot_segment[sim.fibres.current].numpy() >= 0).sum()) > 0
+    assert np.array_equal(x0, x1)  # exact: bitwise
+    assert np.array_equal(n0, n1)
