@@ -73,6 +73,21 @@ run_stage() {
       python3 -c "import json,sys; d=json.load(open(sys.argv[1])); print('second${SECOND_TAG:-}: rc $rc, process %.2f s, wall_time %.2f s, dt %.4g s, torque %.4f N m' % (float(sys.argv[3])-float(sys.argv[2]), d.get('wall_time',0), d.get('dt',0), d.get('mean_torque',float('nan'))))" \
         "$OUT/second${SECOND_TAG:-}.json" "$t0" "$t1" 2>&1 | tee -a "$OUT/second.txt"
       tail -3 "$OUT/second${SECOND_TAG:-}.err" ;;
+    ncu)
+      # Nsight Compute on a few kernels of the default screw, launched uncaptured (graphs
+      # off) with line info: NCU_KERNELS ("regex:skip ..."), one launch each after skip launches
+      ncu_run="import sys, warp as wp; wp.config.lineinfo = True; from warpscrew.cli import main; sys.exit(main(sys.argv[1:]))"
+      python3 -c "$ncu_run" run --device cuda:0 --duration 0.002 --quiet --set settings.cuda_graphs=false > /dev/null 2>&1
+      k=0
+      for item in ${NCU_KERNELS:-fibre_warp_kernel:150 particle_fibre_contact:150 particle_pairs:150 fibre_candidates:10}; do
+        k=$((k + 1)); kern=${item%%:*}; skip=${item##*:}
+        ncu -k "regex:$kern" --launch-skip "$skip" --launch-count 1 --set full --import-source yes \
+          -o "$OUT/ncu_$k" python3 -c "$ncu_run" run --device cuda:0 --duration 0.004 --quiet \
+          --set settings.cuda_graphs=false > "$OUT/ncu_$k.log" 2>&1
+        ncu --import "$OUT/ncu_$k.ncu-rep" --page details > "$OUT/ncu_${k}_details.txt" 2>&1
+        ncu --import "$OUT/ncu_$k.ncu-rep" --page source --csv > "$OUT/ncu_${k}_source.csv" 2>&1
+        echo "ncu $kern:"; grep -E "Duration|Registers Per|Achieved Occupancy|Warp Cycles Per Issued|Executed Ipc A" "$OUT/ncu_${k}_details.txt" | head -8
+      done ;;
     rebuildcheck)
       python3 -m benchmarks.gpu_rebuild_check --device cuda:0 --steps "${REBUILD_STEPS:-3000}" \
         --out "$OUT/rebuildcheck.json" 2>&1 | tee "$OUT/rebuildcheck.log" ;;
