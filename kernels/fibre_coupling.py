@@ -40,6 +40,152 @@ from warpscrew.kernels.precision import (
 )
 
 
+@wp.struct
+class CandidateContact:
+    """One particle-fibre candidate's contact (:func:`candidate_contact_func`): ``touching``
+    1 or 0; ``segment`` s; ``node_a`` a (node b = a + 1); on the particle the force [N], the
+    torque about its centre [N m], the rolling-friction budget term mu_r F_n arm [N m] and the
+    new tangential spring [m]; on nodes a and b the forces ``force_a``, ``force_b`` [N] and
+    torques ``torque_a``, ``torque_b`` [N m] about them."""
+
+    touching: int
+    segment: int
+    node_a: int
+    force: wp.vec3
+    torque: wp.vec3
+    rolling: float
+    spring: wp.vec3
+    force_a: wp.vec3
+    force_b: wp.vec3
+    torque_a: wp.vec3
+    torque_b: wp.vec3
+
+
+_CONTACT_FUNCS: dict = {}
+
+
+def candidate_contact_func(tangential: str, rolling: bool, periodic: bool, precision: str):
+    """The contact of one candidate code (3 s + image + 1) with its segment's nodes xa, xb
+    [m] and radius rf [m] already loaded, as a ``wp.func`` for one variant (cached): segment
+    parameter t, closest point c, overlap r_i + r_f - |x_i - c|; if positive, the spring of
+    segment s carried from the previous step's slots, the relative velocity at the contact,
+    the pair law (Hertz-Mindlin with history or Hertz-Coulomb) and the loads on the particle
+    and on the two nodes (split (1 - t) : t, torques about each node from the contact
+    surface)."""
+    key = (tangential, bool(rolling), bool(periodic), precision)
+    if key in _CONTACT_FUNCS:
+        return _CONTACT_FUNCS[key]
+    position_vec = position_vector(precision)
+    pair_law = hertz_mindlin if tangential == "mindlin" else hertz_coulomb
+
+    @wp.func
+    def candidate_contact(
+        code: int,
+        xa: wp.vec3,
+        xb: wp.vec3,
+        rf: float,
+        xi0: position_vec,
+        vi: wp.vec3,
+        wi: wp.vec3,
+        ri: float,
+        mi: float,
+        p: int,
+        i: int,
+        segments_per_fibre: int,
+        pairs: PairParams,
+        node_mass: wp.array(dtype=float),
+        node_velocity: wp.array(dtype=wp.vec3),
+        node_angular_velocity: wp.array(dtype=wp.vec3),
+        slot_segment_in: wp.array(dtype=int),
+        spring_in: wp.array(dtype=wp.vec3),
+        capacity: int,
+        period: position_vec,
+        dt: float,
+    ) -> CandidateContact:
+        s = code // 3
+        image = code - 3 * s - 1
+        xi = xi0
+        if wp.static(periodic):
+            xi = xi0 - image_shift(image, period)
+        # segment s of fibre f = s // segments_per_fibre joins nodes a and a + 1,
+        # a = f (segments_per_fibre + 1) + s mod segments_per_fibre = s + f (FibreSystem
+        # stores each fibre's nodes contiguously): arithmetic, not a load that the node
+        # loads would wait for (on the GPU this is a chain of dependent loads)
+        a = s + s // segments_per_fibre
+        b = a + 1
+        ab = xb - xa
+        t = segment_parameter(xi, xa, ab)
+        c = xa + t * ab
+        d = segment_offset(xi, xa, ab, t)  # xi - c
+        dist = wp.length(d)
+        overlap = ri + rf - dist
+        result = CandidateContact()
+        result.touching = 0
+        result.segment = s
+        result.node_a = a
+        if overlap > 0.0 and dist > 0.0:
+            result.touching = 1
+            n = d / dist
+            # carry the spring of this segment from the previous step, if any
+            spring = wp.vec3(0.0)
+            for k in range(capacity):
+                if slot_segment_in[i * capacity + k] == s:
+                    spring = spring_in[i * capacity + k]
+            arm = ri - 0.5 * overlap
+            wf = (1.0 - t) * node_angular_velocity[a] + t * node_angular_velocity[b]
+            vf = (
+                (1.0 - t) * node_velocity[a]
+                + t * node_velocity[b]
+                + wp.cross(wf, (rf - 0.5 * overlap) * n)
+            )
+            v_rel = vi + wp.cross(wi, -arm * n) - vf
+            mf = (1.0 - t) * node_mass[a] + t * node_mass[b]
+            cf = pair_law(
+                overlap,
+                n,
+                v_rel,
+                spring,
+                ri * rf / (ri + rf),
+                mi * mf / (mi + mf),
+                pairs.youngs[p],
+                pairs.shear[p],
+                pairs.damping[p],
+                pairs.friction[p],
+                dt,
+            )
+            result.force = cf.force
+            result.spring = cf.spring
+            result.torque = wp.cross(-arm * n, cf.force)
+            if wp.static(rolling):
+                result.rolling = pairs.rolling[p] * cf.normal_force * arm
+            surface = c + (rf - 0.5 * overlap) * n
+            fa = -(1.0 - t) * cf.force
+            fb = -t * cf.force
+            result.force_a = fa
+            result.force_b = fb
+            result.torque_a = wp.cross(surface - xa, fa)
+            result.torque_b = wp.cross(surface - xb, fb)
+        return result
+
+    _CONTACT_FUNCS[key] = candidate_contact
+    return candidate_contact
+
+
+@wp.func
+def add_contact_node_loads(
+    contact: CandidateContact,
+    node_external_force: wp.array(dtype=wp.vec3),
+    node_external_torque: wp.array(dtype=wp.vec3),
+):
+    """The contact's loads added to its segment's two nodes (atomics: several particles
+    touch a node)."""
+    a = contact.node_a
+    wp.atomic_add(node_external_force, a, contact.force_a)
+    wp.atomic_add(node_external_force, a + 1, contact.force_b)
+    wp.atomic_add(node_external_torque, a, contact.torque_a)
+    wp.atomic_add(node_external_torque, a + 1, contact.torque_b)
+
+
 def make_particle_fibre_kernel(
     tangential: str,
     rolling: bool,
@@ -48,7 +194,10 @@ def make_particle_fibre_kernel(
     prefetch: bool = True,
 ):
     """The particle-fibre kernel for one variant: ``tangential`` ``"mindlin"`` or ``"coulomb"``,
-    ``rolling`` on/off, ``periodic`` images, ``precision`` of the particle positions.
+    ``rolling`` on/off, ``periodic`` images, ``precision`` of the particle positions. A thread
+    per particle walks its candidates in order (:func:`candidate_contact_func` each): the
+    touching ones fill the particle's contact slots in that order, their loads are summed onto
+    the particle and added to the nodes.
 
     ``prefetch``: the candidate loop is software-pipelined. On a GPU each candidate costs a
     chain of dependent loads (its code, then its segment's two nodes and radius) before any
@@ -58,7 +207,7 @@ def make_particle_fibre_kernel(
     values reach the same arithmetic in the same order: the results are bitwise those of the
     plain loop (tests/verification/test_fibre_list.py)."""
     position_vec = position_vector(precision)
-    pair_law = hertz_mindlin if tangential == "mindlin" else hertz_coulomb
+    contact_of = candidate_contact_func(tangential, rolling, periodic, precision)
 
     @wp.kernel(module="unique")
     def particle_fibre_contact(
@@ -149,77 +298,31 @@ def make_particle_fibre_kernel(
                     after_code = candidate[first_slot + slot + 2]
             else:
                 code = candidate[first_slot + slot]
-            s = code // 3
-            image = code - 3 * s - 1
-            xi = xi0
-            if wp.static(periodic):
-                xi = xi0 - image_shift(image, period)
-            # segment s of fibre f = s // segments_per_fibre joins nodes a and a + 1,
-            # a = f (segments_per_fibre + 1) + s mod segments_per_fibre = s + f (FibreSystem
-            # stores each fibre's nodes contiguously): arithmetic, not a load that the node
-            # loads would wait for (on the GPU this loop is a chain of dependent loads)
-            a = s + s // segments_per_fibre
-            b = a + 1
-            if wp.static(not prefetch):
-                xa = node_position[a]
-                xb = node_position[b]
-                rf = node_radius[a]
-            ab = xb - xa
-            t = segment_parameter(xi, xa, ab)
-            c = xa + t * ab
-            d = segment_offset(xi, xa, ab, t)  # xi - c
-            dist = wp.length(d)
-            overlap = ri + rf - dist
-            if overlap > 0.0 and dist > 0.0:
+                na = code // 3 + (code // 3) // segments_per_fibre
+                xa = node_position[na]
+                xb = node_position[na + 1]
+                rf = node_radius[na]
+            contact = contact_of(
+                code, xa, xb, rf, xi0, vi, wi, ri, mi, p, i, segments_per_fibre, pairs,
+                node_mass, node_velocity, node_angular_velocity, slot_segment_in, spring_in,
+                capacity, period, dt,
+            )  # fmt: skip
+            if contact.touching != 0:
                 if count >= capacity:
                     # overflow[1]: a particle that overflows (the one that raised the
                     # maximum, up to the order of racing writes), for the error message
                     if wp.atomic_max(overflow, 0, count + 1) < count + 1:
                         overflow[1] = i
                 else:
-                    n = d / dist
-                    # carry the spring of this segment from the previous step, if any
-                    spring = wp.vec3(0.0)
-                    for k in range(capacity):
-                        if slot_segment_in[i * capacity + k] == s:
-                            spring = spring_in[i * capacity + k]
-                    arm = ri - 0.5 * overlap
-                    wf = (1.0 - t) * node_angular_velocity[a] + t * node_angular_velocity[b]
-                    vf = (
-                        (1.0 - t) * node_velocity[a]
-                        + t * node_velocity[b]
-                        + wp.cross(wf, (rf - 0.5 * overlap) * n)
-                    )
-                    v_rel = vi + wp.cross(wi, -arm * n) - vf
-                    mf = (1.0 - t) * node_mass[a] + t * node_mass[b]
-                    cf = pair_law(
-                        overlap,
-                        n,
-                        v_rel,
-                        spring,
-                        ri * rf / (ri + rf),
-                        mi * mf / (mi + mf),
-                        pairs.youngs[p],
-                        pairs.shear[p],
-                        pairs.damping[p],
-                        pairs.friction[p],
-                        dt,
-                    )
-                    slot_segment_out[i * capacity + count] = s
-                    spring_out[i * capacity + count] = cf.spring
+                    slot_segment_out[i * capacity + count] = contact.segment
+                    spring_out[i * capacity + count] = contact.spring
                     count += 1
                     contacts += 1
-                    force += cf.force
-                    torque += wp.cross(-arm * n, cf.force)
+                    force += contact.force
+                    torque += contact.torque
                     if wp.static(rolling):
-                        rolling_budget += pairs.rolling[p] * cf.normal_force * arm
-                    surface = c + (rf - 0.5 * overlap) * n
-                    fa = -(1.0 - t) * cf.force
-                    fb = -t * cf.force
-                    wp.atomic_add(node_external_force, a, fa)
-                    wp.atomic_add(node_external_force, b, fb)
-                    wp.atomic_add(node_external_torque, a, wp.cross(surface - xa, fa))
-                    wp.atomic_add(node_external_torque, b, wp.cross(surface - xb, fb))
+                        rolling_budget += contact.rolling
+                    add_contact_node_loads(contact, node_external_force, node_external_torque)
         for k in range(count, capacity):
             slot_segment_out[i * capacity + k] = -1
         particle_force[i] = particle_force[i] + force
@@ -228,6 +331,147 @@ def make_particle_fibre_kernel(
         particle_contacts[i] = particle_contacts[i] + contacts
 
     return particle_fibre_contact
+
+
+@wp.struct
+class ContactScratch:
+    """Per candidate slot (particles x candidate capacity) the first pass's results for the
+    second (:func:`make_particle_fibre_two_pass_kernels`): ``segment`` s of a touching
+    candidate or -1, and its force [N], torque [N m], rolling term [N m] and spring [m] on the
+    particle."""
+
+    segment: wp.array(dtype=int)
+    force: wp.array(dtype=wp.vec3)
+    torque: wp.array(dtype=wp.vec3)
+    rolling: wp.array(dtype=float)
+    spring: wp.array(dtype=wp.vec3)
+
+
+def make_particle_fibre_two_pass_kernels(
+    tangential: str, rolling: bool, periodic: bool, precision: str = "float32"
+):
+    """The particle-fibre contact in two launches (CUDA default; FibreCoupling.two_pass_contact):
+
+    1. :func:`particle_fibre_candidate_contact`, a thread per candidate slot (particles x
+       candidate capacity; slots past a particle's count return at once): the candidate's
+       contact (:func:`candidate_contact_func`), its node loads added, its particle loads
+       into the scratch;
+    2. :func:`particle_fibre_gather`, a thread per particle: its touching candidates in slot
+       order fill its contact slots and are summed onto it, as the one-pass kernel does.
+
+    The one-pass kernel gives a thread a particle's whole walk, a chain of dependent loads per
+    candidate: on a GPU a warp waits for the particle with the most candidates (up to 16) in
+    sequence. Here each candidate is a thread, and the second pass reads only the scratch.
+    The same arithmetic on the same values, sums in the same order: on the CPU the results
+    are bitwise the one-pass kernel's (node loads included: the threads run in slot order).
+    One difference: a touching candidate past the contact capacity (an overflow, which stops
+    the run with a CapacityError at the next host check) still adds its node loads."""
+    position_vec = position_vector(precision)
+    contact_of = candidate_contact_func(tangential, rolling, periodic, precision)
+
+    @wp.kernel(module="unique")
+    def particle_fibre_candidate_contact(
+        # model
+        particle_radius: wp.array(dtype=float),
+        particle_mass: wp.array(dtype=float),
+        particle_material: wp.array(dtype=int),
+        node_mass: wp.array(dtype=float),
+        node_radius: wp.array(dtype=float),
+        segments_per_fibre: int,
+        fibre_material: int,
+        pairs: PairParams,
+        # state in
+        candidate: wp.array(dtype=int),
+        candidate_count: wp.array(dtype=int),
+        candidate_capacity: int,
+        particle_position: wp.array(dtype=position_vec),
+        particle_velocity: wp.array(dtype=wp.vec3),
+        particle_angular_velocity: wp.array(dtype=wp.vec3),
+        node_position: wp.array(dtype=wp.vec3),
+        node_velocity: wp.array(dtype=wp.vec3),
+        node_angular_velocity: wp.array(dtype=wp.vec3),
+        slot_segment_in: wp.array(dtype=int),
+        spring_in: wp.array(dtype=wp.vec3),
+        # parameters
+        capacity: int,
+        period: position_vec,
+        dt: float,
+        # outputs
+        scratch: ContactScratch,
+        node_external_force: wp.array(dtype=wp.vec3),
+        node_external_torque: wp.array(dtype=wp.vec3),
+    ):
+        k = wp.tid()
+        i = k // candidate_capacity
+        if k - i * candidate_capacity >= candidate_count[i]:
+            return
+        code = candidate[k]
+        a = code // 3 + (code // 3) // segments_per_fibre
+        p = particle_material[i] * pairs.material_count + fibre_material
+        contact = contact_of(
+            code, node_position[a], node_position[a + 1], node_radius[a],
+            particle_position[i], particle_velocity[i], particle_angular_velocity[i],
+            particle_radius[i], particle_mass[i], p, i, segments_per_fibre, pairs, node_mass,
+            node_velocity, node_angular_velocity, slot_segment_in, spring_in, capacity,
+            period, dt,
+        )  # fmt: skip
+        if contact.touching == 0:
+            scratch.segment[k] = -1
+            return
+        scratch.segment[k] = contact.segment
+        scratch.force[k] = contact.force
+        scratch.torque[k] = contact.torque
+        scratch.spring[k] = contact.spring
+        if wp.static(rolling):
+            scratch.rolling[k] = contact.rolling
+        add_contact_node_loads(contact, node_external_force, node_external_torque)
+
+    @wp.kernel(module="unique")
+    def particle_fibre_gather(
+        # state in
+        candidate_count: wp.array(dtype=int),
+        candidate_capacity: int,
+        scratch: ContactScratch,
+        # parameters
+        capacity: int,
+        # outputs
+        slot_segment_out: wp.array(dtype=int),
+        spring_out: wp.array(dtype=wp.vec3),
+        particle_force: wp.array(dtype=wp.vec3),
+        particle_torque: wp.array(dtype=wp.vec3),
+        particle_rolling: wp.array(dtype=float),
+        particle_contacts: wp.array(dtype=int),
+        overflow: wp.array(dtype=int),
+    ):
+        i = wp.tid()
+        force = wp.vec3(0.0)
+        torque = wp.vec3(0.0)
+        rolling_budget = float(0.0)
+        count = int(0)
+        first_slot = i * candidate_capacity
+        for slot in range(candidate_count[i]):
+            s = scratch.segment[first_slot + slot]
+            if s >= 0:
+                if count >= capacity:
+                    # overflow[1]: a particle that overflows, as the one-pass kernel
+                    if wp.atomic_max(overflow, 0, count + 1) < count + 1:
+                        overflow[1] = i
+                else:
+                    slot_segment_out[i * capacity + count] = s
+                    spring_out[i * capacity + count] = scratch.spring[first_slot + slot]
+                    count += 1
+                    force += scratch.force[first_slot + slot]
+                    torque += scratch.torque[first_slot + slot]
+                    if wp.static(rolling):
+                        rolling_budget += scratch.rolling[first_slot + slot]
+        for k in range(count, capacity):
+            slot_segment_out[i * capacity + k] = -1
+        particle_force[i] = particle_force[i] + force
+        particle_torque[i] = particle_torque[i] + torque
+        particle_rolling[i] = particle_rolling[i] + rolling_budget
+        particle_contacts[i] = particle_contacts[i] + count
+
+    return particle_fibre_candidate_contact, particle_fibre_gather
 
 
 @wp.kernel

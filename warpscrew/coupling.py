@@ -49,6 +49,9 @@ class FibreCandidates:
         self.build_count = wp.zeros(1, dtype=int, device=device)  # builds so far (statistic)
         self.position_at_build = wp.zeros(max(n, 1), dtype=position_dtype, device=device)
         self.node_at_build = wp.zeros(max(nodes, 1), dtype=wp.vec3, device=device)
+        # the two-pass contact's scratch, one entry per candidate slot (with_scratch)
+        self.with_scratch = False
+        self.scratch = None
         self.resize(capacity)
 
     def ensure(self, n: int) -> None:
@@ -67,6 +70,26 @@ class FibreCandidates:
         self.candidate = wp.zeros(max(self.n * self.capacity, 1), dtype=int, device=self.device)
         self.candidate_count = wp.zeros(max(self.n, 1), dtype=int, device=self.device)
         self.rebuild.fill_(1)
+        self.allocate_scratch()
+
+    def allocate_scratch(self) -> None:
+        """The two-pass contact's scratch (kernels/fibre_coupling.py ``ContactScratch``), one
+        entry per candidate slot, where ``with_scratch`` asks for it (44 bytes a slot:
+        7 MB for 10 000 particles x 16 slots); else none. Allocated here, outside any graph
+        capture, whenever the lists are."""
+        from .kernels.fibre_coupling import ContactScratch
+
+        if not self.with_scratch:
+            self.scratch = None
+            return
+        size = max(self.n * self.capacity, 1)
+        scratch = ContactScratch()
+        scratch.segment = wp.zeros(size, dtype=int, device=self.device)
+        scratch.force = wp.zeros(size, dtype=wp.vec3, device=self.device)
+        scratch.torque = wp.zeros(size, dtype=wp.vec3, device=self.device)
+        scratch.rolling = wp.zeros(size, dtype=float, device=self.device)
+        scratch.spring = wp.zeros(size, dtype=wp.vec3, device=self.device)
+        self.scratch = scratch
 
 
 def _quat_axis_angle(axis: np.ndarray, angle: float) -> np.ndarray:
@@ -280,10 +303,40 @@ class FibreCoupling:
 
         self._k_particle_moved = displacement_kernel(s.precision)
         self._contact_prefetch = True  # (contact_prefetch)
+        self._two_pass_kernels = None
         if n:
             self._kernel = make_particle_fibre_kernel(
                 s.tangential_model, s.rolling_model != "none", periodic, precision=s.precision
             )
+        # CUDA: the contact in two launches, a thread per candidate (two_pass_contact)
+        self.two_pass_contact = cuda
+
+    @property
+    def two_pass_contact(self) -> bool:
+        """The particle-fibre contact as two launches, a thread per candidate slot and then a
+        thread per particle (kernels/fibre_coupling.py
+        ``make_particle_fibre_two_pass_kernels``), instead of a thread walking a particle's
+        candidates: the CUDA default. Bitwise the one-pass kernel on the CPU (tests/
+        verification/test_fibre_list.py); on the CPU one pass is kept (its threads are few
+        and long, and the scratch would only add memory traffic). Set it before the first
+        step (the scratch is allocated with the lists)."""
+        return self._two_pass_kernels is not None
+
+    @two_pass_contact.setter
+    def two_pass_contact(self, on: bool) -> None:
+        from .kernels.fibre_coupling import make_particle_fibre_two_pass_kernels
+
+        s = self._settings
+        on = bool(on)
+        self._two_pass_kernels = (
+            make_particle_fibre_two_pass_kernels(
+                s.tangential_model, s.rolling_model != "none", self._periodic, s.precision
+            )
+            if on
+            else None
+        )
+        self.candidates.with_scratch = on
+        self.candidates.allocate_scratch()
 
     @property
     def contact_prefetch(self) -> bool:
@@ -353,8 +406,6 @@ class FibreCoupling:
         sets the fibres' external node loads for the next fibre advance. ``history_dt`` [s]:
         how far the tangential springs advance (default sim.dt; 0 at set-up);
         ``particles_tested``: :meth:`test_particles` already ran for these positions."""
-        from .kernels.fibre_coupling import add_node_loads
-
         fs = self.system
         n = sim.model.particle_count
         if not n:
@@ -395,26 +446,10 @@ class FibreCoupling:
             st.particle_contacts,
         ]
         main = [fs.node_external_force, fs.node_external_torque]
-        ranges = sim.launcher.ranges(n)
-        # with several CPU threads, range k > 0 scatters its node loads into its own arrays
-        while len(self._node_scatter) < ranges - 1:
-            self._node_scatter.append([wp.zeros_like(a) for a in main])
-        for buffers in self._node_scatter[: ranges - 1]:
-            for a in buffers:
-                a.zero_()
-        sim.launcher.launch_each(
-            self._kernel,
-            n,
-            lambda k: common + (main if k == 0 else self._node_scatter[k - 1]) + [self.overflow],
-        )
-        for buffers in self._node_scatter[: ranges - 1]:  # in range order: deterministic
-            wp.launch(
-                add_node_loads,
-                fs.node_external_force.shape[0],
-                inputs=buffers,
-                outputs=main,
-                device=sim.device,
-            )
+        if self._two_pass_kernels is not None:
+            self._contact_two_pass(sim, common, main)
+        else:
+            self._contact_one_pass(sim, common, main)
         # the overflow flag is sticky: read (and cleared) when the simulation reads its other
         # flags, every step on the CPU, every check_interval steps on the GPU
         over, who = 0, 0
@@ -444,6 +479,47 @@ class FibreCoupling:
                 sim.period if periodic else None,
             )
         self.current = dst
+
+    def _contact_two_pass(self, sim: Simulation, common: list, main: list) -> None:
+        """The contact kernels of ``two_pass_contact``: a thread per candidate slot (its
+        contact, its node loads, its particle loads into the scratch), then a thread per
+        particle (its contact slots and load sums). ``common``: the one-pass kernel's
+        arguments up to its particle sums (see :meth:`couple`)."""
+        cl = self.candidates
+        n = sim.model.particle_count
+        per_candidate, gather = self._two_pass_kernels
+        inputs, outputs = common[:22], common[22:]  # up to dt; the slots and particle sums
+        sim.launcher.run(per_candidate, n * cl.capacity, [*inputs, cl.scratch, *main])
+        gather_inputs = [cl.candidate_count, cl.capacity, cl.scratch, self.capacity]
+        sim.launcher.run(gather, n, [*gather_inputs, *outputs, self.overflow])
+
+    def _contact_one_pass(self, sim: Simulation, common: list, main: list) -> None:
+        """The one-pass contact kernel over the particles (split over CPU threads, each range
+        past the first scattering its node loads into its own arrays, added in range order)."""
+        from .kernels.fibre_coupling import add_node_loads
+
+        fs = self.system
+        n = sim.model.particle_count
+        ranges = sim.launcher.ranges(n)
+        # with several CPU threads, range k > 0 scatters its node loads into its own arrays
+        while len(self._node_scatter) < ranges - 1:
+            self._node_scatter.append([wp.zeros_like(a) for a in main])
+        for buffers in self._node_scatter[: ranges - 1]:
+            for a in buffers:
+                a.zero_()
+        sim.launcher.launch_each(
+            self._kernel,
+            n,
+            lambda k: common + (main if k == 0 else self._node_scatter[k - 1]) + [self.overflow],
+        )
+        for buffers in self._node_scatter[: ranges - 1]:  # in range order: deterministic
+            wp.launch(
+                add_node_loads,
+                fs.node_external_force.shape[0],
+                inputs=buffers,
+                outputs=main,
+                device=sim.device,
+            )
 
     def test_particles(self, sim: Simulation) -> None:
         """The particles' half of the fibre list's rebuild test (a particle moved more than

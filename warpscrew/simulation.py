@@ -1419,6 +1419,8 @@ class Simulation:
                 fib.current,
                 cl.candidate.ptr,
                 cl.candidate_count.ptr,
+                # the two-pass contact's scratch, reallocated with the lists
+                0 if cl.scratch is None else cl.scratch.segment.ptr,
                 cl.position_at_build.ptr,
                 fib.spring[0].ptr,
                 fib.spring[1].ptr,

@@ -162,3 +162,35 @@ def test_prefetching_contact_loop_is_the_plain_loop() -> None:
     assert int((sim.fibres.slot_segment[sim.fibres.current].numpy() >= 0).sum()) > 0
     assert np.array_equal(x0, x1)  # exact: bitwise
     assert np.array_equal(n0, n1)
+
+
+@pytest.mark.parametrize("tangential", ["mindlin", "coulomb"])
+def test_two_pass_contact_is_the_one_pass_kernel(tangential: str) -> None:
+    """``FibreCoupling.two_pass_contact`` (the CUDA default: a thread per candidate slot,
+    then a thread per particle gathering its touching candidates in slot order) gives the
+    one-pass kernel's run bit for bit on the CPU (one thread: the per-candidate threads add
+    the node loads in the one-pass kernel's order), particle and fibre state, contact slots
+    and the drive torque included."""
+    scene = ws.load_scene("flexible_screw").with_overrides(
+        {"fills.0.count": 1000, "settings.tangential_model": tangential}
+    )
+    runs = []
+    for two_pass in (False, True):
+        sim = ws.Simulation(scene, threads=1)
+        sim.fibres.two_pass_contact = two_pass
+        assert sim.fibres.two_pass_contact == two_pass
+        sim.step(200)
+        cp = sim.fibres
+        runs.append(
+            (
+                sim.positions(),
+                sim.velocities(),
+                sim.fibre_nodes(),
+                cp.slot_segment[cp.current].numpy(),
+                cp.spring[cp.current].numpy(),
+                cp.mean_root_torque(),
+            )
+        )
+    assert int((runs[0][3] >= 0).sum()) > 0  # particles press on the fibres by now
+    for one, two in zip(runs[0], runs[1], strict=True):
+        assert np.array_equal(np.asarray(one), np.asarray(two))  # exact: bitwise
