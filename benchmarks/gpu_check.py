@@ -167,13 +167,18 @@ def small_screw(device: str) -> dict:
     base = ws.load_scene("flexible_screw")
     pitch = math.pi * base.screw.tube_diameter * math.tan(math.radians(20.0))
     runs = {}
-    for kernel, graphs, overlap in (
-        ("per_fibre", False, False),
-        ("per_node", True, False),
-        ("per_node", True, True),
-        ("per_block", True, False),
-        ("per_block", True, True),
-        ("per_warp", True, True),
+    # the bitwise comparisons run the one-pass contact kernel: the two-pass one (the CUDA
+    # default since session 15) adds a particle's node loads from several threads, in an
+    # order that changes run to run; it is compared apart, against itself and one pass
+    for kernel, graphs, overlap, two_pass in (
+        ("per_fibre", False, False, False),
+        ("per_node", True, False, False),
+        ("per_node", True, True, False),
+        ("per_block", True, False, False),
+        ("per_block", True, True, False),
+        ("per_warp", True, True, False),
+        ("per_warp", True, True, True),
+        ("per_warp", True, True, "again"),
     ):
         scene = base.with_overrides(
             {
@@ -187,8 +192,9 @@ def small_screw(device: str) -> dict:
         )
         sim = ws.Simulation(scene, device=device)
         sim.overlap_streams = overlap  # fibres on their own stream beside the particle forces
+        sim.fibres.two_pass_contact = bool(two_pass)
         sim.step(1500)
-        runs[(kernel, overlap)] = (
+        runs[(kernel, overlap) if not two_pass else ("two_pass", two_pass)] = (
             sim.positions(),
             sim.fibre_nodes(),
             np.asarray(sim.results.series["drive_torque"]),
@@ -196,6 +202,7 @@ def small_screw(device: str) -> dict:
         )
     a, b, c = runs[("per_fibre", False)], runs[("per_node", False)], runs[("per_node", True)]
     w, c2 = runs[("per_warp", True)], runs[("per_block", True)]
+    t1, t2 = runs[("two_pass", True)], runs[("two_pass", "again")]
     return {
         "case": "screw pitch, per_fibre/plain vs per_node/graphs (one stream, then two)",
         "max_particle_diff_m": float(np.abs(a[0] - b[0]).max()),
@@ -217,6 +224,11 @@ def small_screw(device: str) -> dict:
             np.array_equal(x, y) for x, y in zip(w[:3], c2[:3], strict=True)
         ),
         "per_warp_max_node_diff_m": float(np.abs(w[1] - c2[1]).max()),
+        # the two-pass contact against one pass, and against itself (run to run): both are
+        # the spread of atomic sums taken in another order
+        "two_pass_max_particle_diff_m": float(np.abs(t1[0] - w[0]).max()),
+        "two_pass_repeat_max_particle_diff_m": float(np.abs(t1[0] - t2[0]).max()),
+        "two_pass_torque_rel_diff": float(np.abs(t1[2] - w[2]).max() / np.abs(w[2]).max()),
     }
 
 
