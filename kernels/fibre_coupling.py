@@ -724,7 +724,7 @@ def _make_candidate_kernels(periodic: bool, precision: str, search: str, fibre_b
 CANDIDATE_SPLIT_LANES = 16
 
 
-def split_candidate_kernels(periodic: bool, precision: str = "float32"):
+def split_candidate_kernels(periodic: bool, precision: str = "float32", fibre_bounds: bool = False):
     """The all-segments build split over ``lanes`` threads per particle, cached: (count, fill).
 
     The single-thread build walks every (image, segment) pair of a particle in turn, a chain
@@ -735,14 +735,19 @@ def split_candidate_kernels(periodic: bool, precision: str = "float32"):
     ``fill`` kernel writes them from slot sum_{u < t} count_u on. The concatenation in lane
     order is the single-thread order, so the list is the same, entry for entry, as are the
     count, the overflow report and the kept entries on overflow (the first ``capacity``).
-    Both act only where ``rebuild`` is set (as the single-thread kernel)."""
-    key = ("split", bool(periodic), precision)
+    Both act only where ``rebuild`` is set (as the single-thread kernel). ``fibre_bounds``:
+    the units of k are (image, fibre) pairs, k = (image + 1) F + f, and a lane tests a
+    fibre's bounding sphere before its segments, as the single-thread build with
+    ``fibre_bounds`` (the same list again)."""
+    key = ("split", bool(periodic), precision, bool(fibre_bounds))
     if key not in _CANDIDATE_KERNELS:
-        _CANDIDATE_KERNELS[key] = _make_split_candidate_kernels(bool(periodic), precision)
+        _CANDIDATE_KERNELS[key] = _make_split_candidate_kernels(
+            bool(periodic), precision, bool(fibre_bounds)
+        )
     return _CANDIDATE_KERNELS[key]
 
 
-def _make_split_candidate_kernels(periodic: bool, precision: str):
+def _make_split_candidate_kernels(periodic: bool, precision: str, fibre_bounds: bool):
     position_vec = position_vector(precision)
     images = 3 if periodic else 1
 
@@ -753,6 +758,8 @@ def _make_split_candidate_kernels(periodic: bool, precision: str):
         xi0: position_vec,
         reach: float,
         midpoint: wp.array(dtype=wp.vec3),
+        fibre_center: wp.array(dtype=wp.vec3),
+        fibre_bound: wp.array(dtype=float),
         period: position_vec,
         period_origin: position_vec,
         image_reach: float,
@@ -762,32 +769,45 @@ def _make_split_candidate_kernels(periodic: bool, precision: str):
         write: int,
         candidate: wp.array(dtype=int),
     ) -> int:
-        """Hits of this lane's range of k (written from slot ``offset`` on when ``write``)."""
+        """Hits of this lane's range of k (written from slot ``offset`` on when ``write``):
+        k counts segments, or (fibre_bounds) fibres of midpoint.shape[0] / fibres segments."""
         segments = midpoint.shape[0]
-        total = images * segments
+        units = segments
+        per_unit = 1
+        if wp.static(fibre_bounds):
+            units = fibre_center.shape[0]
+            per_unit = segments // units
+        total = images * units
         per_lane = (total + lanes - 1) // lanes
         k0 = lane * per_lane
         k1 = wp.min(total, k0 + per_lane)
         count = int(0)
         k = k0
         while k < k1:
-            image_index = k // segments
+            image_index = k // units
             image = image_index - wp.static(1 if periodic else 0)
-            s_end = wp.min(k1, (image_index + 1) * segments)
+            u_end = wp.min(k1, (image_index + 1) * units)
             skip = False
             if wp.static(periodic):
                 if image != 0:
                     skip = not image_in_reach(xi0, period, period_origin, image_reach, image)
             if not skip:
                 xi = as_vec3(xi0 - image_shift(image, period))
-                for kk in range(k, s_end):
-                    sg = kk - image_index * segments
-                    d = xi - midpoint[sg]
-                    if wp.dot(d, d) <= reach * reach:
-                        if write != 0 and offset + count < capacity:
-                            candidate[slot0 + offset + count] = 3 * sg + image + 1
-                        count += 1
-            k = s_end
+                for kk in range(k, u_end):
+                    unit = kk - image_index * units
+                    if wp.static(fibre_bounds):
+                        dc = xi - fibre_center[unit]
+                        bound = reach + fibre_bound[unit]
+                        if wp.dot(dc, dc) > bound * bound:
+                            continue  # no segment of this fibre within reach
+                    for sk in range(per_unit):
+                        sg = unit * per_unit + sk
+                        d = xi - midpoint[sg]
+                        if wp.dot(d, d) <= reach * reach:
+                            if write != 0 and offset + count < capacity:
+                                candidate[slot0 + offset + count] = 3 * sg + image + 1
+                            count += 1
+            k = u_end
         return count
 
     @wp.kernel(module="unique", enable_backward=False)
@@ -795,6 +815,8 @@ def _make_split_candidate_kernels(periodic: bool, precision: str):
         # state in
         rebuild: wp.array(dtype=int),
         midpoint: wp.array(dtype=wp.vec3),
+        fibre_center: wp.array(dtype=wp.vec3),
+        fibre_bound: wp.array(dtype=float),
         particle_radius: wp.array(dtype=float),
         particle_position: wp.array(dtype=position_vec),
         # parameters
@@ -814,8 +836,8 @@ def _make_split_candidate_kernels(periodic: bool, precision: str):
         lane = tid - i * lanes
         reach = particle_radius[i] + reach_extra
         lane_count[tid] = lane_hits(
-            lane, lanes, particle_position[i], reach, midpoint, period, period_origin,
-            image_reach, 0, 0, 0, 0, candidate,
+            lane, lanes, particle_position[i], reach, midpoint, fibre_center, fibre_bound,
+            period, period_origin, image_reach, 0, 0, 0, 0, candidate,
         )  # fmt: skip
 
     @wp.kernel(module="unique", enable_backward=False)
@@ -823,6 +845,8 @@ def _make_split_candidate_kernels(periodic: bool, precision: str):
         # state in
         rebuild: wp.array(dtype=int),
         midpoint: wp.array(dtype=wp.vec3),
+        fibre_center: wp.array(dtype=wp.vec3),
+        fibre_bound: wp.array(dtype=float),
         particle_radius: wp.array(dtype=float),
         particle_position: wp.array(dtype=position_vec),
         lane_count: wp.array(dtype=int),
@@ -850,8 +874,9 @@ def _make_split_candidate_kernels(periodic: bool, precision: str):
         xi0 = particle_position[i]
         if offset < capacity and lane_count[tid] > 0:
             lane_hits(
-                lane, lanes, xi0, particle_radius[i] + reach_extra, midpoint, period,
-                period_origin, image_reach, i * capacity, offset, capacity, 1, candidate,
+                lane, lanes, xi0, particle_radius[i] + reach_extra, midpoint, fibre_center,
+                fibre_bound, period, period_origin, image_reach, i * capacity, offset,
+                capacity, 1, candidate,
             )  # fmt: skip
         if lane == lanes - 1:  # the last lane knows the total
             count = offset + lane_count[tid]

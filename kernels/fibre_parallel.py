@@ -405,7 +405,8 @@ def warp_kernel(with_wall: bool):
           den_j = diag_j - lower_j c_(j-1), c_j = upper_j / den_j, d_j = (rhs_j - lower_j
           d_(j-1)) / den_j; back substitution w_j = d_j - c_j w_(j+1) from lane j + 1. The same
           operations on the same values in the same order as lane 0's loops, one lane at a
-          time;
+          time. The matrix is the model's, the same in every inner step, so c_j and den_j
+          are relayed once before the inner steps and each step relays only d (session 15);
         - w_1 from lane 1 to lane 0's drive torque (``root_torque_of``) and clamp pose
           (``carrier_pose_of``), beside the other lanes' orientation drift (disjoint nodes).
 
@@ -434,6 +435,25 @@ def warp_kernel(with_wall: bool):
             lower = -model.bond_damping_rotation[fibre * segments + k - 1]
         if solved and k < segments:
             upper = -model.bond_damping_rotation[bond]
+        # the Thomas factors of the implicit rotational damping: the system's matrix is the
+        # model's (diagonal I/dt + the bonds' damping, off-diagonals -damping), the same in
+        # every inner step, so the relay forms den_j = diag_j - lower_j c_(j-1) and c_j =
+        # upper_j / den_j once; each inner step relays only d (the same values as forming
+        # them there, so the result stays bitwise the block kernel's)
+        diag = float(0.0)
+        if solved:  # (lanes past the fibre's nodes have no row)
+            diag, unused_rhs = rotation_row_of(
+                model, wp.vec3(0.0), dt, fibre, k, wp.vec3(0.0), wp.vec3(0.0)
+            )
+        c = float(0.0)  # forward sweep, lane j in round j
+        denom = float(1.0)
+        for j in range(start, npf):
+            previous_c = lane_shuffle(c, j - 1)
+            if k == j and solved:
+                if j == start:
+                    previous_c = 0.0
+                denom = diag - lower * previous_c
+                c = upper / denom
         # the node's state and loads, in registers over the inner steps
         position = state.node_position[i]
         position_residual = state.node_position_residual[i]
@@ -468,7 +488,6 @@ def warp_kernel(with_wall: bool):
                 bond_torque_b = load.torque_b
             left_force = lane_shuffle_vec3(bond_force, k - 1)
             left_torque_b = lane_shuffle_vec3(bond_torque_b, k - 1)
-            diag = float(0.0)
             rhs = wp.vec3(0.0)
             if node:
                 force, torque = node_loads_of(
@@ -485,20 +504,15 @@ def warp_kernel(with_wall: bool):
                         model, dt, i, force, velocity, position, position_residual
                     )
                 if solved:
-                    diag, rhs = rotation_row_of(
+                    unused_diag, rhs = rotation_row_of(
                         model, root_omega, dt, fibre, k, angular_velocity, torque
                     )
-            c = float(0.0)  # forward sweep, lane j in round j
-            d = wp.vec3(0.0)
+            d = wp.vec3(0.0)  # forward sweep (c and den formed above), lane j in round j
             for j in range(start, npf):
-                previous_c = lane_shuffle(c, j - 1)
                 previous_d = lane_shuffle_vec3(d, j - 1)
                 if k == j:
                     if j == start:
-                        previous_c = 0.0
                         previous_d = wp.vec3(0.0)
-                    denom = diag - lower * previous_c
-                    c = upper / denom
                     d = (rhs - lower * previous_d) / denom
             w = wp.vec3(0.0)  # back substitution, lane j in round npf - 1 - j + start
             for jj in range(start, npf):

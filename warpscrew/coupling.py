@@ -295,7 +295,7 @@ class FibreCoupling:
         # such a step graph (session 7); the all_segments build has only kernels in its body.
         # Measured in session 11 (above); benchmarks/gpu_suite.py "conditional" A/Bs it.
         self.conditional_build_on_cuda = self.candidate_search == "all_segments"
-        self._k_split_candidates = split_candidate_kernels(periodic, s.precision)
+        self._k_split_candidates = split_candidate_kernels(periodic, s.precision, True)
         self._split_candidate_build = False  # (split_candidate_build)
         self._lane_count: wp.array | None = None
         # the rebuild flag is set by the neighbour list's own displacement tests
@@ -367,12 +367,15 @@ class FibreCoupling:
 
     @fibre_bounds_test.setter
     def fibre_bounds_test(self, on: bool) -> None:
-        from .kernels.fibre_coupling import fibre_candidate_kernels
+        from .kernels.fibre_coupling import fibre_candidate_kernels, split_candidate_kernels
 
         self._fibre_bounds_test = bool(on)
         precision = "float64" if self.candidates.position_dtype == wp.vec3d else "float32"
         self._k_candidates = fibre_candidate_kernels(
             self._periodic, precision, self.candidate_search, self._fibre_bounds_test
+        )
+        self._k_split_candidates = split_candidate_kernels(
+            self._periodic, precision, self._fibre_bounds_test
         )
 
     @property
@@ -656,6 +659,8 @@ class FibreCoupling:
         common = [
             cl.rebuild,
             self.midpoint,
+            self.fibre_center,
+            self.fibre_bound,
             md.particle_radius,
             st.particle_position,
         ]

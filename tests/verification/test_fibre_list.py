@@ -106,11 +106,12 @@ def test_all_segments_search_runs_the_same_screw() -> None:
 
 @pytest.mark.parametrize("capacity", [32, 3])  # room for every candidate; an overflow
 def test_split_all_segments_build_is_the_single_thread_build(capacity: int) -> None:
-    """The CUDA build (CANDIDATE_SPLIT_LANES threads per particle, each over a contiguous
-    range of (image, segment), written from the sum of the lower lanes' counts on) and the
-    one-thread walk that tests each fibre's bounding sphere first (the default) list the same
-    candidates in the same order as the one-thread walk over every segment, keep the same
-    first ``capacity`` on overflow and report the same largest count."""
+    """The split build (CANDIDATE_SPLIT_LANES threads per particle, each over a contiguous
+    range of (image, fibre) with the fibres' bounding spheres, or of (image, segment) without,
+    written from the sum of the lower lanes' counts on) and the one-thread walk that tests
+    each fibre's bounding sphere first (the default) list the same candidates in the same
+    order as the one-thread walk over every segment, keep the same first ``capacity`` on
+    overflow and report the same largest count."""
     scene = ws.load_scene("flexible_screw").with_overrides(
         {"fills.0.count": 2000, "settings.fibre_candidate_search": "all_segments"}
     )
@@ -126,8 +127,14 @@ def test_split_all_segments_build_is_the_single_thread_build(capacity: int) -> N
         cp._build_candidates(sim)
         cp.fibre_bounds_test = True
 
+    def split_every_segment(sim: ws.Simulation) -> None:
+        cp.fibre_bounds_test = False
+        cp._build_candidates_split(sim)
+        cp.fibre_bounds_test = True
+
     assert cp.fibre_bounds_test  # the default
-    for build in (every_segment, cp._build_candidates, cp._build_candidates_split):
+    builds = (every_segment, cp._build_candidates, cp._build_candidates_split, split_every_segment)
+    for build in builds:
         cl.rebuild.fill_(1)
         cl.overflow.zero_()
         cl.candidate.zero_()
