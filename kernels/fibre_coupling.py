@@ -249,6 +249,15 @@ def make_particle_fibre_kernel(
         first: int,  # the first particle of this launch (CPU threads: warpscrew/parallel.py)
     ):
         i = wp.tid() + first
+        n_candidates = candidate_count[i]
+        if n_candidates == 0:
+            # most particles are far from every fibre (default screw, settled: 8 500
+            # candidates over 10 000 particles): clear the slots and skip the rest, whose
+            # sums would add zeros. With the shared contact func: 0.96-1.01 ms per step
+            # against the session-14 kernel's 1.07-1.09 (CPU, one thread, alternating)
+            for k in range(capacity):
+                slot_segment_out[i * capacity + k] = -1
+            return
         xi0 = particle_position[i]
         vi = particle_velocity[i]
         wi = particle_angular_velocity[i]
@@ -260,7 +269,6 @@ def make_particle_fibre_kernel(
         rolling_budget = float(0.0)
         count = int(0)
         contacts = int(0)
-        n_candidates = candidate_count[i]
         first_slot = i * candidate_capacity
         # the pipeline (prefetch): candidate k's code, nodes and radius, candidate k + 1's
         # code, nodes and radius; candidate k + 2's code
@@ -444,12 +452,17 @@ def make_particle_fibre_two_pass_kernels(
         overflow: wp.array(dtype=int),
     ):
         i = wp.tid()
+        n_candidates = candidate_count[i]
+        if n_candidates == 0:  # as the one-pass kernel: clear the slots, add no zeros
+            for k in range(capacity):
+                slot_segment_out[i * capacity + k] = -1
+            return
         force = wp.vec3(0.0)
         torque = wp.vec3(0.0)
         rolling_budget = float(0.0)
         count = int(0)
         first_slot = i * candidate_capacity
-        for slot in range(candidate_count[i]):
+        for slot in range(n_candidates):
             s = scratch.segment[first_slot + slot]
             if s >= 0:
                 if count >= capacity:

@@ -298,6 +298,9 @@ class FibreCoupling:
         self._k_split_candidates = split_candidate_kernels(periodic, s.precision, True)
         self._split_candidate_build = False  # (split_candidate_build)
         self._lane_count: wp.array | None = None
+        # CUDA: the all-segments build in lanes (H100, session 15: 0.1252, 0.1252 against
+        # 0.1265, 0.1280 ms per default-screw step, alternating; 9.34-9.42 against 9.51 s)
+        self.split_candidate_build = cuda and self.candidate_search == "all_segments"
         # the rebuild flag is set by the neighbour list's own displacement tests
         from .kernels.neighbours import displacement_kernel
 
@@ -380,12 +383,14 @@ class FibreCoupling:
 
     @property
     def split_candidate_build(self) -> bool:
-        """Opt-in: the all-segments build split over CANDIDATE_SPLIT_LANES threads per
-        particle (kernels/fibre_coupling.py split_candidate_kernels; the same list, entry for
-        entry). Not shown faster on the default screw (H200, session 14: 0.1308 against
-        0.1277 ms per step as run, one run each, within the calls' noise), so off by
-        default. Set it before the first step: its lane counts are allocated here, not at a
-        build, which may be inside a conditional graph node's body (kernels only)."""
+        """The all-segments build split over CANDIDATE_SPLIT_LANES threads per particle
+        (kernels/fibre_coupling.py split_candidate_kernels; the same list, entry for entry),
+        each lane over a range of fibres, testing their bounding spheres first: the CUDA
+        default since session 15 (H100, default screw: 0.1252 and 0.1252 against 0.1265 and
+        0.1280 ms per step as run, alternating in one call; over segments without the
+        spheres it was not shown faster, H200, session 14). Set it before the first step:
+        its lane counts are allocated here, not at a build, which may be inside a
+        conditional graph node's body (kernels only)."""
         return self._split_candidate_build
 
     @split_candidate_build.setter
