@@ -79,7 +79,7 @@ run_stage() {
       ncu_run="import sys, warp as wp; wp.config.lineinfo = True; from warpscrew.cli import main; sys.exit(main(sys.argv[1:]))"
       python3 -c "$ncu_run" run --device cuda:0 --duration 0.002 --quiet --set settings.cuda_graphs=false > /dev/null 2>&1
       k=0
-      for item in ${NCU_KERNELS:-fibre_warp_kernel:150 particle_fibre_contact:150 particle_pairs:150 fibre_candidates:10}; do
+      for item in ${NCU_KERNELS:-fibre_warp_kernel:150 particle_fibre_candidate_contact:150 particle_fibre_gather:150 particle_pairs:150 fibre_candidate_counts:10 fibre_candidate_fill:10}; do
         k=$((k + 1)); kern=${item%%:*}; skip=${item##*:}
         ncu -k "regex:$kern" --launch-skip "$skip" --launch-count 1 --set full --import-source yes \
           -o "$OUT/ncu_$k" python3 -c "$ncu_run" run --device cuda:0 --duration 0.004 --quiet \

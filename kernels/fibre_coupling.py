@@ -368,8 +368,9 @@ def make_particle_fibre_two_pass_kernels(
        order fill its contact slots and are summed onto it, as the one-pass kernel does.
 
     The one-pass kernel gives a thread a particle's whole walk, a chain of dependent loads per
-    candidate: on a GPU a warp waits for the particle with the most candidates (up to 16) in
-    sequence. Here each candidate is a thread, and the second pass reads only the scratch.
+    candidate: on a GPU a warp waits for the particle with the most candidates (up to the
+    list's capacity, 32 by default) in sequence. Here each candidate is a thread, and the
+    second pass reads only the scratch.
     The same arithmetic on the same values, sums in the same order: on the CPU the results
     are bitwise the one-pass kernel's (node loads included: the threads run in slot order).
     One difference: a touching candidate past the contact capacity (an overflow, which stops
@@ -535,8 +536,8 @@ def fibre_bounds(
     S = ``segments_per_fibre``): the segment midpoints m_s = (x_a + x_b) / 2 [m] (the values
     of :func:`segment_midpoints`), their mean c_f [m] and the bounding radius R_f = max_s |m_s
     - c_f| [m], padded by 1e-5 (R_f + |c_f|) so that float32 rounding of the distance tests
-    cannot let the fibre test reject a segment the segment test would keep (1e-5 |c_f| is over
-    a hundred ulps of a coordinate)."""
+    cannot let the fibre test reject a segment the segment test would keep (1e-5 |c_f| is
+    80-170 ulps of a coordinate; the tests scale reach + R_f by 1 + 1e-5 as well)."""
     f = wp.tid()
     first_node = f * (segments_per_fibre + 1)
     center = wp.vec3(0.0)
@@ -717,7 +718,8 @@ def _make_candidate_kernels(periodic: bool, precision: str, search: str, fibre_b
             else:
                 for f in range(fibre_center.shape[0]):
                     d = xi - fibre_center[f]
-                    bound = reach + fibre_bound[f]
+                    # (1 + 1e-5): float32 rounding of this test scales with reach + R_f too
+                    bound = (reach + fibre_bound[f]) * 1.00001
                     if wp.dot(d, d) > bound * bound:
                         continue  # no segment of fibre f within reach
                     for k in range(segments_per_fibre):
@@ -737,7 +739,7 @@ def _make_candidate_kernels(periodic: bool, precision: str, search: str, fibre_b
 CANDIDATE_SPLIT_LANES = 16
 
 
-def split_candidate_kernels(periodic: bool, precision: str = "float32", fibre_bounds: bool = False):
+def split_candidate_kernels(periodic: bool, precision: str = "float32", fibre_bounds: bool = True):
     """The all-segments build split over ``lanes`` threads per particle, cached: (count, fill).
 
     The single-thread build walks every (image, segment) pair of a particle in turn, a chain
@@ -810,7 +812,7 @@ def _make_split_candidate_kernels(periodic: bool, precision: str, fibre_bounds: 
                     unit = kk - image_index * units
                     if wp.static(fibre_bounds):
                         dc = xi - fibre_center[unit]
-                        bound = reach + fibre_bound[unit]
+                        bound = (reach + fibre_bound[unit]) * 1.00001  # as the one-lane walk
                         if wp.dot(dc, dc) > bound * bound:
                             continue  # no segment of this fibre within reach
                     for sk in range(per_unit):

@@ -190,8 +190,10 @@ def scene_from_dict(data: dict[str, Any]) -> Scene:
 #: (FibreSystem.set_carrier_motion). Per-fibre systems have it since session 13, so files
 #: written before then lack it, and per-node files of then hold it: both resume. The fibres'
 #: bounding spheres of the all-segments list build (FibreCoupling.fibre_center, fibre_bound,
-#: session 15) are rewritten by every build before it reads them.
-_TRANSIENT_ARRAYS = frozenset({"_carrier_motion", "fibre_center", "fibre_bound"})
+#: session 15) and the split build's lane counts (_lane_count: allocated where the split build
+#: is on, the CUDA default since session 15, so a CPU file resumed on CUDA lacks them) are
+#: rewritten by every build before it reads them.
+_TRANSIENT_ARRAYS = frozenset({"_carrier_motion", "fibre_center", "fibre_bound", "_lane_count"})
 
 
 def _arrays(obj: Any) -> dict[str, Any]:

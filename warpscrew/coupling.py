@@ -25,6 +25,8 @@ FIBRE_SLOTS = 8
 MAX_FIBRE_SLOTS = 64
 # fibre segments listed per particle (Verlet list); grows on overflow up to the maximum
 FIBRE_CANDIDATES = 32
+#: the particle-fibre contact kernels' inputs, model to dt (FibreCoupling.couple)
+CONTACT_INPUTS = 22
 MAX_FIBRE_CANDIDATES = 512
 
 
@@ -75,8 +77,8 @@ class FibreCandidates:
     def allocate_scratch(self) -> None:
         """The two-pass contact's scratch (kernels/fibre_coupling.py ``ContactScratch``), one
         entry per candidate slot, where ``with_scratch`` asks for it (44 bytes a slot:
-        7 MB for 10 000 particles x 16 slots); else none. Allocated here, outside any graph
-        capture, whenever the lists are."""
+        14 MB for 10 000 particles x the default 32 slots); else none. Allocated here,
+        outside any graph capture, whenever the lists are."""
         from .kernels.fibre_coupling import ContactScratch
 
         if not self.with_scratch:
@@ -321,8 +323,9 @@ class FibreCoupling:
         ``make_particle_fibre_two_pass_kernels``), instead of a thread walking a particle's
         candidates: the CUDA default. Bitwise the one-pass kernel on the CPU (tests/
         verification/test_fibre_list.py); on the CPU one pass is kept (its threads are few
-        and long, and the scratch would only add memory traffic). Set it before the first
-        step (the scratch is allocated with the lists)."""
+        and long, and the scratch would only add memory traffic; the two passes would also
+        run as one range, not split over CPU threads). Set it before the first step (the
+        scratch is allocated with the lists)."""
         return self._two_pass_kernels is not None
 
     @two_pass_contact.setter
@@ -496,7 +499,11 @@ class FibreCoupling:
         cl = self.candidates
         n = sim.model.particle_count
         per_candidate, gather = self._two_pass_kernels
-        inputs, outputs = common[:22], common[22:]  # up to dt; the slots and particle sums
+        # the one-pass kernel's arguments (couple): its inputs up to dt, then its contact
+        # slots and particle sums
+        if len(common) != CONTACT_INPUTS + 6:
+            raise RuntimeError(f"contact arguments: {len(common)}, expected {CONTACT_INPUTS + 6}")
+        inputs, outputs = common[:CONTACT_INPUTS], common[CONTACT_INPUTS:]
         sim.launcher.run(per_candidate, n * cl.capacity, [*inputs, cl.scratch, *main])
         gather_inputs = [cl.candidate_count, cl.capacity, cl.scratch, self.capacity]
         sim.launcher.run(gather, n, [*gather_inputs, *outputs, self.overflow])
@@ -612,9 +619,11 @@ class FibreCoupling:
         return cl
 
     def _build_candidates(self, sim: Simulation) -> None:
-        """Segment midpoints, their hash grid and the candidate lists (kernels/fibre_coupling.py
-        ``fibre_candidates``), then the fibre nodes' positions at this build; each kernel
-        acts only where ``rebuild`` is set, which is cleared last."""
+        """Segment midpoints (and the fibres' bounding spheres, all-segments search), their
+        hash grid (grid search) and the candidate lists (kernels/fibre_coupling.py
+        ``fibre_candidates``), then the fibre nodes' positions at this build. The candidate
+        and snapshot kernels act only where ``rebuild`` is set, which is cleared last; the
+        midpoints are rewritten either way (nothing else reads them)."""
         from .kernels.fibre_coupling import (
             clear_flag,
             fibre_bounds,

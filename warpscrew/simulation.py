@@ -501,7 +501,9 @@ class Simulation:
         from .kernels.neighbours import HOST_FLAG_COUNT
 
         cuda = wp.get_device(self.device).is_cuda
-        # CUDA packs the record on the device and copies it; the CPU writes the host slot
+        # CUDA writes the record into the pinned slot through its device view, or (where the
+        # view does not reach the host, _mapped_views) packs it on the device and copies it;
+        # the CPU writes the host slot
         self._host_flags = (
             wp.zeros(HOST_FLAG_COUNT, dtype=wp.float64, device=self.device) if cuda else None
         )
@@ -549,6 +551,13 @@ class Simulation:
 
     @mapped_host_records.setter
     def mapped_host_records(self, on: bool) -> None:
+        if self.step_count > 0:
+            # the ring holds records the host has yet to read, and the test write would
+            # overwrite them
+            raise RuntimeError(
+                f"mapped_host_records can be set only before the first step (step "
+                f"{self.step_count})"
+            )
         cuda = wp.get_device(self.device).is_cuda
         self._host_flag_views = self._mapped_views(self._host_flag_ring) if (on and cuda) else None
 
@@ -558,6 +567,10 @@ class Simulation:
         does not reach the host (then the records are copied as before)."""
         from .kernels.integrate import write_probe
 
+        if not wp.get_device(self.device).is_uva:
+            # without unified addressing a host pointer is no device address: a write
+            # through it would fault the context, which no fallback survives
+            return None
         views = [
             wp.array(ptr=a.ptr, dtype=a.dtype, shape=a.shape, device=self.device)
             for a in host_arrays
@@ -1398,8 +1411,11 @@ class Simulation:
             st.neighbour_index.ptr,
             st.neighbour_count.ptr,
             st.neighbour_spring.ptr,
-            # the ring slot the lagged checks' record goes to (_pack_host_flags)
+            # the ring slot the lagged checks' record goes to (_pack_host_flags), how it
+            # gets there and whether its kernel adds the fibre torque sum
             self.step_count % 2 if self._lagged_checks else -1,
+            self._host_flag_views is not None if self._lagged_checks else False,
+            self.fuse_torque_record if self._lagged_checks else False,
             # the batched pair pass's entry map and scratch, reallocated when they outgrow
             # their capacity (_ensure_pair_entries)
             tuple(a.ptr for a in self._pair_entries) if self.batched_pairs else (),
@@ -1419,8 +1435,16 @@ class Simulation:
                 fib.current,
                 cl.candidate.ptr,
                 cl.candidate_count.ptr,
-                # the two-pass contact's scratch, reallocated with the lists
+                # the two-pass contact's scratch, reallocated with the lists, and the
+                # candidate capacity its strides bake in
                 0 if cl.scratch is None else cl.scratch.segment.ptr,
+                cl.capacity,
+                # the kernel variants the coupling's switches select (set before the first
+                # step in benchmarks; a later change then captures afresh)
+                fib.contact_prefetch,
+                fib.fibre_bounds_test,
+                fib.split_candidate_build,
+                fib.two_pass_contact,
                 cl.position_at_build.ptr,
                 fib.spring[0].ptr,
                 fib.spring[1].ptr,

@@ -217,3 +217,36 @@ def test_results_table_atomic(tmp_path):
     assert len(rows) == 1 + len(sim.results["time"])  # header + one row per frame
     assert float(rows[-1].split(",")[0]) == sim.results["time"][-1]  # repr: exact
     assert not (tmp_path / "r.csv.tmp").exists()
+
+
+def test_split_fibre_build_state_is_not_saved(tmp_path):
+    """The split fibre-list build (the CUDA default since session 15) keeps lane counts that
+    every build rewrites before reading them, and the fibres' bounding spheres likewise: a
+    checkpoint saves none of them, so a CPU file resumes on CUDA and an older CUDA file
+    resumes today. Written here with the split build switched on, it resumes bitwise."""
+    scene = screw_scene().with_overrides({"settings.fibre_candidate_search": "all_segments"})
+    ref = ws.Simulation(scene)
+    ref.fibres.split_candidate_build = True
+    ref.step(15)
+    part = ws.Simulation(scene)
+    part.fibres.split_candidate_build = True
+    part.step(7)
+    path = tmp_path / "split.ckpt"
+    part.save_checkpoint(str(path))
+    with np.load(path, allow_pickle=False) as z:
+        for name in ("_lane_count", "fibre_center", "fibre_bound"):
+            assert not any(k.endswith(name) for k in z.files), name
+    resumed = ws.Simulation.resume(str(path), scene=scene)
+    assert not resumed.fibres.split_candidate_build  # the CPU's default: one thread each
+    resumed.step(8)
+    _assert_same(ref, resumed)
+
+
+def test_mapped_host_records_refused_after_the_first_step():
+    """``Simulation.mapped_host_records`` re-tests the pinned ring with a write, so it may be
+    set only before any record is pending: afterwards it raises, naming the step."""
+    sim = ws.Simulation(box_scene())
+    sim.mapped_host_records = False  # before the first step: accepted
+    sim.step(1)
+    with pytest.raises(RuntimeError, match="before the first step"):
+        sim.mapped_host_records = True
