@@ -186,6 +186,32 @@ def add_contact_node_loads(
     wp.atomic_add(node_external_torque, a + 1, contact.torque_b)
 
 
+@wp.func
+def clear_contact_slots(i: int, first: int, capacity: int, slot_segment_out: wp.array(dtype=int)):
+    """Particle i's contact slots ``first`` .. ``capacity`` - 1 marked empty (-1)."""
+    for k in range(first, capacity):
+        slot_segment_out[i * capacity + k] = -1
+
+
+@wp.func
+def add_particle_contact_sums(
+    i: int,
+    force: wp.vec3,
+    torque: wp.vec3,
+    rolling_budget: float,
+    contacts: int,
+    particle_force: wp.array(dtype=wp.vec3),
+    particle_torque: wp.array(dtype=wp.vec3),
+    particle_rolling: wp.array(dtype=float),
+    particle_contacts: wp.array(dtype=int),
+):
+    """Particle i's fibre-contact sums added to its loads [N, N m, N m] and contact count."""
+    particle_force[i] = particle_force[i] + force
+    particle_torque[i] = particle_torque[i] + torque
+    particle_rolling[i] = particle_rolling[i] + rolling_budget
+    particle_contacts[i] = particle_contacts[i] + contacts
+
+
 def make_particle_fibre_kernel(
     tangential: str,
     rolling: bool,
@@ -255,8 +281,7 @@ def make_particle_fibre_kernel(
             # candidates over 10 000 particles): clear the slots and skip the rest, whose
             # sums would add zeros. With the shared contact func: 0.96-1.01 ms per step
             # against the session-14 kernel's 1.07-1.09 (CPU, one thread, alternating)
-            for k in range(capacity):
-                slot_segment_out[i * capacity + k] = -1
+            clear_contact_slots(i, 0, capacity, slot_segment_out)
             return
         xi0 = particle_position[i]
         vi = particle_velocity[i]
@@ -331,12 +356,11 @@ def make_particle_fibre_kernel(
                     if wp.static(rolling):
                         rolling_budget += contact.rolling
                     add_contact_node_loads(contact, node_external_force, node_external_torque)
-        for k in range(count, capacity):
-            slot_segment_out[i * capacity + k] = -1
-        particle_force[i] = particle_force[i] + force
-        particle_torque[i] = particle_torque[i] + torque
-        particle_rolling[i] = particle_rolling[i] + rolling_budget
-        particle_contacts[i] = particle_contacts[i] + contacts
+        clear_contact_slots(i, count, capacity, slot_segment_out)
+        add_particle_contact_sums(
+            i, force, torque, rolling_budget, contacts,
+            particle_force, particle_torque, particle_rolling, particle_contacts,
+        )  # fmt: skip
 
     return particle_fibre_contact
 
@@ -455,8 +479,7 @@ def make_particle_fibre_two_pass_kernels(
         i = wp.tid()
         n_candidates = candidate_count[i]
         if n_candidates == 0:  # as the one-pass kernel: clear the slots, add no zeros
-            for k in range(capacity):
-                slot_segment_out[i * capacity + k] = -1
+            clear_contact_slots(i, 0, capacity, slot_segment_out)
             return
         force = wp.vec3(0.0)
         torque = wp.vec3(0.0)
@@ -478,12 +501,11 @@ def make_particle_fibre_two_pass_kernels(
                     torque += scratch.torque[first_slot + slot]
                     if wp.static(rolling):
                         rolling_budget += scratch.rolling[first_slot + slot]
-        for k in range(count, capacity):
-            slot_segment_out[i * capacity + k] = -1
-        particle_force[i] = particle_force[i] + force
-        particle_torque[i] = particle_torque[i] + torque
-        particle_rolling[i] = particle_rolling[i] + rolling_budget
-        particle_contacts[i] = particle_contacts[i] + count
+        clear_contact_slots(i, count, capacity, slot_segment_out)
+        add_particle_contact_sums(
+            i, force, torque, rolling_budget, count,
+            particle_force, particle_torque, particle_rolling, particle_contacts,
+        )  # fmt: skip
 
     return particle_fibre_candidate_contact, particle_fibre_gather
 
