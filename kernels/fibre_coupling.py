@@ -40,6 +40,29 @@ from warpscrew.kernels.precision import (
 )
 
 
+@wp.func
+def segment_node_a(code: int, segments_per_fibre: int) -> int:
+    """Node a of the segment s = code // 3 of a candidate code (3 s + image + 1); node b is
+    a + 1. Segment s of fibre f = s // S joins nodes f (S + 1) + s mod S = s + f and the next
+    (FibreSystem stores each fibre's nodes contiguously): arithmetic, not a load that the node
+    loads would wait for (on the GPU the contact loop is a chain of dependent loads)."""
+    s = code // 3
+    return s + s // segments_per_fibre
+
+
+@wp.func
+def fibre_out_of_reach(
+    x: wp.vec3, fibre_center: wp.array(dtype=wp.vec3), fibre_bound: wp.array(dtype=float),
+    f: int, reach: float,
+) -> bool:  # fmt: skip
+    """Whether no segment midpoint of fibre f can be within ``reach`` [m] of x [m]: x is
+    farther than reach + R_f from the centre c_f of its bounding sphere (:func:`fibre_bounds`),
+    the sum scaled by 1 + 1e-5 because float32 rounding of this test scales with it."""
+    d = x - fibre_center[f]
+    bound = (reach + fibre_bound[f]) * 1.00001
+    return wp.dot(d, d) > bound * bound
+
+
 @wp.struct
 class CandidateContact:
     """One particle-fibre candidate's contact (:func:`candidate_contact_func`): ``touching``
@@ -107,11 +130,7 @@ def candidate_contact_func(tangential: str, rolling: bool, periodic: bool, preci
         xi = xi0
         if wp.static(periodic):
             xi = xi0 - image_shift(image, period)
-        # segment s of fibre f = s // segments_per_fibre joins nodes a and a + 1,
-        # a = f (segments_per_fibre + 1) + s mod segments_per_fibre = s + f (FibreSystem
-        # stores each fibre's nodes contiguously): arithmetic, not a load that the node
-        # loads would wait for (on the GPU this is a chain of dependent loads)
-        a = s + s // segments_per_fibre
+        a = segment_node_a(code, segments_per_fibre)
         b = a + 1
         ab = xb - xa
         t = segment_parameter(xi, xa, ab)
@@ -292,8 +311,7 @@ def make_particle_fibre_kernel(
         force = wp.vec3(0.0)
         torque = wp.vec3(0.0)
         rolling_budget = float(0.0)
-        count = int(0)
-        contacts = int(0)
+        count = int(0)  # the contact slots filled (and the contacts counted)
         first_slot = i * candidate_capacity
         # the pipeline (prefetch): candidate k's code, nodes and radius, candidate k + 1's
         # code, nodes and radius; candidate k + 2's code
@@ -302,13 +320,12 @@ def make_particle_fibre_kernel(
         next_xb = wp.vec3(0.0)
         next_rf = float(0.0)
         after_code = int(1)
-        if wp.static(prefetch):
-            if n_candidates > 0:
-                next_code = candidate[first_slot]
-                na = next_code // 3 + (next_code // 3) // segments_per_fibre
-                next_xa = node_position[na]
-                next_xb = node_position[na + 1]
-                next_rf = node_radius[na]
+        if wp.static(prefetch):  # (n_candidates > 0: the early exit above)
+            next_code = candidate[first_slot]
+            na = segment_node_a(next_code, segments_per_fibre)
+            next_xa = node_position[na]
+            next_xb = node_position[na + 1]
+            next_rf = node_radius[na]
             if n_candidates > 1:
                 after_code = candidate[first_slot + 1]
         for slot in range(n_candidates):
@@ -323,7 +340,7 @@ def make_particle_fibre_kernel(
                 rf = next_rf
                 if slot + 1 < n_candidates:  # issue candidate k + 1's loads now
                     next_code = after_code
-                    na = next_code // 3 + (next_code // 3) // segments_per_fibre
+                    na = segment_node_a(next_code, segments_per_fibre)
                     next_xa = node_position[na]
                     next_xb = node_position[na + 1]
                     next_rf = node_radius[na]
@@ -331,7 +348,7 @@ def make_particle_fibre_kernel(
                     after_code = candidate[first_slot + slot + 2]
             else:
                 code = candidate[first_slot + slot]
-                na = code // 3 + (code // 3) // segments_per_fibre
+                na = segment_node_a(code, segments_per_fibre)
                 xa = node_position[na]
                 xb = node_position[na + 1]
                 rf = node_radius[na]
@@ -350,7 +367,6 @@ def make_particle_fibre_kernel(
                     slot_segment_out[i * capacity + count] = contact.segment
                     spring_out[i * capacity + count] = contact.spring
                     count += 1
-                    contacts += 1
                     force += contact.force
                     torque += contact.torque
                     if wp.static(rolling):
@@ -358,7 +374,7 @@ def make_particle_fibre_kernel(
                     add_contact_node_loads(contact, node_external_force, node_external_torque)
         clear_contact_slots(i, count, capacity, slot_segment_out)
         add_particle_contact_sums(
-            i, force, torque, rolling_budget, contacts,
+            i, force, torque, rolling_budget, count,
             particle_force, particle_torque, particle_rolling, particle_contacts,
         )  # fmt: skip
 
@@ -439,7 +455,7 @@ def make_particle_fibre_two_pass_kernels(
         if k - i * candidate_capacity >= candidate_count[i]:
             return
         code = candidate[k]
-        a = code // 3 + (code // 3) // segments_per_fibre
+        a = segment_node_a(code, segments_per_fibre)
         p = particle_material[i] * pairs.material_count + fibre_material
         contact = contact_of(
             code, node_position[a], node_position[a + 1], node_radius[a],
@@ -533,17 +549,6 @@ def node_moved_clear_loads(
 
 
 @wp.kernel
-def segment_midpoints(
-    node_position: wp.array(dtype=wp.vec3),
-    segment_node_a: wp.array(dtype=int),
-    segment_node_b: wp.array(dtype=int),
-    midpoint: wp.array(dtype=wp.vec3),
-):
-    s = wp.tid()
-    midpoint[s] = 0.5 * (node_position[segment_node_a[s]] + node_position[segment_node_b[s]])
-
-
-@wp.kernel
 def fibre_bounds(
     # state in
     node_position: wp.array(dtype=wp.vec3),
@@ -555,8 +560,8 @@ def fibre_bounds(
     fibre_bound: wp.array(dtype=float),
 ):
     """One thread per fibre f (nodes f (S + 1) .. f (S + 1) + S, segments f S .. f S + S - 1,
-    S = ``segments_per_fibre``): the segment midpoints m_s = (x_a + x_b) / 2 [m] (the values
-    of :func:`segment_midpoints`), their mean c_f [m] and the bounding radius R_f = max_s |m_s
+    S = ``segments_per_fibre``): the segment midpoints m_s = (x_a + x_b) / 2 [m] (which the
+    grid search files too), their mean c_f [m] and the bounding radius R_f = max_s |m_s
     - c_f| [m], padded by 1e-5 (R_f + |c_f|) so that float32 rounding of the distance tests
     cannot let the fibre test reject a segment the segment test would keep (1e-5 |c_f| is
     80-170 ulps of a coordinate; the tests scale reach + R_f by 1 + 1e-5 as well)."""
@@ -739,11 +744,8 @@ def _make_candidate_kernels(periodic: bool, precision: str, search: str, fibre_b
                     )  # fmt: skip
             else:
                 for f in range(fibre_center.shape[0]):
-                    d = xi - fibre_center[f]
-                    # (1 + 1e-5): float32 rounding of this test scales with reach + R_f too
-                    bound = (reach + fibre_bound[f]) * 1.00001
-                    if wp.dot(d, d) > bound * bound:
-                        continue  # no segment of fibre f within reach
+                    if fibre_out_of_reach(xi, fibre_center, fibre_bound, f, reach):
+                        continue
                     for k in range(segments_per_fibre):
                         s = f * segments_per_fibre + k
                         count = offer_candidate(
@@ -833,10 +835,8 @@ def _make_split_candidate_kernels(periodic: bool, precision: str, fibre_bounds: 
                 for kk in range(k, u_end):
                     unit = kk - image_index * units
                     if wp.static(fibre_bounds):
-                        dc = xi - fibre_center[unit]
-                        bound = (reach + fibre_bound[unit]) * 1.00001  # as the one-lane walk
-                        if wp.dot(dc, dc) > bound * bound:
-                            continue  # no segment of this fibre within reach
+                        if fibre_out_of_reach(xi, fibre_center, fibre_bound, unit, reach):
+                            continue
                     for sk in range(per_unit):
                         sg = unit * per_unit + sk
                         d = xi - midpoint[sg]

@@ -25,8 +25,6 @@ FIBRE_SLOTS = 8
 MAX_FIBRE_SLOTS = 64
 # fibre segments listed per particle (Verlet list); grows on overflow up to the maximum
 FIBRE_CANDIDATES = 32
-#: the particle-fibre contact kernels' inputs, model to dt (FibreCoupling.couple)
-CONTACT_INPUTS = 22
 MAX_FIBRE_CANDIDATES = 512
 
 
@@ -273,8 +271,6 @@ class FibreCoupling:
             dev,
         )
         self._kernel = None
-        from .kernels.fibre_coupling import fibre_candidate_kernels, split_candidate_kernels
-
         periodic = sim.screw is not None and sim.screw.periodic
         # "auto": on CUDA the grid-free search where its particles x segments tests per build
         # stay few, under a conditional graph node (below): H100, default screw (8.0e6
@@ -289,15 +285,13 @@ class FibreCoupling:
             self.candidate_search = s.fibre_candidate_search
         self._periodic = periodic
         self._settings = s
-        self._fibre_bounds_test = True  # (fibre_bounds_test)
-        self._k_candidates = fibre_candidate_kernels(periodic, s.precision, self.candidate_search)
+        self.fibre_bounds_test = True  # selects the candidate kernels, one lane and split
         # CUDA: build the list under a conditional graph node (wp.capture_if) on the device
         # flag, as the CPU does, so the steps between builds launch none of it. For the
         # all_segments build only: with the hash grid inside, the H200 refused to instantiate
         # such a step graph (session 7); the all_segments build has only kernels in its body.
         # Measured in session 11 (above); benchmarks/gpu_suite.py "conditional" A/Bs it.
         self.conditional_build_on_cuda = self.candidate_search == "all_segments"
-        self._k_split_candidates = split_candidate_kernels(periodic, s.precision, True)
         self._split_candidate_build = False  # (split_candidate_build)
         self._lane_count: wp.array | None = None
         # CUDA: the all-segments build in lanes (H100, session 15: 0.1252, 0.1252 against
@@ -376,7 +370,7 @@ class FibreCoupling:
         from .kernels.fibre_coupling import fibre_candidate_kernels, split_candidate_kernels
 
         self._fibre_bounds_test = bool(on)
-        precision = "float64" if self.candidates.position_dtype == wp.vec3d else "float32"
+        precision = self._settings.precision
         self._k_candidates = fibre_candidate_kernels(
             self._periodic, precision, self.candidate_search, self._fibre_bounds_test
         )
@@ -426,7 +420,9 @@ class FibreCoupling:
         st, md = sim.state, sim.model
         cl = self._update_candidates(sim, particles_tested)  # zeroes the node loads too
         src, dst = self.current, 1 - self.current
-        common = [
+        # the contact kernels' model, state in and parameters, then their outputs: the contact
+        # slots and the particle sums (the node loads follow per range: _contact_one_pass)
+        inputs = [
             md.particle_radius,
             md.particle_mass,
             md.particle_material,
@@ -449,6 +445,8 @@ class FibreCoupling:
             self.capacity,
             sim.period,
             sim.dt if history_dt is None else history_dt,
+        ]
+        outputs = [
             self.slot_segment[dst],
             self.spring[dst],
             st.particle_force,
@@ -458,9 +456,9 @@ class FibreCoupling:
         ]
         main = [fs.node_external_force, fs.node_external_torque]
         if self._two_pass_kernels is not None:
-            self._contact_two_pass(sim, common, main)
+            self._contact_two_pass(sim, inputs, outputs, main)
         else:
-            self._contact_one_pass(sim, common, main)
+            self._contact_one_pass(sim, [*inputs, *outputs], main)
         # the overflow flag is sticky: read (and cleared) when the simulation reads its other
         # flags, every step on the CPU, every check_interval steps on the GPU
         over, who = 0, 0
@@ -491,26 +489,22 @@ class FibreCoupling:
             )
         self.current = dst
 
-    def _contact_two_pass(self, sim: Simulation, common: list, main: list) -> None:
+    def _contact_two_pass(self, sim: Simulation, inputs: list, outputs: list, main: list) -> None:
         """The contact kernels of ``two_pass_contact``: a thread per candidate slot (its
-        contact, its node loads, its particle loads into the scratch), then a thread per
-        particle (its contact slots and load sums). ``common``: the one-pass kernel's
-        arguments up to its particle sums (see :meth:`couple`)."""
+        contact, its node loads ``main``, its particle loads into the scratch), then a thread
+        per particle (its contact slots and load sums, ``outputs``); ``inputs`` as the
+        one-pass kernel's (see :meth:`couple`)."""
         cl = self.candidates
         n = sim.model.particle_count
         per_candidate, gather = self._two_pass_kernels
-        # the one-pass kernel's arguments (couple): its inputs up to dt, then its contact
-        # slots and particle sums
-        if len(common) != CONTACT_INPUTS + 6:
-            raise RuntimeError(f"contact arguments: {len(common)}, expected {CONTACT_INPUTS + 6}")
-        inputs, outputs = common[:CONTACT_INPUTS], common[CONTACT_INPUTS:]
         sim.launcher.run(per_candidate, n * cl.capacity, [*inputs, cl.scratch, *main])
         gather_inputs = [cl.candidate_count, cl.capacity, cl.scratch, self.capacity]
         sim.launcher.run(gather, n, [*gather_inputs, *outputs, self.overflow])
 
     def _contact_one_pass(self, sim: Simulation, common: list, main: list) -> None:
-        """The one-pass contact kernel over the particles (split over CPU threads, each range
-        past the first scattering its node loads into its own arrays, added in range order)."""
+        """The one-pass contact kernel over the particles, ``common`` its arguments up to the
+        node loads ``main`` (split over CPU threads, each range past the first scattering its
+        node loads into its own arrays, added in range order)."""
         from .kernels.fibre_coupling import add_node_loads
 
         fs = self.system
@@ -619,32 +613,21 @@ class FibreCoupling:
         return cl
 
     def _build_candidates(self, sim: Simulation) -> None:
-        """Segment midpoints (and the fibres' bounding spheres, all-segments search), their
-        hash grid (grid search) and the candidate lists (kernels/fibre_coupling.py
+        """Segment midpoints and the fibres' bounding spheres, the midpoints' hash grid (grid
+        search) and the candidate lists (kernels/fibre_coupling.py
         ``fibre_candidates``), then the fibre nodes' positions at this build. The candidate
         and snapshot kernels act only where ``rebuild`` is set, which is cleared last; the
         midpoints are rewritten either way (nothing else reads them)."""
-        from .kernels.fibre_coupling import (
-            clear_flag,
-            fibre_bounds,
-            fibre_node_snapshot,
-            segment_midpoints,
-        )
+        from .kernels.fibre_coupling import clear_flag, fibre_bounds, fibre_node_snapshot
 
         fs, cl = self.system, self.candidates
-        if self.candidate_search == "all_segments" and self._fibre_bounds_test:
-            # the midpoints and each fibre's bounding sphere, which the build tests first
-            sim.launcher.run(
-                fibre_bounds,
-                fs.fibre_count,
-                [fs.node_position, fs.segments, self.midpoint, self.fibre_center, self.fibre_bound],
-            )
-        else:
-            sim.launcher.run(
-                segment_midpoints,
-                self.segment_count,
-                [fs.node_position, fs.segment_node_a, fs.segment_node_b, self.midpoint],
-            )
+        # the midpoints, and each fibre's bounding sphere, which the all-segments build tests
+        # first (one thread per fibre, for every search: the grid files the midpoints)
+        sim.launcher.run(
+            fibre_bounds,
+            fs.fibre_count,
+            [fs.node_position, fs.segments, self.midpoint, self.fibre_center, self.fibre_bound],
+        )
         if self.candidate_search == "grid":
             self.grid.build(self.midpoint, self.cell)
         if self.split_candidate_build and self.candidate_search == "all_segments":
@@ -751,14 +734,12 @@ class FibreCoupling:
         self.system.accumulate_root_torque(self._torque_device)
         self._torque_steps += 1
 
-    def torque_sum_arguments(self) -> list | None:
+    def torque_sum_arguments(self) -> list:
         """:meth:`accumulate_torque` for a kernel that does the sum itself
-        (``pack_host_flags_and_torque``): its arguments (fibre_root_torque, fibre_count,
-        substeps, torque_sum), with the host's count advanced as accumulate_torque does; None
-        where the last advance ran no substep (then accumulate_torque adds nothing either)."""
+        (``pack_host_flags_and_torque``), after :meth:`advance_nodes` (which runs at least one
+        substep): its arguments (fibre_root_torque, fibre_count, substeps, torque_sum), with
+        the host's count advanced as accumulate_torque does."""
         fs = self.system
-        if fs._substeps_done == 0:
-            return None
         self._torque_steps += 1
         return [fs.fibre_root_torque, fs.fibre_count, int(fs._substeps_done), self._torque_device]
 

@@ -1869,8 +1869,6 @@ class Simulation:
             if n:
                 self._compute_forces()
         torque = fib.torque_sum_arguments() if fused_torque else None
-        if fused_torque and torque is None:
-            fib.accumulate_torque()  # (no substep ran: it adds nothing, counts the step)
         if self._lagged_checks:
             self._pack_host_flags(torque)
         self.step_count += 1
