@@ -6,6 +6,8 @@
         --variant order=lattice,settings.particle_sort=off \\
         --variant order=shuffled,settings.particle_sort=off \\
         --variant order=shuffled,settings.particle_sort=cells
+    python -m benchmarks.ab --checkpoint late.ckpt --warmup 50 --block 200 --rounds 4 \
+        --variant settings.pair_pass=batched --variant settings.pair_pass=gather
 
 Each ``--variant`` is a comma-separated list of ``key=value``: ``order`` (the spheres'
 numbering, benchmarks/peers/bed.py ``reorder``), ``settings.*`` / ``output.*`` scene overrides,
@@ -47,15 +49,27 @@ def parse_variant(text: str) -> dict:
     return out
 
 
-def build(n: int, variant: dict, threads: int, device: str):
+def build(n: int, variant: dict, threads: int, device: str, checkpoint: str | None = None):
+    """The variant's simulation: the bed of ``n`` spheres, or the state saved in
+    ``checkpoint`` (any scene, e.g. a settled screw) with the variant's ``settings.*``
+    execution settings (``Simulation.resume(scene=...)`` takes how, not what, is computed)."""
     import warpscrew as ws
     from benchmarks import settling_bed as sb
     from benchmarks.peers import bed as bedmod
 
-    bed = bedmod.reorder(bedmod.make_bed(n), str(variant.get("order", "lattice")))
-    over = {"output.every_steps": 10**9}
-    over.update({k: v for k, v in variant.items() if k.startswith(("settings.", "output."))})
-    sim = ws.Simulation(sb.build_scene(bed).with_overrides(over), device=device, threads=threads)
+    over = {k: v for k, v in variant.items() if k.startswith(("settings.", "output."))}
+    if checkpoint is not None:
+        if "order" in variant:
+            raise SystemExit("--variant order=...: not with --checkpoint (the state is saved)")
+        sim = ws.Simulation.resume(checkpoint, device=device, threads=threads)
+        if over:
+            scene = sim.scene.with_overrides(over)
+            sim = ws.Simulation.resume(checkpoint, device, scene=scene, threads=threads)
+    else:
+        bed = bedmod.reorder(bedmod.make_bed(n), str(variant.get("order", "lattice")))
+        over = {"output.every_steps": 10**9, **over}
+        scene = sb.build_scene(bed).with_overrides(over)
+        sim = ws.Simulation(scene, device=device, threads=threads)
     for key, value in variant.items():
         if key == "order" or key.startswith(("settings.", "output.")):
             continue
@@ -76,11 +90,15 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--threads", type=int, default=1)
     p.add_argument("--device", default="cpu")
     p.add_argument("--variant", action="append", required=True)
+    p.add_argument(
+        "--checkpoint", default=None,
+        help="resume every variant from this checkpoint instead of building the bed (--n unused)",
+    )  # fmt: skip
     a = p.parse_args(argv)
     variants = [parse_variant(v) for v in a.variant]
     sims = []
     for v in variants:
-        sim = build(a.n, v, a.threads, a.device)
+        sim = build(a.n, v, a.threads, a.device, a.checkpoint)
         sim.step(a.warmup)
         sim.synchronize()
         sims.append(sim)

@@ -6,6 +6,7 @@ when its kernel is done, so the host time is the kernel time; replayed launches,
 
     python -m benchmarks.cpu_profile --n 10000 --threads 1
     python -m benchmarks.cpu_profile --scene screw --warmup 300 --steps 200   # the default screw
+    python -m benchmarks.cpu_profile --checkpoint late.ckpt --warmup 50 --steps 500  # a saved state
 """
 
 from __future__ import annotations
@@ -31,6 +32,19 @@ def main() -> None:
         help="settings.cuda_graphs = false: every launch through wp.launch, so each is timed "
         "(replayed CPU graphs are timed as one; the step then carries Python's launch cost)",
     )  # fmt: skip
+    p.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="a scene override (settings.pair_pass=gather, ...); with --checkpoint, execution "
+        "settings only",
+    )
+    p.add_argument(
+        "--checkpoint", default=None,
+        help="resume this checkpoint (warpscrew run --checkpoint-every, Simulation."
+        "save_checkpoint) instead of building --scene: profiles a settled state",
+    )  # fmt: skip
     a = p.parse_args()
     import warp as wp
 
@@ -39,15 +53,29 @@ def main() -> None:
     from benchmarks.common import write_result
     from benchmarks.peers import bed as bedmod
 
-    if a.scene == "screw":
+    over = {}
+    for item in a.set:
+        key, sep, value = item.partition("=")
+        if not sep:
+            raise SystemExit(f"--set {item!r}: expected KEY=VALUE")
+        over[key] = value
+    if a.no_graphs:
+        over["settings.cuda_graphs"] = False
+    if a.checkpoint is not None:
+        scene = None
+    elif a.scene == "screw":
         from warpscrew.cli import DEFAULT_SCENE
 
         scene = ws.load_scene(DEFAULT_SCENE).with_overrides({"output.every_steps": 10**9})
     else:
         scene = sb.build_scene(bedmod.make_bed(a.n)).with_overrides({"output.every_steps": 10**9})
-    if a.no_graphs:
-        scene = scene.with_overrides({"settings.cuda_graphs": False})
-    sim = ws.Simulation(scene, device="cpu", threads=a.threads)
+    if a.checkpoint is not None:
+        sim = ws.Simulation.resume(a.checkpoint, device="cpu", threads=a.threads)
+        if over:  # execution settings: resume replaces the saved ones with them
+            scene = sim.scene.with_overrides(over)
+            sim = ws.Simulation.resume(a.checkpoint, "cpu", scene=scene, threads=a.threads)
+    else:
+        sim = ws.Simulation(scene.with_overrides(over), device="cpu", threads=a.threads)
     sim.step(a.warmup)
     t0 = time.perf_counter()
     sim.step(a.steps)

@@ -18,6 +18,7 @@ by (dim, threads), so a run is bitwise repeatable for a given thread count.
 
 from __future__ import annotations
 
+import functools
 import os
 import threading
 from collections import OrderedDict
@@ -399,6 +400,34 @@ def graphs_supported(device: Any) -> bool:
     to run the capture and replay logic on CI machines (Warp captures CPU launches too). For
     the CPU's default see :func:`cpu_step_graphs_default`."""
     return wp.get_device(device).is_cuda or os.environ.get("WARPSCREW_CPU_GRAPHS") == "1"
+
+
+@functools.cache
+def cpu_gathers_pay(cpuinfo: str = "/proc/cpuinfo") -> bool:
+    """Whether this host's vector gathers make the batched sphere-pair pass pay
+    (``settings.pair_pass = "auto"``, kernels/pair_batched.py): no on AMD family 0x17 (Zen,
+    Zen+, Zen 2), whose AVX2 gathers are microcoded, yes elsewhere, including hosts this
+    cannot read (no /proc/cpuinfo).
+
+    Measured (benchmarks/README.md, session 16): on an AMD EPYC of family 23 model 1 (Zen) the
+    settled default screw (step 20 000 checkpoint, ``benchmarks.ab``, 5 rounds in alternation)
+    ran 1.556e6 sphere-steps/s with the gather pass against 1.289e6 batched on one thread
+    (1.653e6 against 1.432e6 on two), and the 10k dense bed 2.807e6 against 2.683e6 (medians);
+    on the Intel Xeon of sessions 1-13 the batched pass halved the bed's pair time (1.47 ->
+    0.78 ms, session 11). Zen 2 (the rest of family 23) is included from its published gather
+    latencies, not measured here; Zen 3 and later (family 25+) keep the batched pass."""
+    try:
+        with open(cpuinfo) as f:
+            text = f.read(1 << 16)
+    except OSError:
+        return True
+    fields: dict[str, str] = {}
+    for line in text.splitlines():
+        if not line.strip():
+            break  # the first processor's block is enough
+        key, _, value = line.partition(":")
+        fields[key.strip()] = value.strip()
+    return not (fields.get("vendor_id") == "AuthenticAMD" and fields.get("cpu family") == "23")
 
 
 def cpu_step_graphs_default(device: Any) -> bool:

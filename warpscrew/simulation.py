@@ -1200,7 +1200,8 @@ class Simulation:
     def _resolve_pair_pass(self, cuda: bool) -> bool:
         """Whether the sphere pairs run batched (``settings.pair_pass``,
         kernels/pair_batched.py): "auto" where it applies (the CPU backend, a half list,
-        float32 positions, the mindlin tangential model), "batched" there or an error."""
+        float32 positions, the mindlin tangential model) and pays (a host whose vector
+        gathers are fast: parallel.cpu_gathers_pay), "batched" where it applies or an error."""
         s = self.scene.settings
         needs = {
             "the CPU backend": not cuda,
@@ -1217,7 +1218,11 @@ class Simulation:
                 f"'auto' or 'gather' for this run: the batched pass needs the CPU backend, a "
                 f"half list, float32 positions and the mindlin model; it lacks {lacking}",
             )
-        return s.pair_pass != "gather" and all(needs.values())
+        if s.pair_pass == "auto":
+            from .parallel import cpu_gathers_pay
+
+            return all(needs.values()) and cpu_gathers_pay()
+        return s.pair_pass == "batched"
 
     def _ensure_pair_entries(self) -> None:
         """The batched pass's flat entry map of the current list (kernels/pair_batched.py

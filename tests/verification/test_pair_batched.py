@@ -19,6 +19,7 @@ from test_threads import split
 import warpscrew as ws
 from warpscrew.contact import effective_youngs, hertz_max_overlap
 from warpscrew.errors import SceneError
+from warpscrew.parallel import cpu_gathers_pay
 
 
 def pair_state(sim: ws.Simulation) -> list[np.ndarray]:
@@ -65,11 +66,26 @@ def two_material_box(**settings) -> ws.Scene:
 
 
 def test_auto_picks_the_batched_pass_on_the_cpu_half_list() -> None:
-    assert ws.Simulation(packed_box("auto")).batched_pairs
+    # where this host's gathers pay (not AMD family 23: parallel.cpu_gathers_pay)
+    assert ws.Simulation(packed_box("auto")).batched_pairs == cpu_gathers_pay()
+    assert ws.Simulation(packed_box("auto", pair_pass="batched")).batched_pairs
     assert not ws.Simulation(packed_box("auto", pair_pass="gather")).batched_pairs
     assert not ws.Simulation(packed_box("full")).batched_pairs
     assert not ws.Simulation(packed_box("auto", precision="float64")).batched_pairs
     assert not ws.Simulation(packed_box("auto", tangential_model="coulomb")).batched_pairs
+
+
+@pytest.mark.parametrize(
+    ("vendor", "family", "pays"),
+    [("AuthenticAMD", "23", False), ("AuthenticAMD", "25", True), ("GenuineIntel", "6", True)],
+)
+def test_cpu_gathers_pay_reads_the_first_processor(tmp_path, vendor, family, pays) -> None:
+    """AMD family 23 (Zen 1/2, microcoded gathers) runs the gather pass; the others batch."""
+    info = tmp_path / "cpuinfo"
+    block = f"processor\t: {{}}\nvendor_id\t: {vendor}\ncpu family\t: {family}\nmodel\t\t: 1\n"
+    info.write_text(block.format(0) + "\n" + block.format(1))
+    assert cpu_gathers_pay.__wrapped__(str(info)) is pays
+    assert cpu_gathers_pay.__wrapped__(str(tmp_path / "absent")) is True  # unreadable: batch
 
 
 @pytest.mark.parametrize(
@@ -149,8 +165,8 @@ def test_periodic_screw_with_fibres_is_bitwise() -> None:
 def test_resumed_batched_run_is_bitwise_the_uninterrupted_one(tmp_path) -> None:
     """A checkpoint reloads the list in place: the entry map is made again from it."""
     path = tmp_path / "bed.ckpt"
-    whole = ws.Simulation(packed_box("half", n=343))
-    part = ws.Simulation(packed_box("half", n=343))
+    whole = ws.Simulation(packed_box("half", n=343, pair_pass="batched"))
+    part = ws.Simulation(packed_box("half", n=343, pair_pass="batched"))
     whole.step(400)
     part.step(150)
     part.save_checkpoint(str(path))
