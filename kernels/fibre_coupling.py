@@ -593,6 +593,34 @@ def add_node_loads(
     node_torque[k] = node_torque[k] + extra_torque[k]
 
 
+@wp.kernel
+def add_particle_fibre_loads(
+    # state in
+    candidate_count: wp.array(dtype=int),
+    fibre_force: wp.array(dtype=wp.vec3),
+    fibre_torque: wp.array(dtype=wp.vec3),
+    fibre_rolling: wp.array(dtype=float),
+    fibre_contacts: wp.array(dtype=int),
+    # outputs
+    particle_force: wp.array(dtype=wp.vec3),
+    particle_torque: wp.array(dtype=wp.vec3),
+    particle_rolling: wp.array(dtype=float),
+    particle_contacts: wp.array(dtype=int),
+):
+    """particle_* += fibre_* [N, N m, N m, -] where the particle has fibre candidates: the
+    fibre-contact sums that the contact kernel added to zeroed buffers while another CPU
+    thread formed the wall and pair loads (Simulation._step_tail). The contact kernel adds
+    nothing to a particle without candidates, and the buffers hold 0 + sum = sum, so this is
+    the same single addition per particle as the kernel's own (bitwise up to the sign of a
+    zero)."""
+    i = wp.tid()
+    if candidate_count[i] > 0:
+        particle_force[i] = particle_force[i] + fibre_force[i]
+        particle_torque[i] = particle_torque[i] + fibre_torque[i]
+        particle_rolling[i] = particle_rolling[i] + fibre_rolling[i]
+        particle_contacts[i] = particle_contacts[i] + fibre_contacts[i]
+
+
 @wp.kernel(enable_backward=False)
 def pack_host_flags_and_torque(
     # state in (sticky device flags, kernels/neighbours.py pack_host_flags)

@@ -186,6 +186,9 @@ class FibreCoupling:
         # the drive torque of the fibres is summed on the device, read at probe cadence
         self._torque_device = wp.zeros(1, dtype=wp.float64, device=sim.device)
         self._node_scatter: list[list[wp.array]] = []  # per-thread node loads (couple)
+        # the particles' fibre-contact loads while another CPU thread forms the wall and pair
+        # loads (couple(aside=True), add_particle_loads): force, torque, rolling, contacts
+        self._particle_loads: list[wp.array] = []
         self._torque_sum = 0.0
         self._torque_steps = 0
         self._build(sim)
@@ -405,12 +408,19 @@ class FibreCoupling:
 
     # ------------------------------------------------------------------------------------
     def couple(
-        self, sim: Simulation, history_dt: float | None = None, particles_tested: bool = False
+        self,
+        sim: Simulation,
+        history_dt: float | None = None,
+        particles_tested: bool = False,
+        aside: bool = False,
     ) -> None:
         """Particle-fibre contact at the current positions: adds to the particle forces and
         sets the fibres' external node loads for the next fibre advance. ``history_dt`` [s]:
         how far the tangential springs advance (default sim.dt; 0 at set-up);
-        ``particles_tested``: :meth:`test_particles` already ran for these positions."""
+        ``particles_tested``: :meth:`test_particles` already ran for these positions.
+        ``aside``: the particle loads go to zeroed buffers of this coupling instead, so that
+        it touches no particle load array while another CPU thread forms the wall and pair
+        loads; :meth:`add_particle_loads` adds them after (Simulation._step_tail)."""
         fs = self.system
         n = sim.model.particle_count
         if not n:
@@ -446,14 +456,14 @@ class FibreCoupling:
             sim.period,
             sim.dt if history_dt is None else history_dt,
         ]
-        outputs = [
-            self.slot_segment[dst],
-            self.spring[dst],
-            st.particle_force,
-            st.particle_torque,
-            st.particle_rolling,
-            st.particle_contacts,
-        ]
+        loads = [st.particle_force, st.particle_torque, st.particle_rolling, st.particle_contacts]
+        if aside:
+            if not self._particle_loads or self._particle_loads[0].shape[0] != n:
+                self._particle_loads = [wp.zeros_like(a) for a in loads]
+            for a in self._particle_loads:
+                a.zero_()
+            loads = self._particle_loads
+        outputs = [self.slot_segment[dst], self.spring[dst], *loads]
         main = [fs.node_external_force, fs.node_external_torque]
         if self._two_pass_kernels is not None:
             self._contact_two_pass(sim, inputs, outputs, main)
@@ -488,6 +498,25 @@ class FibreCoupling:
                 sim.period if periodic else None,
             )
         self.current = dst
+
+    def add_particle_loads(self, sim: Simulation) -> None:
+        """Adds the particle loads of the last ``couple(aside=True)`` to the particle load
+        arrays (kernels/fibre_coupling.py ``add_particle_fibre_loads``)."""
+        from .kernels.fibre_coupling import add_particle_fibre_loads
+
+        st = sim.state
+        sim.launcher.run(
+            add_particle_fibre_loads,
+            sim.model.particle_count,
+            [
+                self.candidates.candidate_count,
+                *self._particle_loads,
+                st.particle_force,
+                st.particle_torque,
+                st.particle_rolling,
+                st.particle_contacts,
+            ],
+        )
 
     def _contact_two_pass(self, sim: Simulation, inputs: list, outputs: list, main: list) -> None:
         """The contact kernels of ``two_pass_contact``: a thread per candidate slot (its

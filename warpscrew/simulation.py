@@ -163,6 +163,11 @@ class Simulation:
         # with the per-block fibre kernel, H200, 0.402 against 0.425 ms/step on one stream
         # (benchmarks/README.md); a no-op without fibres or on the CPU
         self.overlap_streams = True
+        # two CPU threads (_overlap_fibres): the particle-fibre coupling runs after the fibre
+        # advance on the advance's thread, beside the wall and pair forces, its particle loads
+        # added after the join (FibreCoupling.couple(aside=True)); off: after the join, on
+        # the main thread. Bitwise either way (tests/verification/test_threads.py)
+        self.couple_beside_pairs = True
         self._fibre_stream_cache = None
         # CUDA graphs of whole steps (_step_graph_key)
         self._step_graphs: dict[tuple, Any] = {}
@@ -1842,12 +1847,18 @@ class Simulation:
             # two CPU threads: the fibre advance (fibre arrays only) runs beside the
             # particles' wall and pair forces (particle arrays only); the coupling, which
             # reads both, waits for it. Disjoint writes: bitwise the sequential order.
-            advancing = self.launcher.submit(
-                fib.advance_nodes if fused_torque else fib.advance, self
-            )
+            # With couple_beside_pairs the coupling follows the advance on its thread,
+            # its particle loads set aside and added after the join (bitwise the same
+            # single addition per particle: FibreCoupling.add_particle_loads)
+            advance = fib.advance_nodes if fused_torque else fib.advance
+            aside = self.couple_beside_pairs
+            advancing = self.launcher.submit(self._advance_fibres_aside, advance, aside)
             self._particle_forces()
             advancing.result()
-            fib.couple(self, history_dt=self.dt)
+            if aside:
+                fib.add_particle_loads(self)
+            else:
+                fib.couple(self, history_dt=self.dt)
         elif fibres_forked or self._fibre_stream_due():
             # CUDA: the same split on two streams. The fibre sub-steps are a chain of small
             # latency-bound kernels on a few SMs, so the wall and pair kernels fill the rest
@@ -1878,6 +1889,14 @@ class Simulation:
             self._pack_host_flags(torque)
         self.step_count += 1
         self.time = self.step_count * self.dt
+
+    def _advance_fibres_aside(self, advance: Callable[[Simulation], None], couple: bool) -> None:
+        """The second CPU thread's part of a step (_step_tail): the fibre advance and, with
+        ``couple``, the particle-fibre coupling, which reads the particles' positions and
+        velocities (not written during the forces) and sets its particle loads aside."""
+        advance(self)
+        if couple:
+            self.fibres.couple(self, history_dt=self.dt, aside=True)
 
     def _deferred_check(self) -> bool:
         """Host checks at most every ``check_interval`` = K > 1 steps (the GPU's default): the

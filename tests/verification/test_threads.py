@@ -137,6 +137,32 @@ def test_fibre_advance_beside_the_particle_forces_is_bitwise() -> None:
     assert np.array_equal(one.results["drive_torque"], two.results["drive_torque"])
 
 
+def test_coupling_beside_the_pairs_is_bitwise_the_coupling_after_them() -> None:
+    """Two threads, no range split: with couple_beside_pairs the particle-fibre coupling
+    follows the fibre advance on the second thread while the main thread forms the wall and
+    pair loads, its particle loads set aside and added after the join, once per particle as
+    the contact kernel adds them (FibreCoupling.add_particle_loads). The run is bitwise the
+    one with the coupling after the join: every state array, the fibre nodes, the torque."""
+    # a screw section filling with 1000 particles: fibre contacts from step ~100 on
+    scene = ws.load_scene("flexible_screw").with_overrides(
+        {"fills.0.count": 1000, "output.every_steps": 10}
+    )
+    after, beside = ws.Simulation(scene, threads=2), ws.Simulation(scene, threads=2)
+    after.couple_beside_pairs = False
+    assert beside.couple_beside_pairs  # the default
+    assert beside.launcher.ranges(beside.model.particle_count) == 1  # no range split
+    after.step(250)
+    beside.step(250)
+    assert beside._overlap_fibres()
+    assert beside.fibres._particle_loads and not after.fibres._particle_loads
+    contacts = beside.fibres._particle_loads[3].numpy()
+    assert contacts.sum() > 0  # particles touch fibres: the set-aside loads were added
+    for name, a in after.state.arrays().items():
+        assert np.array_equal(a.numpy(), getattr(beside.state, name).numpy()), name
+    assert np.array_equal(after.fibre_nodes(), beside.fibre_nodes())
+    assert np.array_equal(after.results["drive_torque"], beside.results["drive_torque"])
+
+
 @wp.kernel
 def _scale_add(src: wp.array(dtype=float), factor: float, dst: wp.array(dtype=float), first: int):
     i = wp.tid() + first
