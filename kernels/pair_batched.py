@@ -237,17 +237,15 @@ for (int i = i0; i < i1; ++i) {
 
 
 @functools.cache
-def make_batched_pair_kernel(rolling: bool, loop_hint: str = "vectorize(assume_safety)"):
+def make_batched_pair_kernel(rolling: bool):
     """The batched pair kernel (cached per ``rolling``: the EDEM type-A budget on or off),
     one thread per block of ``block`` spheres: the law over the block's entries, then its
     scatter (module docstring). Its arguments: the one-pass kernel's
     (kernels/particle_pairs.py ``make_pair_kernel``) plus the entry map, ``block``, the
     sphere count, the batch and its stride; ``first``: the first block of this launch (CPU
     threads: warpscrew/parallel.py)."""
-    law = (
-        _LAW.replace("ROLLING_LAW", _ROLLING_LAW if rolling else "")
-        .replace("HERTZ_MINDLIN", HERTZ_MINDLIN_CPP)
-        .replace("vectorize(assume_safety)", loop_hint)
+    law = _LAW.replace("ROLLING_LAW", _ROLLING_LAW if rolling else "").replace(
+        "HERTZ_MINDLIN", HERTZ_MINDLIN_CPP
     )
     scatter = (
         _SCATTER.replace("ROLLING_SUM", "rb += out[9 * bs + e];" if rolling else "")
