@@ -597,28 +597,33 @@ def add_node_loads(
 def add_particle_fibre_loads(
     # state in
     candidate_count: wp.array(dtype=int),
+    # outputs (the buffers are zeroed as they are consumed)
     fibre_force: wp.array(dtype=wp.vec3),
     fibre_torque: wp.array(dtype=wp.vec3),
     fibre_rolling: wp.array(dtype=float),
     fibre_contacts: wp.array(dtype=int),
-    # outputs
     particle_force: wp.array(dtype=wp.vec3),
     particle_torque: wp.array(dtype=wp.vec3),
     particle_rolling: wp.array(dtype=float),
     particle_contacts: wp.array(dtype=int),
 ):
-    """particle_* += fibre_* [N, N m, N m, -] where the particle has fibre candidates: the
-    fibre-contact sums that the contact kernel added to zeroed buffers while another CPU
-    thread formed the wall and pair loads (Simulation._step_tail). The contact kernel adds
-    nothing to a particle without candidates, and the buffers hold 0 + sum = sum, so this is
-    the same single addition per particle as the kernel's own (bitwise up to the sign of a
-    zero)."""
+    """particle_* += fibre_* [N, N m, N m, -], then fibre_* = 0, where the particle has fibre
+    candidates: the fibre-contact sums that the contact kernel added to these zeroed buffers
+    while another CPU thread formed the wall and pair loads (Simulation._step_tail). The
+    contact kernel adds nothing to a particle without candidates (its entries stay zero), and
+    the buffers hold 0 + sum = sum, so this is the same single addition per particle as the
+    kernel's own (bitwise up to the sign of a zero). Zeroing here, not with a memset, keeps
+    the whole exchange in kernels that a CPU step graph holds."""
     i = wp.tid()
     if candidate_count[i] > 0:
         particle_force[i] = particle_force[i] + fibre_force[i]
         particle_torque[i] = particle_torque[i] + fibre_torque[i]
         particle_rolling[i] = particle_rolling[i] + fibre_rolling[i]
         particle_contacts[i] = particle_contacts[i] + fibre_contacts[i]
+        fibre_force[i] = wp.vec3(0.0)
+        fibre_torque[i] = wp.vec3(0.0)
+        fibre_rolling[i] = 0.0
+        fibre_contacts[i] = 0
 
 
 @wp.kernel(enable_backward=False)

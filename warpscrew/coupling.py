@@ -457,11 +457,9 @@ class FibreCoupling:
             sim.dt if history_dt is None else history_dt,
         ]
         loads = [st.particle_force, st.particle_torque, st.particle_rolling, st.particle_contacts]
-        if aside:
+        if aside:  # zero where add_particle_loads consumed them (no memset: graphs)
             if not self._particle_loads or self._particle_loads[0].shape[0] != n:
                 self._particle_loads = [wp.zeros_like(a) for a in loads]
-            for a in self._particle_loads:
-                a.zero_()
             loads = self._particle_loads
         outputs = [self.slot_segment[dst], self.spring[dst], *loads]
         main = [fs.node_external_force, fs.node_external_torque]
@@ -476,6 +474,8 @@ class FibreCoupling:
             over, who = (int(v) for v in self.overflow.numpy())
             self.overflow.zero_()
         if over:
+            for a in self._particle_loads:  # a step that fails adds no set-aside loads
+                a.zero_()
             x = st.particle_position.numpy()[who]
             who = sim.particle_index(who)
             raise CapacityError(
@@ -501,7 +501,8 @@ class FibreCoupling:
 
     def add_particle_loads(self, sim: Simulation) -> None:
         """Adds the particle loads of the last ``couple(aside=True)`` to the particle load
-        arrays (kernels/fibre_coupling.py ``add_particle_fibre_loads``)."""
+        arrays and zeroes them for the next (kernels/fibre_coupling.py
+        ``add_particle_fibre_loads``)."""
         from .kernels.fibre_coupling import add_particle_fibre_loads
 
         st = sim.state

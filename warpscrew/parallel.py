@@ -264,6 +264,22 @@ class Launcher:
             self._task = ThreadPoolExecutor(1)
         return self._task.submit(fn, *args)
 
+    def fork(self, aside: Callable[[], None], main: Callable[[], None]) -> None:
+        """``aside()`` on :meth:`submit`'s thread while this thread runs ``main()``; returns
+        when both are done (re-raising an error of either). The two must touch disjoint
+        arrays, so the result is bitwise ``aside(); main()``. Inside a segmented capture
+        each is captured into its own graph, and the replay runs the two graphs on the two
+        threads again (:meth:`SegmentedCapture.fork`); inside a plain capture they are
+        recorded one after the other."""
+        if self._capture is not None and not self._no_cut:
+            self._capture.fork(aside, main)
+            return
+        if self._pool is None or wp.get_device(self.device).is_capturing:
+            aside()
+            main()
+            return
+        _run_beside(self.submit(aside), main)
+
     def run(
         self, kernel: Any, dim: int, args: list, block_dim: int | None = None, part: int = 0
     ) -> None:
@@ -314,6 +330,14 @@ class Launcher:
             if pool is not None:
                 pool.shutdown(wait=True)
         self._pool = self._task = None
+
+
+def _run_beside(future: Future, main: Callable[[], None]) -> None:
+    """``main()`` on this thread, then wait for ``future`` (even when ``main`` fails)."""
+    try:
+        main()
+    finally:
+        future.result()
 
 
 class SegmentedGraph:
@@ -371,6 +395,30 @@ class SegmentedCapture:
         """End the current graph, put ``host_part`` after it and open the next graph."""
         self._end()
         self._parts.append(host_part)
+        self._begin()
+
+    def fork(self, aside: Callable[[], None], main: Callable[[], None]) -> None:
+        """End the current graph, capture ``aside`` and ``main`` into graphs of their own (on
+        this thread, one after the other: their host code runs once, here) and put a host
+        part after it that replays the two at once, ``aside``'s on the launcher's submit
+        thread (:meth:`Launcher.fork`); then open the next graph. A CPU graph replays
+        natively with the GIL released, so the two threads run at once without Python
+        between their launches."""
+        self._end()
+        launcher = self.launcher
+        graphs = []
+        launcher._capture = None
+        try:
+            for body in (aside, main):
+                with SegmentedCapture(launcher) as sub:
+                    body()
+                graphs.append(sub.graph)
+        finally:
+            launcher._capture = self
+        graph_aside, graph_main = graphs
+        self._parts.append(
+            lambda: _run_beside(launcher.submit(graph_aside.launch), graph_main.launch)
+        )
         self._begin()
 
     def __exit__(self, exc_type: Any, exc: Any, traceback: Any) -> None:

@@ -60,8 +60,9 @@ class Simulation:
         check_interval: steps between host reads of the device flags (guards, neighbour
             rebuild, contact overflow); default ``DEFAULT_GPU_CHECK_INTERVAL`` with lagged
             checks on CUDA, where each read synchronises, and on the CPU where its steps are
-            replayed from graphs (parallel.cpu_step_graphs_default; not a screw on several
-            threads, which advances its fibres beside the particle forces), else 1. With K > 1 the
+            replayed from graphs (parallel.cpu_step_graphs_default; a screw on several
+            threads too, its fibre part and particle forces as two graphs replayed at once:
+            parallel.SegmentedCapture.fork), else 1. With K > 1 the
             list is rebuilt ahead of need (see ``_deferred_check``), a guard or overflow is
             reported at the first check after it tripped (the message says so), and a list
             outrun between checks is counted in ``stale_list_steps`` and halves K. On CUDA
@@ -183,17 +184,13 @@ class Simulation:
             and not self._hash_grid_descriptors_alias()
         )
         # the CPU: steps replayed from CPU graphs with lagged host checks by default
-        # (check_interval 16, as on CUDA), where a step can be captured at all, except where
-        # two CPU threads advance the fibres beside the particle forces (_overlap_fibres),
-        # which a graph cannot hold: on the default screw (per-fibre kernel, in alternation)
-        # that overlap beat graphs, 2.44 against 2.91 ms/step (one thread: graphs 2.81, plain
-        # 2.98; session 13, benchmarks/README.md). Decided here, at this thread count.
-        fibre_overlap = self.fibres is not None and self.threads > 1
+        # (check_interval 16, as on CUDA), where a step can be captured at all. Where two CPU
+        # threads advance the fibres beside the particle forces (_overlap_fibres) the two
+        # parts are graphs of their own, replayed on the two threads (Launcher.fork; until
+        # session 16 such steps ran plain: on the default screw that overlap beat one-thread
+        # graphs, 2.44 against 2.91 ms/step, session 13). Decided here, at this thread count.
         cpu_graphs = (
-            graphable
-            and not self._check_interval_given
-            and not fibre_overlap
-            and cpu_step_graphs_default(self.device)
+            graphable and not self._check_interval_given and cpu_step_graphs_default(self.device)
         )
         self._cpu_step_graphs = cpu_graphs
         if cpu_graphs:
@@ -1137,13 +1134,13 @@ class Simulation:
     def _overlap_fibres(self) -> bool:
         """Whether this step advances the fibres on a second CPU thread while the particle
         forces are computed (warpscrew/parallel.py): CPU with >= 2 threads, fibres and
-        particles, every kernel compiled (not the first step), no graph capture."""
+        particles, every kernel compiled (not the first step). In a step graph the two
+        parts are graphs of their own, replayed on the two threads (Launcher.fork)."""
         return (
             self.fibres is not None
             and self.launcher.threads > 1
             and self.model.particle_count > 0
             and self.step_count > 0
-            and not self._step_graphs_on
             and not wp.get_device(self.device).is_cuda
         )
 
@@ -1850,11 +1847,13 @@ class Simulation:
             # With couple_beside_pairs the coupling follows the advance on its thread,
             # its particle loads set aside and added after the join (bitwise the same
             # single addition per particle: FibreCoupling.add_particle_loads)
+            # In a step graph the two parts are graphs replayed on the two threads
+            # (parallel.SegmentedCapture.fork).
             advance = fib.advance_nodes if fused_torque else fib.advance
             aside = self.couple_beside_pairs
-            advancing = self.launcher.submit(self._advance_fibres_aside, advance, aside)
-            self._particle_forces()
-            advancing.result()
+            self.launcher.fork(
+                lambda: self._advance_fibres_aside(advance, aside), self._particle_forces
+            )
             if aside:
                 fib.add_particle_loads(self)
             else:

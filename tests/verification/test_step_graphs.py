@@ -20,6 +20,7 @@ import warp as wp
 from test_pair_list import packed_box
 
 import warpscrew as ws
+from warpscrew.parallel import SegmentedGraph
 
 
 @pytest.fixture
@@ -83,7 +84,8 @@ def test_bed_steps_from_graphs_are_bitwise_the_plain_steps(cpu_graphs, pair_list
     # half: the CPU's batched pair pass, whose entry map is reallocated when the settling
     # box's entries outgrow it; the graphs must follow (they replayed freed arrays before
     # the map's addresses joined the key, session 12)
-    scene = packed_box(pair_list)
+    # (named: "auto" takes the gather pass on hosts whose gathers are slow, cpu_gathers_pay)
+    scene = packed_box(pair_list, **({"pair_pass": "batched"} if pair_list == "half" else {}))
     plain = ws.Simulation(scene.with_overrides({"settings.cuda_graphs": False}), check_interval=8)
     graphed = ws.Simulation(scene, check_interval=8)
     assert graphed._step_graphs_on and graphed.fibres is None
@@ -195,22 +197,36 @@ def test_cpu_runs_replay_step_graphs_by_default(monkeypatch):
     assert not every._step_graphs_on and not every.lagged_checks
     two = ws.Simulation(box, threads=2)
     assert two._step_graphs_on and two.lagged_checks and two.check_interval == 16
-    # a screw: graphs on one thread; on two the fibres advance beside the particle forces
-    # instead, plainly, with every-step checks (the faster of the two there)
+    # a screw: graphs on one thread; on two the fibres advance beside the particle forces,
+    # and in a step graph the two parts are graphs replayed on the two threads
+    # (parallel.SegmentedCapture.fork); with every-step checks, plainly
     screw = small_screw(True, "per_fibre")
     assert ws.Simulation(screw, threads=1)._step_graphs_on
     overlapped = ws.Simulation(screw, threads=2)
-    assert not overlapped._step_graphs_on and overlapped.check_interval == 1
-    submitted = []
-    submit = overlapped.launcher.submit
+    plain = ws.Simulation(screw, threads=2, check_interval=1)
+    assert overlapped._step_graphs_on and overlapped.check_interval == 16
+    assert not plain._step_graphs_on
+    submitted: dict[int, list] = {id(overlapped): [], id(plain): []}
+    for sim in (overlapped, plain):
+        submit, seen = sim.launcher.submit, submitted[id(sim)]
 
-    def spy(fn, *args):
-        submitted.append(fn)
-        return submit(fn, *args)
+        def spy(fn, *args, _submit=submit, _seen=seen):
+            _seen.append(fn)
+            return _submit(fn, *args)
 
-    overlapped.launcher.submit = spy
-    overlapped.step(3)
-    assert submitted == [overlapped.fibres.advance] * 2  # steps 2 and 3 ran the overlap
+        sim.launcher.submit = spy
+        sim.step(40)
+    # steps 1-39 ran the overlap: plain ones submit the fibre part, replays its graph
+    assert len(submitted[id(plain)]) == 39
+    assert not any(
+        isinstance(getattr(fn, "__self__", None), SegmentedGraph) for fn in submitted[id(plain)]
+    )
+    replays = [
+        fn
+        for fn in submitted[id(overlapped)]
+        if isinstance(getattr(fn, "__self__", None), SegmentedGraph)
+    ]
+    assert overlapped._step_graphs and len(replays) > 20 and len(submitted[id(overlapped)]) == 39
     contact = small_screw(True, "per_fibre").with_overrides({"settings.fibre_fibre_contact": True})
     assert not ws.Simulation(contact, threads=1)._step_graphs_on
     monkeypatch.setenv("WARPSCREW_CPU_GRAPHS", "0")

@@ -148,15 +148,26 @@ def test_coupling_beside_the_pairs_is_bitwise_the_coupling_after_them() -> None:
         {"fills.0.count": 1000, "output.every_steps": 10}
     )
     after, beside = ws.Simulation(scene, threads=2), ws.Simulation(scene, threads=2)
+    one = ws.Simulation(scene, threads=1)
     after.couple_beside_pairs = False
     assert beside.couple_beside_pairs  # the default
     assert beside.launcher.ranges(beside.model.particle_count) == 1  # no range split
-    after.step(250)
-    beside.step(250)
+    for sim in (after, beside, one):
+        sim.step(250)
     assert beside._overlap_fibres()
+    # the steps replayed from graphs, the two parts as graphs on the two threads
+    # (parallel.SegmentedCapture.fork) where CPU graphs are on, as by default
+    if one._step_graphs_on:
+        assert beside._step_graphs_on and beside._step_graphs
+    # the one-thread run, sequential, is the same run
+    for name, a in one.state.arrays().items():
+        assert np.array_equal(a.numpy(), getattr(beside.state, name).numpy()), name
+    assert np.array_equal(one.results["drive_torque"], beside.results["drive_torque"])
     assert beside.fibres._particle_loads and not after.fibres._particle_loads
-    contacts = beside.fibres._particle_loads[3].numpy()
-    assert contacts.sum() > 0  # particles touch fibres: the set-aside loads were added
+    # particles touch fibres (their reactions load the nodes): set-aside loads were added
+    assert np.abs(beside.fibres.system.node_external_force.numpy()).sum() > 0.0
+    # and consumed: add_particle_fibre_loads zeroes the buffers for the next step
+    assert not any(np.any(a.numpy()) for a in beside.fibres._particle_loads)
     for name, a in after.state.arrays().items():
         assert np.array_equal(a.numpy(), getattr(beside.state, name).numpy()), name
     assert np.array_equal(after.fibre_nodes(), beside.fibre_nodes())
