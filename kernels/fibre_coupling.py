@@ -616,10 +616,17 @@ def add_particle_fibre_loads(
     the whole exchange in kernels that a CPU step graph holds."""
     i = wp.tid()
     if candidate_count[i] > 0:
-        particle_force[i] = particle_force[i] + fibre_force[i]
-        particle_torque[i] = particle_torque[i] + fibre_torque[i]
-        particle_rolling[i] = particle_rolling[i] + fibre_rolling[i]
-        particle_contacts[i] = particle_contacts[i] + fibre_contacts[i]
+        add_particle_contact_sums(
+            i,
+            fibre_force[i],
+            fibre_torque[i],
+            fibre_rolling[i],
+            fibre_contacts[i],
+            particle_force,
+            particle_torque,
+            particle_rolling,
+            particle_contacts,
+        )
         fibre_force[i] = wp.vec3(0.0)
         fibre_torque[i] = wp.vec3(0.0)
         fibre_rolling[i] = 0.0
