@@ -593,7 +593,7 @@ def add_node_loads(
     node_torque[k] = node_torque[k] + extra_torque[k]
 
 
-@wp.kernel
+@wp.kernel(enable_backward=False)
 def add_particle_fibre_loads(
     # state in
     candidate_count: wp.array(dtype=int),
@@ -612,8 +612,8 @@ def add_particle_fibre_loads(
     while another CPU thread formed the wall and pair loads (Simulation._step_tail). The
     contact kernel adds nothing to a particle without candidates (its entries stay zero), and
     the buffers hold 0 + sum = sum, so this is the same single addition per particle as the
-    kernel's own (bitwise up to the sign of a zero). Zeroing here, not with a memset, keeps
-    the whole exchange in kernels that a CPU step graph holds."""
+    kernel's own (bitwise up to the sign of a zero). Zeroing here saves a memset pass over
+    the buffers."""
     i = wp.tid()
     if candidate_count[i] > 0:
         add_particle_contact_sums(

@@ -457,7 +457,7 @@ class FibreCoupling:
             sim.dt if history_dt is None else history_dt,
         ]
         loads = [st.particle_force, st.particle_torque, st.particle_rolling, st.particle_contacts]
-        if aside:  # zero where add_particle_loads consumed them (no memset: graphs)
+        if aside:  # zero where add_particle_loads consumed them (one pass instead of two)
             if not self._particle_loads or self._particle_loads[0].shape[0] != n:
                 self._particle_loads = [wp.zeros_like(a) for a in loads]
             loads = self._particle_loads
@@ -474,8 +474,7 @@ class FibreCoupling:
             over, who = (int(v) for v in self.overflow.numpy())
             self.overflow.zero_()
         if over:
-            for a in self._particle_loads:  # a step that fails adds no set-aside loads
-                a.zero_()
+            self.discard_particle_loads()  # a step that fails adds no set-aside loads
             x = st.particle_position.numpy()[who]
             who = sim.particle_index(who)
             raise CapacityError(
@@ -498,6 +497,12 @@ class FibreCoupling:
                 sim.period if periodic else None,
             )
         self.current = dst
+
+    def discard_particle_loads(self) -> None:
+        """Zero the set-aside particle loads of a ``couple(aside=True)`` whose step failed
+        before :meth:`add_particle_loads` consumed them."""
+        for a in self._particle_loads:
+            a.zero_()
 
     def add_particle_loads(self, sim: Simulation) -> None:
         """Adds the particle loads of the last ``couple(aside=True)`` to the particle load

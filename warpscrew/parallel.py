@@ -333,11 +333,17 @@ class Launcher:
 
 
 def _run_beside(future: Future, main: Callable[[], None]) -> None:
-    """``main()`` on this thread, then wait for ``future`` (even when ``main`` fails)."""
+    """``main()`` on this thread, then wait for ``future``, even when ``main`` fails: then
+    its error is raised (chained to the other thread's, if that failed too)."""
     try:
         main()
-    finally:
-        future.result()
+    except BaseException as main_error:
+        try:
+            future.result()
+        except BaseException as other:
+            raise main_error from other
+        raise
+    future.result()
 
 
 class SegmentedGraph:
@@ -454,8 +460,10 @@ def graphs_supported(device: Any) -> bool:
 def cpu_gathers_pay(cpuinfo: str = "/proc/cpuinfo") -> bool:
     """Whether this host's vector gathers make the batched sphere-pair pass pay
     (``settings.pair_pass = "auto"``, kernels/pair_batched.py): no on AMD family 0x17 (Zen,
-    Zen+, Zen 2), whose AVX2 gathers are microcoded, yes elsewhere, including hosts this
-    cannot read (no /proc/cpuinfo).
+    Zen+, Zen 2) and Hygon family 0x18 (a Zen 1 core), whose AVX2 gathers are microcoded, yes
+    elsewhere, including hosts this cannot read (no /proc/cpuinfo). The choice follows the
+    host, so a checkpoint resumed on another CPU may take the other pass: bitwise the same
+    on one thread and wherever the pairs are not split over threads.
 
     Measured (benchmarks/README.md, session 16): on an AMD EPYC of family 23 model 1 (Zen) the
     settled default screw (step 20 000 checkpoint, ``benchmarks.ab``, 5 rounds in alternation)
@@ -475,7 +483,9 @@ def cpu_gathers_pay(cpuinfo: str = "/proc/cpuinfo") -> bool:
             break  # the first processor's block is enough
         key, _, value = line.partition(":")
         fields[key.strip()] = value.strip()
-    return not (fields.get("vendor_id") == "AuthenticAMD" and fields.get("cpu family") == "23")
+    vendor, family = fields.get("vendor_id"), fields.get("cpu family")
+    # Hygon Dhyana (family 24) is a Zen 1 core
+    return (vendor, family) not in (("AuthenticAMD", "23"), ("HygonGenuine", "24"))
 
 
 def cpu_step_graphs_default(device: Any) -> bool:

@@ -1456,6 +1456,9 @@ class Simulation:
                 fib.spring[0].ptr,
                 fib.spring[1].ptr,
                 fib.system.graph_version,
+                # two CPU threads: where the coupling runs and its set-aside particle loads
+                self.couple_beside_pairs and self._overlap_fibres(),
+                tuple(a.ptr for a in fib._particle_loads),
             )
         return key
 
@@ -1851,9 +1854,15 @@ class Simulation:
             # (parallel.SegmentedCapture.fork).
             advance = fib.advance_nodes if fused_torque else fib.advance
             aside = self.couple_beside_pairs
-            self.launcher.fork(
-                lambda: self._advance_fibres_aside(advance, aside), self._particle_forces
-            )
+            try:
+                self.launcher.fork(
+                    lambda: self._advance_fibres_aside(advance, aside), self._particle_forces
+                )
+            except BaseException:
+                # a failed (or interrupted) step must not leave set-aside loads that the next
+                # step's contact kernel would add to
+                fib.discard_particle_loads()
+                raise
             if aside:
                 fib.add_particle_loads(self)
             else:
@@ -2124,9 +2133,10 @@ class Simulation:
         """Use ``threads`` CPU threads from now on (None: ``WARPSCREW_THREADS`` or every
         available core; CUDA: always 1). Results are bitwise repeatable for a given count;
         another count changes the order of some float32 sums (warpscrew/parallel.py). Step
-        graphs and the check interval stay as chosen at construction (so a screw built on
-        one thread keeps its graphs on two, without the fibre overlap; build it with the
-        thread count it will run on); the graphs are captured again for the new count."""
+        graphs and the check interval stay as chosen at construction (a screw built on one
+        thread keeps its graphs on two, now with the fibre part and the particle forces as
+        two graphs replayed on the two threads); the graphs are captured again for the new
+        count."""
         from .parallel import Launcher, resolve_threads
 
         old = getattr(self, "launcher", None)

@@ -77,10 +77,16 @@ def test_auto_picks_the_batched_pass_on_the_cpu_half_list() -> None:
 
 @pytest.mark.parametrize(
     ("vendor", "family", "pays"),
-    [("AuthenticAMD", "23", False), ("AuthenticAMD", "25", True), ("GenuineIntel", "6", True)],
+    [
+        ("AuthenticAMD", "23", False),
+        ("HygonGenuine", "24", False),
+        ("AuthenticAMD", "25", True),
+        ("GenuineIntel", "6", True),
+    ],
 )
 def test_cpu_gathers_pay_reads_the_first_processor(tmp_path, vendor, family, pays) -> None:
-    """AMD family 23 (Zen 1/2, microcoded gathers) runs the gather pass; the others batch."""
+    """AMD family 23 and Hygon 24 (Zen 1/2, microcoded gathers) run the gather pass; the
+    others batch."""
     info = tmp_path / "cpuinfo"
     block = f"processor\t: {{}}\nvendor_id\t: {vendor}\ncpu family\t: {family}\nmodel\t\t: 1\n"
     info.write_text(block.format(0) + "\n" + block.format(1))

@@ -122,8 +122,9 @@ def test_thread_count_errors(monkeypatch: pytest.MonkeyPatch) -> None:
 
 def test_fibre_advance_beside_the_particle_forces_is_bitwise() -> None:
     """Two threads on a screw too small to split any launch: the only parallel work is the
-    fibre advance on a second thread beside the wall and pair forces (Simulation.
-    _overlap_fibres). They write disjoint arrays, so the run is bitwise the one-thread run."""
+    fibre part (the advance, then the coupling: couple_beside_pairs) on a second thread
+    beside the wall and pair forces (Simulation._overlap_fibres; from step graphs where CPU
+    graphs are on). They write disjoint arrays, so the run is bitwise the one-thread run."""
     scene = screw_pitch()
     one = ws.Simulation(scene, threads=1)
     two = ws.Simulation(scene, threads=2)
@@ -172,6 +173,28 @@ def test_coupling_beside_the_pairs_is_bitwise_the_coupling_after_them() -> None:
         assert np.array_equal(a.numpy(), getattr(beside.state, name).numpy()), name
     assert np.array_equal(after.fibre_nodes(), beside.fibre_nodes())
     assert np.array_equal(after.results["drive_torque"], beside.results["drive_torque"])
+
+
+def test_a_failed_step_discards_the_set_aside_fibre_loads() -> None:
+    """A step that fails after the coupling set its particle loads aside (here the wall and
+    pair part raises) must not leave them for the next step's contact kernel to add to."""
+    scene = ws.load_scene("flexible_screw").with_overrides(
+        {"fills.0.count": 1000, "output.every_steps": 10}
+    )
+    sim = ws.Simulation(scene, threads=2, check_interval=1)  # plain steps
+    sim.step(200)
+    assert np.abs(sim.fibres.system.node_external_force.numpy()).sum() > 0.0  # in contact
+    forces = sim._particle_forces
+
+    def failing(*args, **kwargs):
+        forces(*args, **kwargs)
+        raise RuntimeError("wall and pair part failed")
+
+    sim._particle_forces = failing
+    with pytest.raises(RuntimeError, match="wall and pair part failed"):
+        sim.step(1)
+    assert sim.fibres._particle_loads
+    assert not any(np.any(a.numpy()) for a in sim.fibres._particle_loads)
 
 
 @wp.kernel
