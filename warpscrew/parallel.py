@@ -456,6 +456,22 @@ def graphs_supported(device: Any) -> bool:
     return wp.get_device(device).is_cuda or os.environ.get("WARPSCREW_CPU_GRAPHS") == "1"
 
 
+#: on a host whose gathers are slow (:func:`cpu_gathers_pay` False) the batched pair pass
+#: still pays on lists whose skin is at most this fraction of the largest radius: most of
+#: their entries touch, and the batched loop evaluates the law for every entry where the
+#: gather pass stops at the overlap test. Zen EPYC, session 16: the 10k dense bed (skin 0.3)
+#: ran 2.811e6 sphere-steps/s batched against 2.588e6 gather (6 rounds; two other A/Bs
+#: even), the default screw (skin 0.8, 46 % of the entries touching) 1.289e6 against 1.556e6
+BATCHED_SKIN_LIMIT = 0.5
+
+
+def batched_pairs_pay(neighbour_skin: float) -> bool:
+    """Whether ``settings.pair_pass = "auto"`` takes the batched pass (where it applies) on
+    this host for a list of this skin [fraction of the largest radius]: where the host's
+    gathers are fast, or the skin is small (:data:`BATCHED_SKIN_LIMIT`)."""
+    return cpu_gathers_pay() or neighbour_skin <= BATCHED_SKIN_LIMIT
+
+
 @functools.cache
 def cpu_gathers_pay(cpuinfo: str = "/proc/cpuinfo") -> bool:
     """Whether this host's vector gathers make the batched sphere-pair pass pay

@@ -1203,7 +1203,8 @@ class Simulation:
         """Whether the sphere pairs run batched (``settings.pair_pass``,
         kernels/pair_batched.py): "auto" where it applies (the CPU backend, a half list,
         float32 positions, the mindlin tangential model) and pays (a host whose vector
-        gathers are fast: parallel.cpu_gathers_pay), "batched" where it applies or an error."""
+        gathers are fast, or a small skin: parallel.batched_pairs_pay), "batched" where it
+        applies or an error."""
         s = self.scene.settings
         needs = {
             "the CPU backend": not cuda,
@@ -1221,9 +1222,9 @@ class Simulation:
                 f"half list, float32 positions and the mindlin model; it lacks {lacking}",
             )
         if s.pair_pass == "auto":
-            from .parallel import cpu_gathers_pay
+            from .parallel import batched_pairs_pay
 
-            return all(needs.values()) and cpu_gathers_pay()
+            return all(needs.values()) and batched_pairs_pay(s.neighbour_skin)
         return s.pair_pass == "batched"
 
     def _ensure_pair_entries(self) -> None:

@@ -66,9 +66,12 @@ def two_material_box(**settings) -> ws.Scene:
 
 
 def test_auto_picks_the_batched_pass_on_the_cpu_half_list() -> None:
-    # where this host's gathers pay (not AMD family 23: parallel.cpu_gathers_pay)
-    assert ws.Simulation(packed_box("auto")).batched_pairs == cpu_gathers_pay()
-    assert ws.Simulation(packed_box("auto", pair_pass="batched")).batched_pairs
+    # at the engine's default skin 0.3 on any host; at a large skin where this host's gathers
+    # pay (not AMD family 23: parallel.batched_pairs_pay)
+    assert ws.Simulation(packed_box("auto")).batched_pairs
+    wide = ws.Simulation(packed_box("auto", neighbour_skin=0.8))
+    assert wide.batched_pairs == cpu_gathers_pay()
+    assert ws.Simulation(packed_box("auto", pair_pass="batched", neighbour_skin=0.8)).batched_pairs
     assert not ws.Simulation(packed_box("auto", pair_pass="gather")).batched_pairs
     assert not ws.Simulation(packed_box("full")).batched_pairs
     assert not ws.Simulation(packed_box("auto", precision="float64")).batched_pairs
