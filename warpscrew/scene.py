@@ -473,9 +473,9 @@ class Settings:
     and the reference), ``"batched"`` (blocks of spheres, their entries' contact law in one
     loop that clang vectorises, then a scalar scatter: kernels/pair_batched.py; the CPU
     backend, a half list, float32 positions and the mindlin model only; bitwise the gather
-    pass on one thread) or ``"auto"`` (batched where it applies and the host's vector gathers
-    are fast: not on AMD Zen 1/2, where the gather pass is faster: warpscrew/parallel.py
-    ``cpu_gathers_pay``). ``youngs_softening``:
+    pass on one thread) or ``"auto"`` (batched where it applies and pays: on AMD Zen 1/2,
+    whose gathers are slow, only for a skin of at most 0.5, where most entries touch;
+    warpscrew/parallel.py ``batched_pairs_pay``). ``youngs_softening``:
     particle E is divided by this. Fibres: ``fibre_treatment`` ``"substep"``, ``"axial_scaled"``,
     ``"quasi_static"`` or ``"rigid"``;
     ``fibre_substeps`` (0: chosen from the bond time step); ``fibre_step_safety``: the fibre
