@@ -78,13 +78,31 @@ def mindlin_tangential(
     friction: float,
     dt: float,
 ) -> ContactForce:
-    """Mindlin tangential spring with per-contact history, Coulomb-capped.
+    """Mindlin tangential spring with per-contact history; the Coulomb cap acts on the spring.
 
     The stored spring is first rotated into the current tangent plane (projected, then rescaled
-    to keep its length, as LIGGGHTS does), then incremented by v_t dt.
-    F_t = -S_t xi - 2 sqrt(5/6) zeta sqrt(S_t m*) v_t with S_t = 8 G* sqrt(R* delta).
-    When |F_t| > mu F_n the force is capped and the spring is reset to the value that produces
-    the capped force (so unloading is elastic from the sliding point).
+    to keep its length, as LIGGGHTS does), then incremented by v_t dt; S_t = 8 G* sqrt(R* delta).
+
+    * stick, ``S_t |xi| <= mu F_n``: F_t = -S_t xi - 2 sqrt(5/6) zeta sqrt(S_t m*) v_t,
+      scaled down to |F_t| = mu F_n where the dashpot lifts it past Coulomb (xi unchanged);
+    * slide, ``S_t |xi| > mu F_n``: xi is rescaled so that S_t |xi| = mu F_n, and
+      F_t = -mu F_n xi / |xi| = -S_t xi, with no dashpot.
+
+    This is the sliding branch of LIGGGHTS 3.8 ``tangential_model_history.h`` (and of
+    Thornton, Cummins & Cleary 2013, "An investigation of the comparative behaviour of
+    alternative contact force models during inelastic collisions", Powder Technol. 233). The
+    plastic slip of a sliding step is the part of the trial spring that the cap removes,
+    (1 - mu F_n / (S_t |xi|)) xi, which is parallel to xi: the friction force is antiparallel
+    to it, so the energy friction dissipates is never negative. LAMMPS' ``gran/hertz/history``
+    instead caps spring plus dashpot and resets the spring to ``-(F + c v_t) / S_t``; when
+    ``c |v_t| > mu F_n`` that spring points along the slip and friction adds energy (the spin
+    and rebound velocity of Chung & Ooi test 6 then miss rigid-body theory by 10-17 %).
+    In the stick branch an unloading spring may push along the relative velocity; that is
+    the elastic energy it stored being returned, not friction. LIGGGHTS leaves the stick
+    branch's dashpot uncapped, so its |F_t| exceeds mu F_n at the start of an oblique impact
+    (while S_t |xi| is still below mu F_n and c |v_t| above it); here |F_t| <= mu F_n holds at
+    every step, as Coulomb's law and the rigid-body impulse theory of Chung & Ooi's tests 5-8
+    require.
     """
     length_old = wp.length(spring)
     xi = spring - wp.dot(spring, normal) * normal
@@ -94,16 +112,22 @@ def mindlin_tangential(
     xi = xi + tangential_velocity * dt
     stiffness_tangential = 8.0 * effective_shear * wp.sqrt(effective_radius * overlap)
     damping = 2.0 * SQRT_5_6 * damping_ratio * wp.sqrt(stiffness_tangential * effective_mass)
-    force = -stiffness_tangential * xi - damping * tangential_velocity
+    spring_force = -stiffness_tangential * xi
     limit = friction * normal_force
-    magnitude = wp.length(force)
+    magnitude = wp.length(spring_force)
+    force = spring_force - damping * tangential_velocity
     if magnitude > limit:
-        if magnitude > 0.0:
-            force = force * (limit / magnitude)
-        else:
-            force = wp.vec3(0.0)
-        if stiffness_tangential > 0.0:
-            xi = -(force + damping * tangential_velocity) / stiffness_tangential
+        # magnitude > limit >= 0, so the ratio is finite and in [0, 1)
+        ratio = limit / magnitude
+        force = spring_force * ratio
+        xi = xi * ratio
+    else:
+        # sticking: the dashpot may not lift the total past Coulomb either (at the start of an
+        # oblique impact c |v_t| exceeds mu F_n while the spring is still short); the spring
+        # keeps its length, so nothing is stored that points along the motion
+        total = wp.length(force)
+        if total > limit:
+            force = force * (limit / total)
     result = ContactForce()
     result.force = force
     result.spring = xi

@@ -18,8 +18,9 @@ compiled by Warp's clang with its ``-march=native``):
 
     F_n = max(4/3 E* sqrt(R* d) d - 2 sqrt(5/6) zeta sqrt(S_n m*) v_n, 0), S_n = 2 E* sqrt(R* d);
     the spring xi rotated into the tangent plane (length kept), + v_t dt;
-    F_t = -S_t xi - 2 sqrt(5/6) zeta sqrt(S_t m*) v_t, S_t = 8 G* sqrt(R* d), capped at mu F_n
-    with xi reset to give the capped force; rolling budget mu_r F_n a on each sphere, a_i =
+    F_t = -S_t xi - 2 sqrt(5/6) zeta sqrt(S_t m*) v_t, S_t = 8 G* sqrt(R* d); where
+    S_t |xi| > mu F_n, xi is rescaled to S_t |xi| = mu F_n and F_t = -S_t xi (no dashpot),
+    else spring plus dashpot capped at mu F_n; rolling budget mu_r F_n a on each sphere, a_i =
     r_i - d/2   [EDEM 2.x Theory Reference, "Hertz-Mindlin (no slip)"; kernels/contact_law.py].
 
 The law is ``hertz_mindlin`` and ``make_pair_loads`` op for op: the same formulas in the same
@@ -82,21 +83,25 @@ HERTZ_MINDLIN_CPP = r"""
     xz = (rotate ? xz * scale : xz) + tvz * dt;
     const float kt = 8.0f * tG[p] * sqrtf(radius * overlap);
     const float dt_damping = 2.0f * s56 * zeta * sqrtf(kt * mass);
-    float fx = (-kt) * xx - dt_damping * tvx;
-    float fy = (-kt) * xy - dt_damping * tvy;
-    float fz = (-kt) * xz - dt_damping * tvz;
+    // Coulomb cap on the spring alone; no dashpot while sliding (LIGGGHTS' history model)
+    const float sfx = (-kt) * xx, sfy = (-kt) * xy, sfz = (-kt) * xz;
     const float limit = tM[p] * fn;
-    const float magnitude = sqrtf(fx * fx + fy * fy + fz * fz);
+    const float magnitude = sqrtf(sfx * sfx + sfy * sfy + sfz * sfz);
     const bool slide = magnitude > limit;
-    const bool positive = magnitude > 0.0f;
-    const float cap = limit / magnitude;
-    fx = slide ? (positive ? fx * cap : 0.0f) : fx;
-    fy = slide ? (positive ? fy * cap : 0.0f) : fy;
-    fz = slide ? (positive ? fz * cap : 0.0f) : fz;
-    const bool reset = slide && kt > 0.0f;
-    xx = reset ? (-(fx + dt_damping * tvx)) / kt : xx;
-    xy = reset ? (-(fy + dt_damping * tvy)) / kt : xy;
-    xz = reset ? (-(fz + dt_damping * tvz)) / kt : xz;
+    const float ratio = slide ? limit / magnitude : 1.0f;
+    float fx = slide ? sfx * ratio : sfx - dt_damping * tvx;
+    float fy = slide ? sfy * ratio : sfy - dt_damping * tvy;
+    float fz = slide ? sfz * ratio : sfz - dt_damping * tvz;
+    // sticking: spring plus dashpot capped at Coulomb too, the spring kept
+    const float total = sqrtf(fx * fx + fy * fy + fz * fz);
+    const bool over = !slide && total > limit;
+    const float cap = over ? limit / total : 1.0f;
+    fx = over ? fx * cap : fx;
+    fy = over ? fy * cap : fy;
+    fz = over ? fz * cap : fz;
+    xx = slide ? xx * ratio : xx;
+    xy = slide ? xy * ratio : xy;
+    xz = slide ? xz * ratio : xz;
     fx = fx + fn * nx;
     fy = fy + fn * ny;
     fz = fz + fn * nz;
