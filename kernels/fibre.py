@@ -24,6 +24,7 @@ Conventions: arrays are flat over all fibres; the root node (k = 0) of a clamped
 kinematic and follows the carrier (rotation by angle phi about an axis through an origin).
 """
 
+import functools
 from typing import Any
 
 import warp as wp
@@ -1454,6 +1455,30 @@ for _position, _period in ((wp.vec3, wp.vec3), (wp.vec3d, wp.vec3d), (wp.vec3d, 
         particle_contact_stiffness,
         {"particle_position": wp.array(dtype=_position), "period": _period},
     )
+
+
+@functools.cache
+def particle_contact_stiffness_ordered(capacity: int, images: int):
+    """:func:`particle_contact_stiffness` with Warp's run-to-run deterministic atomics
+    (Simulation(deterministic=True) on CUDA): each K_a, K_b added is recorded as (node,
+    thread, value) and the records are added in (node, thread) order after the launch, so a
+    node's sum does not depend on which particle's atomic landed first. A thread adds at most
+    2 (2 images + 1) capacity of them (two nodes per contact, per image checked), the record
+    bound Warp cannot infer from the data-dependent loop: one variant per ``capacity`` and
+    ``images`` (cached)."""
+    kernel = wp.kernel(
+        particle_contact_stiffness.func,
+        name="particle_contact_stiffness_ordered",
+        module="unique",
+        enable_backward=False,
+        module_options={
+            "deterministic": wp.DeterministicMode.RUN_TO_RUN,
+            "deterministic_max_records": 2 * (2 * images + 1) * capacity,
+        },
+    )
+    for position, period in ((wp.vec3, wp.vec3), (wp.vec3d, wp.vec3d), (wp.vec3d, wp.vec3)):
+        wp.overload(kernel, {"particle_position": wp.array(dtype=position), "period": period})
+    return kernel
 
 
 @wp.func

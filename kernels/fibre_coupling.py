@@ -14,7 +14,9 @@ The reaction -F is split between the segment's nodes with weights (1 - t, t), an
 receives the moment of its share about itself, so force and moment are exactly conserved.
 Segment forces use atomics (non-deterministic order on the GPU, deterministic on the CPU);
 with several CPU threads each particle range scatters into its own node load arrays, added in
-range order after (:func:`add_node_loads`).
+range order after (:func:`add_node_loads`). ``Simulation(deterministic=True)`` compiles the
+CUDA two-pass kernel's node loads as Warp's ordered atomics
+(:func:`make_particle_fibre_two_pass_kernels`), bitwise repeatable on one GPU.
 
 Fibres stay float32 (their nodes carry a Kahan residual, warpscrew/fibre.py). With float64
 particle positions (``precision = "float64"``, kernels/precision.py) the offset x - c of the
@@ -38,6 +40,11 @@ from warpscrew.kernels.precision import (
     segment_offset,
     segment_parameter,
 )
+
+# Warp's run-to-run deterministic atomics (the ``deterministic`` kernel variants): float
+# atomic adds become records sorted by (target, thread) and reduced in that order after the
+# launch (warp.config.deterministic)
+DETERMINISTIC = {"deterministic": wp.DeterministicMode.RUN_TO_RUN}
 
 
 @wp.func
@@ -396,7 +403,11 @@ class ContactScratch:
 
 
 def make_particle_fibre_two_pass_kernels(
-    tangential: str, rolling: bool, periodic: bool, precision: str = "float32"
+    tangential: str,
+    rolling: bool,
+    periodic: bool,
+    precision: str = "float32",
+    deterministic: bool = False,
 ):
     """The particle-fibre contact in two launches (CUDA default; FibreCoupling.two_pass_contact):
 
@@ -414,11 +425,24 @@ def make_particle_fibre_two_pass_kernels(
     The same arithmetic on the same values, sums in the same order: on the CPU the results
     are bitwise the one-pass kernel's (node loads included: the threads run in slot order).
     One difference: a touching candidate past the contact capacity (an overflow, which stops
-    the run with a CapacityError at the next host check) still adds its node loads."""
+    the run with a CapacityError at the next host check) still adds its node loads.
+
+    ``deterministic`` (Simulation(deterministic=True)): the first kernel is compiled with
+    Warp's ``DeterministicMode.RUN_TO_RUN``, its only float atomics -- the node loads, four
+    per touching candidate -- recorded as (node, thread, value) and, after the launch, sorted
+    by node and thread and added in that order, so a node's sum no longer depends on which
+    thread's atomic landed first: bitwise repeatable on one GPU. The CPU build is the plain
+    kernel (its threads run in slot order already). A variant of its own (its own name and
+    module), so the default build pays nothing."""
     position_vec = position_vector(precision)
     contact_of = candidate_contact_func(tangential, rolling, periodic, precision)
+    ordered = (
+        {"name": "particle_fibre_candidate_contact_ordered", "module_options": DETERMINISTIC}
+        if deterministic
+        else {}
+    )
 
-    @wp.kernel(module="unique")
+    @wp.kernel(module="unique", **ordered)
     def particle_fibre_candidate_contact(
         # model
         particle_radius: wp.array(dtype=float),

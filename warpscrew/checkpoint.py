@@ -409,6 +409,7 @@ def load(
     scene: Scene | None = None,
     check_interval: int | None = None,
     threads: int | None = None,
+    deterministic: bool = False,
 ) -> Simulation:
     """Rebuild the simulation a checkpoint was written from (see :meth:`Simulation.resume`).
     ``check_interval`` None: the saved one when resumed on the saved device (the device's
@@ -443,7 +444,11 @@ def load(
         # a given scene has the same content (hash) and may differ only in the execution
         # settings (scene.EXECUTION_SETTINGS: kernel layouts, graphs), which then apply
         sim = Simulation(
-            scene or embedded, device=target, threads=threads, check_interval=check_interval
+            scene or embedded,
+            device=target,
+            threads=threads,
+            check_interval=check_interval,
+            deterministic=deterministic,
         )
     except SceneError as err:
         raise CheckpointError(f"checkpoint {p}: cannot rebuild the simulation: {err}") from None

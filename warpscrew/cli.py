@@ -80,7 +80,11 @@ def cmd_run(args: argparse.Namespace) -> int:
             if overrides:
                 given = given.with_overrides(overrides)
         sim = ws.Simulation.resume(
-            args.resume, device=args.device, scene=given, threads=args.threads
+            args.resume,
+            device=args.device,
+            scene=given,
+            threads=args.threads,
+            deterministic=args.deterministic,
         )
         scene = sim.scene
         duration = args.duration
@@ -90,7 +94,9 @@ def cmd_run(args: argparse.Namespace) -> int:
         scene = ws.load_scene(args.scene or DEFAULT_SCENE)
         if overrides:
             scene = scene.with_overrides(overrides)
-        sim = ws.Simulation(scene, device=args.device, threads=args.threads)
+        sim = ws.Simulation(
+            scene, device=args.device, threads=args.threads, deterministic=args.deterministic
+        )
         duration = args.duration
     checkpoint = args.checkpoint or args.resume or f"{scene.name}.ckpt"
     try:
@@ -147,6 +153,12 @@ def build_parser() -> argparse.ArgumentParser:
         default=None,
         metavar="N",
         help="CPU threads (default: WARPSCREW_THREADS or every core)",
+    )
+    run.add_argument(
+        "--deterministic",
+        action="store_true",
+        help="bitwise repeatable GPU runs (ordered atomics, Simulation(deterministic=True); "
+        "the CPU is repeatable without it)",
     )
     run.add_argument("--record", default=None, help="stream a Rerun recording to this .rrd")
     run.add_argument("--usd", default=None, help="also export trajectories to this .usdc")

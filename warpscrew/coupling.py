@@ -310,6 +310,9 @@ class FibreCoupling:
             self._kernel = make_particle_fibre_kernel(
                 s.tangential_model, s.rolling_model != "none", periodic, precision=s.precision
             )
+        # Simulation(deterministic=True): on CUDA the two-pass contact with ordered node-load
+        # atomics (the one-pass kernel's are not ordered), so it stays on
+        self._deterministic_cuda = cuda and bool(getattr(sim, "deterministic", False))
         # CUDA: the contact in two launches, a thread per candidate (two_pass_contact)
         self.two_pass_contact = cuda
 
@@ -331,9 +334,20 @@ class FibreCoupling:
 
         s = self._settings
         on = bool(on)
+        if self._deterministic_cuda and not on:
+            raise SceneError(
+                "Simulation(deterministic=True)",
+                "fibres.two_pass_contact",
+                on,
+                "True on CUDA (only the two-pass contact orders its node-load atomics)",
+            )
         self._two_pass_kernels = (
             make_particle_fibre_two_pass_kernels(
-                s.tangential_model, s.rolling_model != "none", self._periodic, s.precision
+                s.tangential_model,
+                s.rolling_model != "none",
+                self._periodic,
+                s.precision,
+                deterministic=self._deterministic_cuda,
             )
             if on
             else None
@@ -495,6 +509,7 @@ class FibreCoupling:
                 self.slot_segment[dst],
                 self.capacity,
                 sim.period if periodic else None,
+                deterministic=self._deterministic_cuda,
             )
         self.current = dst
 

@@ -1021,10 +1021,13 @@ class FibreSystem:
         slot_segment: wp.array,
         capacity: int,
         period=None,
+        deterministic: bool = False,
     ) -> None:
         """Quasi-static only: the particle-fibre contact stiffness on every node for the next
         solve (the contacts of ``slot_segment``, n_particles * capacity segment ids, as the
-        coupling kernel wrote them; ``period`` [m] for periodic images). No-op otherwise."""
+        coupling kernel wrote them; ``period`` [m] for periodic images). No-op otherwise.
+        ``deterministic``: the kernel variant with ordered atomics (CUDA,
+        Simulation(deterministic=True))."""
         if self._qs is None:
             return
         self.node_contact_stiffness.zero_()
@@ -1032,8 +1035,11 @@ class FibreSystem:
         if n == 0:
             return
         images = 0 if period is None else 1
+        kernel = kf.particle_contact_stiffness
+        if deterministic:
+            kernel = kf.particle_contact_stiffness_ordered(int(capacity), images)
         wp.launch(
-            kf.particle_contact_stiffness,
+            kernel,
             dim=n,
             device=self.device,
             inputs=[

@@ -72,6 +72,14 @@ class Simulation:
         threads: CPU threads for the kernels that are split over index ranges
             (warpscrew/parallel.py); default ``WARPSCREW_THREADS`` or every available core.
             CPU runs are bitwise repeatable for a given thread count. Ignored on CUDA.
+        deterministic: two runs of the same scene on the same GPU are bitwise identical
+            (positions, velocities, fibre nodes, torque). The only float atomics of a CUDA
+            step, the particle-fibre node loads, are compiled as Warp's ordered atomics
+            (``DeterministicMode.RUN_TO_RUN``: kernels/fibre_coupling.py, the quasi-static
+            contact stiffness in kernels/fibre.py), kernel variants of their own; everything
+            else already gathers in a fixed order. A half pair list (``settings.pair_list =
+            "half"``, atomics on j) is refused on CUDA. The CPU is repeatable without it,
+            so there it changes nothing. Cost: docs/performance.md "Deterministic GPU runs".
 
     Attributes: ``screw`` (the generated :class:`~warpscrew.screw.ScrewGeometry`, or None;
     ``screw.length`` [m] is the periodic section, whole pitches, by which particles re-enter;
@@ -85,6 +93,7 @@ class Simulation:
         device: str = "cpu",
         threads: int | None = None,
         check_interval: int | None = None,
+        deterministic: bool = False,
     ) -> None:
         _init_warp()
         if not isinstance(scene, Scene):
@@ -99,6 +108,7 @@ class Simulation:
                 "Simulation", "device", device, "'cpu' or an available CUDA device ('cuda:0')"
             ) from None
         self.set_threads(threads)
+        self.deterministic = bool(deterministic)  # (read by the kernel choices below)
         self._check_interval_given = check_interval is not None
         self.check_interval = self._resolve_check_interval(check_interval)
         self.stale_list_steps = 0
@@ -411,6 +421,14 @@ class Simulation:
         self.periodic = self.screw is not None and self.screw.periodic
         cuda = wp.get_device(self.device).is_cuda
         self.half_list = s.pair_list == "half" or (s.pair_list == "auto" and not cuda)
+        if self.deterministic and cuda and self.half_list:
+            raise SceneError(
+                "Simulation(deterministic=True)",
+                "settings.pair_list",
+                s.pair_list,
+                "'full' or 'auto' on CUDA (a half list scatters each reaction to j with float "
+                "atomics, in no fixed order)",
+            )
         # the contact list's layout (kernels/neighbours.py): "auto" is slot-major on CUDA
         # (H100, dense 1M bed: 9.18e8 -> 1.285e9 sphere-steps/s, benchmarks/README.md
         # session 5) and particle-major on the CPU (a particle's entries in one cache line)
@@ -2236,6 +2254,7 @@ class Simulation:
         scene: Scene | None = None,
         threads: int | None = None,
         check_interval: int | None = None,
+        deterministic: bool = False,
     ) -> Simulation:
         """The simulation a checkpoint was written from, ready to continue (bitwise on CPU).
 
@@ -2245,11 +2264,16 @@ class Simulation:
         execution settings (``fibre_kernel``, ``cuda_graphs``, ``neighbour_layout``,
         ``pair_pass``: how, not what, is computed) replace the saved ones. Raises
         :class:`~warpscrew.CheckpointError` for another warpscrew version, another scene or a
-        corrupt file."""
+        corrupt file. ``deterministic`` as in the constructor (not saved: how, not what)."""
         from .checkpoint import load
 
         return load(
-            path, device=device, scene=scene, check_interval=check_interval, threads=threads
+            path,
+            device=device,
+            scene=scene,
+            check_interval=check_interval,
+            threads=threads,
+            deterministic=deterministic,
         )
 
     def _preflight(self) -> None:

@@ -192,13 +192,16 @@ def repeat_overrides(scene: Scene, repeat: int) -> dict[str, int]:
 # --------------------------------------------------------------------------------------------
 
 
-def simulate_point(scene: Scene, device: str, duration: float) -> dict[str, Any]:
-    """Run ``scene`` on ``device`` for ``duration`` [s]; the summary values of the table."""
+def simulate_point(
+    scene: Scene, device: str, duration: float, deterministic: bool = False
+) -> dict[str, Any]:
+    """Run ``scene`` on ``device`` for ``duration`` [s]; the summary values of the table.
+    ``deterministic``: Simulation(deterministic=True), bitwise repeatable on one GPU."""
     import warp as wp
 
     from .simulation import Simulation
 
-    sim = Simulation(scene, device=device)
+    sim = Simulation(scene, device=device, deterministic=deterministic)
     summary = sim.run(duration=duration).summary()
     out: dict[str, Any] = {k: summary.get(k, math.nan) for k in PHYSICS_COLUMNS}
     out.update(
@@ -567,6 +570,7 @@ def run_sweep(
     runner: Runner | None = None,
     log: Callable[[str], None] | None = None,
 ) -> Any:
+    deterministic: bool = False,
     """Run every point of ``grid`` (``{"screw.rpm": [200, 400], ...}``) ``repeat`` times.
 
     Args:
@@ -591,6 +595,9 @@ def run_sweep(
             (a module-level function, picklable; for tests and custom measurements).
         log: called with one line per event (the CLI passes ``print``).
 
+        deterministic: every run with ``Simulation(deterministic=True)``, so a repeated
+            point on one GPU gives bitwise the same row (the runner is called with
+            ``deterministic=True``; a custom runner must accept it).
     Returns:
         A ``pandas.DataFrame`` of this sweep's runs (:data:`COLUMNS`, the swept keys and
         ``resumed``), with ``.attrs["summary"]`` the per-point table of :func:`summarize`;
@@ -620,6 +627,10 @@ def run_sweep(
     device_list = parse_devices(devices)
     kind = device_kind(device_list[0])
     if not isinstance(scene, Scene):
+    if deterministic:  # (a partial of a module-level function pickles for the workers)
+        import functools
+
+        runner = functools.partial(runner or simulate_point, deterministic=True)
         from .usd_io import load_scene
 
         scene = load_scene(scene)
@@ -914,6 +925,11 @@ def add_sweep_parser(sub: Any) -> None:
     p.add_argument("--no-resume", action="store_true", help="rerun runs already in --out")
     p.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
     p.set_defaults(func=cmd_sweep)
+    p.add_argument(
+        "--deterministic",
+        action="store_true",
+        help="bitwise repeatable GPU runs (Simulation(deterministic=True))",
+    )
 
 
 def cmd_sweep(args: Any) -> int:
@@ -939,6 +955,7 @@ def cmd_sweep(args: Any) -> int:
         figures=not args.no_figures,
         log=lambda m: print(m, flush=True),
     )
+        deterministic=args.deterministic,
     rows = table.to_dict("records") if hasattr(table, "to_dict") else table
     summary = summarize(rows, list(grid))
     print(_format_summary(summary, list(grid)))
