@@ -569,8 +569,8 @@ def run_sweep(
     figures: bool = True,
     runner: Runner | None = None,
     log: Callable[[str], None] | None = None,
-) -> Any:
     deterministic: bool = False,
+) -> Any:
     """Run every point of ``grid`` (``{"screw.rpm": [200, 400], ...}``) ``repeat`` times.
 
     Args:
@@ -594,10 +594,10 @@ def run_sweep(
         runner: ``runner(scene, device, duration) -> dict`` instead of :func:`simulate_point`
             (a module-level function, picklable; for tests and custom measurements).
         log: called with one line per event (the CLI passes ``print``).
-
         deterministic: every run with ``Simulation(deterministic=True)``, so a repeated
             point on one GPU gives bitwise the same row (the runner is called with
             ``deterministic=True``; a custom runner must accept it).
+
     Returns:
         A ``pandas.DataFrame`` of this sweep's runs (:data:`COLUMNS`, the swept keys and
         ``resumed``), with ``.attrs["summary"]`` the per-point table of :func:`summarize`;
@@ -626,11 +626,11 @@ def run_sweep(
             )
     device_list = parse_devices(devices)
     kind = device_kind(device_list[0])
-    if not isinstance(scene, Scene):
     if deterministic:  # (a partial of a module-level function pickles for the workers)
         import functools
 
         runner = functools.partial(runner or simulate_point, deterministic=True)
+    if not isinstance(scene, Scene):
         from .usd_io import load_scene
 
         scene = load_scene(scene)
@@ -924,12 +924,12 @@ def add_sweep_parser(sub: Any) -> None:
     )
     p.add_argument("--no-resume", action="store_true", help="rerun runs already in --out")
     p.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
-    p.set_defaults(func=cmd_sweep)
     p.add_argument(
         "--deterministic",
         action="store_true",
         help="bitwise repeatable GPU runs (Simulation(deterministic=True))",
     )
+    p.set_defaults(func=cmd_sweep)
 
 
 def cmd_sweep(args: Any) -> int:
@@ -954,8 +954,8 @@ def cmd_sweep(args: Any) -> int:
         resume=not args.no_resume,
         figures=not args.no_figures,
         log=lambda m: print(m, flush=True),
-    )
         deterministic=args.deterministic,
+    )
     rows = table.to_dict("records") if hasattr(table, "to_dict") else table
     summary = summarize(rows, list(grid))
     print(_format_summary(summary, list(grid)))
