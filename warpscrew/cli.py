@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import sys
 from typing import Any
 
@@ -52,7 +53,65 @@ def _format_summary(sim: Any, summary: dict[str, Any]) -> str:
     return "\n".join(lines)
 
 
+def _number(option: str, text: str | None, *, integer: bool = False, positive: bool = True) -> Any:
+    """A command-line number: finite, > 0 (or >= 1 for integers); else a SceneError naming the
+    option and the text (argparse's own type errors print usage over two lines)."""
+    from .errors import SceneError
+
+    if text is None:
+        return None
+    want = "a whole number >= 1" if integer else "a finite number > 0"
+    try:
+        value = int(text) if integer else float(text)
+    except (TypeError, ValueError):
+        raise SceneError(
+            option, None, text, message=f"{option} = {text!r}; expected {want}"
+        ) from None
+    if integer:
+        if value < 1:
+            raise SceneError(option, None, text, message=f"{option} = {text!r}; expected {want}")
+        return value
+    if not math.isfinite(value) or (positive and value <= 0):
+        raise SceneError(option, None, text, message=f"{option} = {text!r}; expected {want}")
+    return value
+
+
+def check_run_arguments(args: argparse.Namespace) -> None:
+    """Every number and output path of ``warpscrew run``, before any work: numbers finite and
+    > 0, output files writable and not folders, their folders existing (warpscrew/paths.py).
+    Converts the numbers in place."""
+    from . import budget
+    from .paths import check_output_dir, check_output_file
+
+    args.duration = _number("--duration", args.duration)
+    args.checkpoint_every = _number("--checkpoint-every", args.checkpoint_every)
+    args.threads = _number("--threads", args.threads, integer=True)
+    if args.max_memory is not None:
+        budget.MAX_MEMORY = budget.parse_bytes("--max-memory", args.max_memory)
+    if args.allow_long:
+        budget.ALLOW_LONG = True
+    if args.output_dir is not None:
+        check_output_dir("--output-dir", args.output_dir)
+    if args.record is not None:
+        check_output_file("--record", args.record, (".rrd",))
+    if args.usd is not None:
+        check_output_file("--usd", args.usd, (".usd", ".usdc", ".usda"))
+    if args.checkpoint is not None:
+        check_output_file("--checkpoint", args.checkpoint)
+    if args.resume is not None and args.checkpoint is None and args.checkpoint_every is not None:
+        check_output_file("--resume", args.resume)
+
+
+def default_checkpoint(args: argparse.Namespace, scene_name: str) -> str:
+    """``--checkpoint``, else the ``--resume`` path, else ``<safe stem>.ckpt`` in
+    ``--output-dir`` or the working folder: never a place the scene chose."""
+    from .paths import derived_path
+
+    return args.checkpoint or args.resume or derived_path(scene_name, ".ckpt", args.output_dir)
+
+
 def cmd_run(args: argparse.Namespace) -> int:
+    check_run_arguments(args)
     if getattr(args, "strict", False):
         from . import preflight
 
@@ -63,6 +122,7 @@ def cmd_run(args: argparse.Namespace) -> int:
     from .errors import SceneError
 
     overrides = parse_overrides(args.set)
+    plan = None
     if args.resume:
         if overrides and not args.scene:
             raise SceneError(
@@ -79,6 +139,11 @@ def cmd_run(args: argparse.Namespace) -> int:
             given = ws.load_scene(args.scene)
             if overrides:
                 given = given.with_overrides(overrides)
+            from .budget import check_memory
+
+            check_memory(given, args.device)
+        if args.check:
+            print(f"check: {args.resume}: a resume is checked by loading it; nothing stepped")
         sim = ws.Simulation.resume(
             args.resume,
             device=args.device,
@@ -90,15 +155,37 @@ def cmd_run(args: argparse.Namespace) -> int:
         duration = args.duration
         if duration is None:  # the rest of the scene's duration
             duration = scene.duration - sim.time
+        if duration > 0:
+            from . import budget
+
+            est = budget.estimate(scene, duration=duration, dt=sim.dt)
+            steps, wall = budget.plan_steps(
+                sim.dt, duration, sim.device, est.particles, est.fibre_nodes
+            )
+            budget.check_steps(steps, wall, sim.dt, duration)
+        if args.check:
+            return 0
     else:
         scene = ws.load_scene(args.scene or DEFAULT_SCENE)
         if overrides:
             scene = scene.with_overrides(overrides)
+        # every check that needs no Warp, before Warp is initialised (warpscrew/preflight.py)
+        from .preflight import plan_run
+
+        plan = plan_run(scene, args.device, args.duration, checkpoint_every=args.checkpoint_every)
+        print(f"warpscrew: {plan.describe()}", file=sys.stderr)
+        for line in plan.warnings:
+            print(f"warpscrew: warning: {line}", file=sys.stderr)
+        if args.check:
+            print(f"check          {scene.name}: valid; {plan.describe()[len('plan: ') :]}")
+            for line in plan.warnings:
+                print(f"warning        {line}")
+            return 0
         sim = ws.Simulation(
             scene, device=args.device, threads=args.threads, deterministic=args.deterministic
         )
         duration = args.duration
-    checkpoint = args.checkpoint or args.resume or f"{scene.name}.ckpt"
+    checkpoint = default_checkpoint(args, scene.name)
     try:
         if duration is None or round(duration / sim.dt) > 0:
             results = sim.run(
@@ -115,6 +202,8 @@ def cmd_run(args: argparse.Namespace) -> int:
         print(f"warpscrew: {stop}", file=sys.stderr)
         return stop.exit_status
     summary = results.summary()
+    if plan is not None and plan.warnings:
+        summary["warnings"] = list(plan.warnings)
     if args.json:
         print(json.dumps(summary, indent=2, default=float))
         return 0
@@ -128,6 +217,8 @@ def cmd_run(args: argparse.Namespace) -> int:
             pass
     if args.record:
         print(f"recording      {args.record}")
+    for line in summary.get("warnings", ()):
+        print(f"warning        {line}")
     return 0
 
 
@@ -146,10 +237,9 @@ def build_parser() -> argparse.ArgumentParser:
         help=f"packaged name or .usda/.usd/.usdc path (default: {DEFAULT_SCENE})",
     )
     run.add_argument("--device", default="cpu", help="cpu | cuda | cuda:N (default cpu)")
-    run.add_argument("--duration", type=float, default=None, help="simulated seconds")
+    run.add_argument("--duration", default=None, help="simulated seconds (finite, > 0)")
     run.add_argument(
         "--threads",
-        type=int,
         default=None,
         metavar="N",
         help="CPU threads (default: WARPSCREW_THREADS or every core)",
@@ -179,7 +269,6 @@ def build_parser() -> argparse.ArgumentParser:
     )
     run.add_argument(
         "--checkpoint-every",
-        type=float,
         default=None,
         metavar="S",
         help="also write a checkpoint every S seconds of simulated time",
@@ -197,6 +286,31 @@ def build_parser() -> argparse.ArgumentParser:
         help="refuse designs that break the paper's design rules (fibre root "
         "stress above [sigma], Eq. 5) instead of warning; same as "
         "WARPSCREW_STRICT=1",
+    )
+    run.add_argument(
+        "--check",
+        action="store_true",
+        help="validate the scene, budget its memory and time and print the plan; "
+        "no Warp, nothing stepped or written",
+    )
+    run.add_argument(
+        "--max-memory",
+        default=None,
+        metavar="SIZE",
+        help="refuse a scene whose estimated memory exceeds SIZE (e.g. 8GiB, 500M); "
+        "default: 80%% of the free memory (WARPSCREW_MAX_MEMORY)",
+    )
+    run.add_argument(
+        "--allow-long",
+        action="store_true",
+        help="run even above 1e9 steps or an estimated day of wall time (WARPSCREW_ALLOW_LONG=1)",
+    )
+    run.add_argument(
+        "--output-dir",
+        default=None,
+        metavar="DIR",
+        help="an existing folder for the derived outputs (the default checkpoint "
+        "SCENE_NAME.ckpt); default: the working folder",
     )
     run.set_defaults(func=cmd_run)
 

@@ -3,7 +3,9 @@
 Particles are placed on a jittered simple-cubic lattice (spacing 2.1 r_max, jitter 0.04 r_max,
 so no two spheres overlap), filled from the bottom (lowest gravity potential) upwards, with
 radii drawn from the fill's distribution with ``numpy.random.default_rng(seed)``.
-A fill that cannot fit raises :class:`SceneError` -- particles are never silently dropped.
+A fill that cannot fit raises :class:`SceneError` -- particles are never silently dropped,
+and a fill region whose lattice exceeds the memory budget is refused before the lattice is
+generated (:func:`warpscrew.budget.check_lattice`).
 """
 
 from __future__ import annotations
@@ -75,6 +77,20 @@ def expand_fill(
         lo, hi = region
     g = np.asarray(scene.gravity, dtype=float)
     up = -g / np.linalg.norm(g) if np.linalg.norm(g) > 0 else np.array([0.0, 0.0, 1.0])
+    # the lattice is budgeted before it is generated (a 2 km box of 1 mm spheres would ask
+    # for exbibytes): warpscrew/budget.py
+    from .budget import check_lattice, lattice_count
+
+    if region is None:
+        who = (f"fill {index}", "box_hi", tuple(fill.box_hi))
+    else:
+        d = scene.screw
+        who = (
+            ("screw", "length", d.length)
+            if d is not None
+            else (f"fill {index}", "region", fill.region)
+        )
+    check_lattice(*who, lattice_count(lo, hi, spacing))
     pts = lattice_points(lo, hi, spacing, up)
     if accept is not None and len(pts):
         pts = pts[accept(pts, rmax)]

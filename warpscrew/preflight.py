@@ -34,12 +34,15 @@ material (a Material has no strength field yet).
 
 from __future__ import annotations
 
+import dataclasses
 import logging
+import math
 import os
 from typing import TYPE_CHECKING
 
 import numpy as np
 
+from . import budget
 from .errors import SceneError
 
 if TYPE_CHECKING:
@@ -65,9 +68,180 @@ def strict_mode() -> bool:
 def check(sim: Simulation) -> None:
     """All pre-allocation checks for ``sim.scene`` on ``sim.device`` (see module docstring)."""
     scene = sim.scene
+    if scene.time_step.dt is not None:
+        budget.check_time_step(scene.time_step.dt)
     sim._check_memory(scene.particle_count)
+    budget.check_device_memory(scene, sim.device, _device_free(sim.device))
     check_overlaps(scene.spheres.position, scene.spheres.radius)
     check_fibres(scene)
+
+
+def _device_free(device: str) -> float | None:
+    """Free bytes of a CUDA device (Warp is up by now); None on the CPU (budget.py reads the
+    host's)."""
+    if not str(device).startswith("cuda"):
+        return None
+    import warp as wp
+
+    dev = wp.get_device(device)
+    return float(dev.free_memory) if hasattr(dev, "free_memory") else None
+
+
+# --------------------------------------------------------------------------------------------
+@dataclasses.dataclass
+class RunPlan:
+    """What :func:`plan_run` found: the time step, the step count, the estimated wall time,
+    the memory estimate and warnings (cadences longer than the run)."""
+
+    dt: float
+    why: str
+    duration: float
+    steps: float
+    wall: float
+    estimate: budget.Estimate
+    device: str
+    warnings: list[str]
+
+    def describe(self) -> str:
+        return budget.describe_plan(
+            self.steps, self.wall, self.dt, self.duration, self.estimate, self.device
+        )
+
+
+def host_particles(scene: Scene) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """(position (N, 3), radius (N,), material index (N,), velocity (N, 3)) of the explicit
+    spheres and every fill, as ``model.expand_particles`` generates them, on the host (numpy,
+    no Warp); an open feed adds its smallest and largest particle at the screw's ends, as
+    ``FeedSpec.time_step_init`` does for the time-step policy."""
+    from .coarse import coarse_fill
+    from .fill import expand_fill, max_radius
+
+    names = [m.name for m in scene.materials]
+    pos = [scene.spheres.position.reshape(-1, 3)]
+    vel = [scene.spheres.velocity.reshape(-1, 3)]
+    rad = [scene.spheres.radius]
+    mat = [np.array([names.index(m) for m in scene.spheres.material], dtype=np.int32)]
+    geometry = None
+    for k, fill in enumerate(scene.fills):
+        fill = coarse_fill(fill, scene.settings.coarse_graining, k)
+        if fill.region == "screw":
+            if geometry is None:
+                from .screw import ScrewGeometry
+
+                geometry = ScrewGeometry(scene)
+            region = geometry.fill_region(max_radius(fill))
+            p, r = expand_fill(fill, k, scene, accept=geometry.fill_accept, region=region)
+        else:
+            p, r = expand_fill(fill, k, scene)
+        pos.append(p)
+        vel.append(np.zeros_like(p))
+        rad.append(r)
+        mat.append(np.full(len(r), names.index(fill.material), dtype=np.int32))
+    d = scene.screw
+    if d is not None and d.feed == "open" and d.feed_material:
+        from .feed import feed_fill, min_radius
+
+        f = feed_fill(d, scene.settings.coarse_graining)
+        o = np.asarray(d.origin, dtype=np.float64)
+        a = np.asarray(d.axis, dtype=np.float64)
+        pos.append(np.stack([o, o + a * d.length]))
+        vel.append(np.zeros((2, 3)))
+        rad.append(np.array([min_radius(f), max_radius(f)]))
+        mat.append(np.full(2, names.index(f.material), dtype=np.int32))
+    return (
+        np.concatenate(pos).reshape(-1, 3),
+        np.concatenate(rad),
+        np.concatenate(mat).astype(np.int32),
+        np.concatenate(vel).reshape(-1, 3),
+    )
+
+
+def plan_run(
+    scene: Scene,
+    device: str = "cpu",
+    duration: float | None = None,
+    *,
+    checkpoint_every: float | None = None,
+    long_ok: bool | None = None,
+) -> RunPlan:
+    """Every check a run can make before Warp is initialised, in the order of their cost:
+    the memory budget from the scene's parameters, the fills generated on the host (their
+    lattices budgeted first), the initial overlaps of explicit spheres, the time step
+    (``choose_time_step``, as the Simulation will choose it; below ``budget.DT_MIN``
+    refused), the step count and estimated wall time (``budget.check_steps``). Raises a
+    :class:`~warpscrew.WarpscrewError`; returns the :class:`RunPlan`."""
+    from .timestep import choose_time_step
+
+    duration = scene.duration if duration is None else float(duration)
+    if not (math.isfinite(duration) and duration > 0):
+        raise SceneError("run", "duration", duration, "a finite number > 0 [s]")
+    if scene.time_step.dt is not None:
+        budget.check_time_step(scene.time_step.dt)
+    budget.check_memory(scene, device, duration=duration)
+    check_overlaps(scene.spheres.position, scene.spheres.radius)
+    position, radius, material, velocity = host_particles(scene)
+    report = choose_time_step(scene, radius, material, position, velocity)
+    dt, why = report.dt, report.limit or "the time-step policy"
+    no_particles = not len(radius)
+    if no_particles and (
+        scene.fibres or (scene.screw is not None and scene.screw.blade == "fibre")
+    ):
+        dt, why = scene.time_step.dt or 1e-5, "time_step.dt"  # Simulation._combined_dt
+    if not (math.isfinite(dt) and dt >= budget.DT_MIN) and scene.time_step.dt is None:
+        # the chosen dt is too small: name the particle that sets it (the smallest radius)
+        k = int(np.argmin(radius))
+        n_spheres = len(scene.spheres)
+        entity = f"sphere {k}" if k < n_spheres else _fill_of(scene, k - n_spheres)
+        raise SceneError(
+            entity,
+            "radius",
+            float(radius[k]),
+            f"particles whose time step is >= {budget.DT_MIN:g} s; this one gives dt = "
+            f"{dt:.3g} s (set by {why})",
+        )
+    budget.check_time_step(dt, why)
+    est = budget.check_memory(scene, device, duration=duration, dt=dt)
+    steps, wall = budget.plan_steps(dt, duration, device, est.particles, est.fibre_nodes)
+    budget.check_steps(steps, wall, dt, duration, why=why, long_ok=long_ok)
+    warnings = cadence_warnings(scene, dt, duration, checkpoint_every)
+    return RunPlan(dt, why, duration, steps, wall, est, device, warnings)
+
+
+def _fill_of(scene: Scene, k: int) -> str:
+    """The fill that generated particle ``k`` of the fills (in order), as 'fill N'."""
+    from .coarse import coarse_fill
+
+    for i, fill in enumerate(scene.fills):
+        n = coarse_fill(fill, scene.settings.coarse_graining, i).count
+        if k < n:
+            return f"fill {i}"
+        k -= n
+    return "screw: feed_radius" if scene.screw is not None else "particles"
+
+
+def cadence_warnings(
+    scene: Scene, dt: float, duration: float, checkpoint_every: float | None = None
+) -> list[str]:
+    """Cadences no shorter than the run: no probe frame (or checkpoint) would be taken."""
+    out = []
+    o = scene.output
+    if o.every_steps:
+        if o.every_steps * dt > duration:
+            out.append(
+                f"output.every_steps = {o.every_steps} ({o.every_steps * dt:.4g} s) is longer "
+                f"than the run ({duration:.4g} s): no probe frame will be taken"
+            )
+    elif o.every_time > duration:
+        out.append(
+            f"output.every_time = {o.every_time:.4g} s is longer than the run "
+            f"({duration:.4g} s): no probe frame will be taken"
+        )
+    if checkpoint_every is not None and checkpoint_every > duration:
+        out.append(
+            f"--checkpoint-every = {checkpoint_every:.4g} s is longer than the run "
+            f"({duration:.4g} s): no periodic checkpoint will be written"
+        )
+    return out
 
 
 def check_model(sim: Simulation) -> None:
@@ -142,18 +316,42 @@ def overlapping_pairs(
     """Pairs (i < j) whose overlap r_i + r_j - |x_i - x_j| exceeds ``tolerance`` min(r_i, r_j).
 
     Cell list of edge 2 r_max: every touching pair lies in the same or adjacent cells.
-    Returns (i, j, overlap [m]). Periodic images are not checked.
+    Returns (i, j, overlap [m]). Periodic images are not checked. Memory is O(N +
+    ``PAIR_CHUNK``) whatever the arrangement (candidates are taken in chunks), so 20,000
+    coincident spheres cost 2e8 candidate tests but never an N^2 array.
     """
+    i, j, o, _complete = overlapping_pairs_bounded(position, radius, tolerance, None)
+    return i, j, o
+
+
+#: candidate pairs tested at once (bounds the memory of the overlap search: ~100 B each)
+PAIR_CHUNK = 1 << 22
+#: check_overlaps stops after this many candidate tests once it has found an overlap (it
+#: reports "at least K pairs"); without an overlap found it tests every candidate
+PAIR_WORK_AFTER_FOUND = 1 << 24
+
+
+def overlapping_pairs_bounded(
+    position: np.ndarray,
+    radius: np.ndarray,
+    tolerance: float = OVERLAP_TOLERANCE,
+    max_work: int | None = PAIR_WORK_AFTER_FOUND,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, bool]:
+    """:func:`overlapping_pairs` that may stop early: once an overlapping pair is found and
+    more than ``max_work`` candidates were tested (None: never), it returns what it found and
+    ``complete = False``."""
     x = np.asarray(position, dtype=np.float64).reshape(-1, 3)
     r = np.asarray(radius, dtype=np.float64).reshape(-1)
     n = len(r)
-    empty = (np.zeros(0, np.int64), np.zeros(0, np.int64), np.zeros(0))
+    empty = (np.zeros(0, np.int64), np.zeros(0, np.int64), np.zeros(0), True)
     if n < 2:
         return empty
     cell = 2.0 * float(r.max())
-    c = np.floor((x - x.min(axis=0)) / cell).astype(np.int64) + 1  # >= 1: offsets stay >= 0
+    # cell coordinates clipped to 2^40: a scene spread over more cells than that merges far
+    # cells (more candidates, distances still checked) instead of overflowing int64
+    c = np.floor(np.clip((x - x.min(axis=0)) / cell, 0.0, 2.0**40)).astype(np.int64) + 1
     dims = c.max(axis=0) + 2
-    cells = int(np.prod(dims))
+    cells = float(np.prod(dims.astype(np.float64)))
     # a dense grid (cell -> first sphere, count) when it is small next to n: O(1) lookups;
     # else hashed cells and binary searches (20x slower at 2M spheres)
     dense = cells <= max(8 * n, 1 << 20)
@@ -161,9 +359,11 @@ def overlapping_pairs(
     order = np.argsort(key, kind="stable")
     sorted_key = key[order]
     if dense:
-        per_cell = np.bincount(key, minlength=cells)
+        per_cell = np.bincount(key, minlength=int(cells))
         cell_start = np.cumsum(per_cell) - per_cell
     out_i, out_j, out_o = [], [], []
+    work = 0
+    complete = True
     # half of the 26 neighbour offsets (+ the own cell): each pair of cells is visited once
     offsets = [
         (dx, dy, dz)
@@ -180,27 +380,39 @@ def overlapping_pairs(
             nk = _cell_hash(c + np.array(off, dtype=np.int64))
             start = np.searchsorted(sorted_key, nk, side="left")
             count = np.searchsorted(sorted_key, nk, side="right") - start
-        total = int(count.sum())
-        if total == 0:
+        csum = np.cumsum(count)
+        if int(csum[-1]) == 0:
             continue
-        i = np.repeat(np.arange(n), count)
-        offs = np.arange(total) - np.repeat(np.cumsum(count) - count, count)
-        j = order[np.repeat(start, count) + offs]
-        keep = i != j
-        i, j = i[keep], j[keep]
-        d = np.linalg.norm(x[i] - x[j], axis=1)
-        ov = r[i] + r[j] - d
-        bad = ov > tolerance * np.minimum(r[i], r[j])
-        if bad.any():
-            out_i.append(np.minimum(i[bad], j[bad]))
-            out_j.append(np.maximum(i[bad], j[bad]))
-            out_o.append(ov[bad])
+        lo = 0
+        while lo < n:
+            base = int(csum[lo - 1]) if lo else 0
+            hi = max(int(np.searchsorted(csum, base + PAIR_CHUNK, side="right")), lo + 1)
+            cnt = count[lo:hi]
+            i = np.repeat(np.arange(lo, hi), cnt)
+            offs = np.arange(len(i)) - np.repeat(np.cumsum(cnt) - cnt, cnt)
+            j = order[np.repeat(start[lo:hi], cnt) + offs]
+            work += len(i)
+            lo = hi
+            keep = i != j
+            i, j = i[keep], j[keep]
+            d = np.linalg.norm(x[i] - x[j], axis=1)
+            ov = r[i] + r[j] - d
+            bad = ov > tolerance * np.minimum(r[i], r[j])
+            if bad.any():
+                out_i.append(np.minimum(i[bad], j[bad]))
+                out_j.append(np.maximum(i[bad], j[bad]))
+                out_o.append(ov[bad])
+            if max_work is not None and out_i and work > max_work:
+                complete = False
+                break
+        if not complete:
+            break
     if not out_i:
         return empty
     i, j, o = np.concatenate(out_i), np.concatenate(out_j), np.concatenate(out_o)
-    pair = i * n + j  # hash collisions may report a pair twice
-    _, first = np.unique(pair, return_index=True)
-    return i[first], j[first], o[first]
+    # hash collisions may report a pair twice
+    _, first = np.unique(i * n + j, return_index=True)
+    return i[first], j[first], o[first], complete
 
 
 def periodic_images(
@@ -235,14 +447,14 @@ def check_overlaps(
     section (a sphere near s = L against one near s = 0)."""
     if period is not None and len(radius) > 1:
         xs, rs, src = periodic_images(position, radius, period)
-        i, j, ov = overlapping_pairs(xs, rs, tolerance)
+        i, j, ov, complete = overlapping_pairs_bounded(xs, rs, tolerance)
         i, j = src[i], src[j]
         keep = i != j
         i, j, ov = np.minimum(i, j)[keep], np.maximum(i, j)[keep], ov[keep]
         _, first = np.unique(i * len(radius) + j, return_index=True)  # a pair seen twice
         i, j, ov = i[first], j[first], ov[first]
     else:
-        i, j, ov = overlapping_pairs(position, radius, tolerance)
+        i, j, ov, complete = overlapping_pairs_bounded(position, radius, tolerance)
     if len(i) == 0:
         return
     k = int(np.argmax(ov / np.minimum(radius[i], radius[j])))
@@ -254,7 +466,8 @@ def check_overlaps(
         (tuple(float(v) for v in position[a]), tuple(float(v) for v in position[b])),
         f"initial overlaps of at most {tolerance:.0%} of the smaller radius; they overlap by "
         f"{float(ov[k]):.3g} m = {float(ov[k]) / rmin:.1%} of {rmin:.3g} m "
-        f"({len(i)} such pair(s); spread the spheres or use a fill)",
+        f"({'' if complete else 'at least '}{len(i)} such pair(s); spread the spheres or "
+        "use a fill)",
     )
 
 
