@@ -39,12 +39,14 @@ float32 with k = 0 (rel = x - o, as always), for float64 positions in float64 wi
 k = floor(((x - o) . a) / p), so rel stays within one period of the origin and the float32
 search sees no large axial coordinate however long the screw (kernels/precision.py).
 
-The screw turns by phi(t) about +a: phi = omega t^2 / (2 T) for t < T, omega (t - T/2) after
-(a linear ramp from rest over T = ``ramp_time``; phi = omega t without one), the same as
+The screw turns by phi(t) about +a, held at rest until t0 = ``start_time``, then with
+tau = t - t0: phi = omega tau^2 / (2 T) for tau < T, omega (tau - T/2) after (a linear ramp
+from rest over T = ``ramp_time``; phi = omega tau without one): kernels/drive.py, the same as
 ``ScrewGeometry.angle_at``; the flight's surface velocity is omega(t) a x (x - origin).
 """
 
 import warp as wp
+from warpscrew.kernels.drive import drive_angle, drive_speed
 
 
 @wp.struct
@@ -55,7 +57,8 @@ class Helicoid:
     period P / starts [m] (axial spacing of the sheets); r_inner, r_outer: radial extent of the
     mid-surface [m]; half_thickness t/2 [m]; length [m] (closed: the flight exists for
     0 <= s <= length; periodic: unbounded, whole pitches); closed: 1 or 0;
-    omega: signed speed about +axis [rad/s]; ramp_time [s]; material: index.
+    omega: signed speed about +axis [rad/s]; start_time [s] (at rest until then); ramp_time [s];
+    material: index.
     """
 
     origin: wp.vec3
@@ -70,6 +73,7 @@ class Helicoid:
     length: float
     closed: int
     omega: float
+    start_time: float
     ramp_time: float
     material: int
 
@@ -92,21 +96,15 @@ class HelicoidPoint:
 
 @wp.func
 def helicoid_angle(h: Helicoid, time: float) -> float:
-    """Screw angle phi(t) [rad]: omega t^2 / (2 T) for t < T, omega (t - T/2) after."""
-    if h.ramp_time > 0.0:
-        if time < h.ramp_time:
-            return h.omega * time * time / (2.0 * h.ramp_time)
-        return h.omega * (time - 0.5 * h.ramp_time)
-    return h.omega * time
+    """Screw angle phi(t) [rad] (kernels/drive.py): 0 until t0, then omega tau^2 / (2 T) for
+    tau = t - t0 < T, omega (tau - T/2) after."""
+    return drive_angle(h.omega, h.start_time, h.ramp_time, time)
 
 
 @wp.func
 def helicoid_speed(h: Helicoid, time: float) -> float:
-    """omega(t) = omega min(1, t / T) [rad/s]."""
-    scale = float(1.0)
-    if h.ramp_time > 0.0:
-        scale = wp.min(time / h.ramp_time, 1.0)
-    return h.omega * scale
+    """omega(t) = omega min(1, (t - t0) / T) after t0, 0 before [rad/s] (kernels/drive.py)."""
+    return drive_speed(h.omega, h.start_time, h.ramp_time, time)
 
 
 @wp.func

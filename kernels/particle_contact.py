@@ -18,6 +18,7 @@ import functools
 
 import warp as wp
 from warpscrew.kernels.contact_law import hertz_coulomb, hertz_mindlin
+from warpscrew.kernels.drive import drive_speed
 from warpscrew.kernels.helicoid import (
     Helicoid,
     helicoid_closest_rel,
@@ -45,8 +46,9 @@ class PairParams:
 @wp.struct
 class Walls:
     """Analytic walls. Planes: point, unit normal. Tubes (inside of a cylinder) and shafts
-    (outside, rotating): origin, unit axis, radius, length. Shaft speed ramps linearly from 0 to
-    ``shaft_omega`` [rad/s] over ``shaft_ramp_time`` [s]. ``helicoid``: the rigid flight of a
+    (outside, rotating): origin, unit axis, radius, length. A shaft is at rest until
+    ``shaft_start_time`` [s], then its speed ramps linearly from 0 to ``shaft_omega`` [rad/s]
+    over ``shaft_ramp_time`` [s] (kernels/drive.py). ``helicoid``: the rigid flight of a
     screw (kernels/helicoid.py; used only by kernels built with ``helicoid=True``).
     History slots: planes, tubes, shafts, then one for the helicoid."""
 
@@ -66,6 +68,7 @@ class Walls:
     shaft_length: wp.array(dtype=float)
     shaft_material: wp.array(dtype=int)
     shaft_omega: wp.array(dtype=float)
+    shaft_start_time: wp.array(dtype=float)
     shaft_ramp_time: wp.array(dtype=float)
     shaft_count: int
     slot_count: int
@@ -74,12 +77,10 @@ class Walls:
 
 @wp.func
 def shaft_speed(walls: Walls, s: int, time: float) -> float:
-    """omega_s(t) = omega_s min(1, t / t_ramp) [rad/s]."""
-    ramp = walls.shaft_ramp_time[s]
-    scale = float(1.0)
-    if ramp > 0.0:
-        scale = wp.min(time / ramp, 1.0)
-    return walls.shaft_omega[s] * scale
+    """omega_s(t) [rad/s]: 0 until t0, then omega_s min(1, (t - t0) / T) (kernels/drive.py)."""
+    return drive_speed(
+        walls.shaft_omega[s], walls.shaft_start_time[s], walls.shaft_ramp_time[s], time
+    )
 
 
 @wp.func

@@ -37,6 +37,7 @@ class WallSet:
     tubes: list[Tube] = field(default_factory=list)
     shafts: list[Shaft] = field(default_factory=list)
     shaft_ramp: list[float] = field(default_factory=list)
+    shaft_start: list[float] = field(default_factory=list)  # at rest until then [s]
     helicoid: RigidBlade | None = None  # a rigid screw flight (its history slot is the last)
 
     @property
@@ -157,6 +158,7 @@ class Model:
             tubes=list(scene.tubes),
             shafts=list(scene.shafts),
             shaft_ramp=[0.0] * len(scene.shafts),
+            shaft_start=[0.0] * len(scene.shafts),
         )
         if screw_geometry is not None:
             ws.planes.extend(screw_geometry.planes)
@@ -173,6 +175,7 @@ class Model:
             ws.tubes.append(tube)
             ws.shafts.append(shaft)
             ws.shaft_ramp.append(screw_geometry.design.ramp_time)
+            ws.shaft_start.append(screw_geometry.design.start_time)
             if screw_geometry.design.blade == "rigid":
                 ws.helicoid = RigidBlade.from_screw(screw_geometry)
         return ws
@@ -208,6 +211,7 @@ class Model:
         w.shaft_material = scalars([names.index(s.material) for s in ws.shafts], np.int32, int)
         w.shaft_omega = scalars([s.angular_velocity for s in ws.shafts])
         w.shaft_ramp_time = scalars(ws.shaft_ramp)
+        w.shaft_start_time = scalars(ws.shaft_start)
         w.shaft_count = len(ws.shafts)
         w.slot_count = max(ws.slot_count, 1)
         if ws.helicoid is not None:

@@ -4,7 +4,8 @@
 ``warpscrew.kernels.helicoid`` (equations there). The flight is made of the screw's
 ``shaft_material`` (a flight welded to its shaft); it spans r_shaft to
 r_tube - rigid_clearance with thickness ``blade_thickness`` and a rounded tip of radius
-thickness/2, and turns with the shaft (same omega, ramp and angle as ``ScrewGeometry``).
+thickness/2, and turns with the shaft (same omega, start time, ramp and angle as
+``ScrewGeometry``).
 """
 
 from __future__ import annotations
@@ -35,6 +36,7 @@ class RigidBlade:
     omega: float  # signed, about +axis [rad/s]
     ramp_time: float  # [s]
     material: str
+    start_time: float = 0.0  # [s], at rest until then
 
     @staticmethod
     def from_screw(geometry) -> RigidBlade:
@@ -65,6 +67,7 @@ class RigidBlade:
             omega=geometry.omega,
             ramp_time=d.ramp_time,
             material=d.shaft_material,
+            start_time=d.start_time,
         )
 
     def check_particles(self, radius_max: float) -> None:
@@ -99,6 +102,7 @@ class RigidBlade:
         h.length = self.length
         h.closed = int(self.closed)
         h.omega = self.omega
+        h.start_time = self.start_time
         h.ramp_time = self.ramp_time
         h.material = material_names.index(self.material)
         return h

@@ -247,12 +247,15 @@ class ScrewDesign:
     is lambda = d_j / (d_s + d_j), Eq. 8) or ``blade="rigid"`` (a helicoid flight of thickness
     ``blade_thickness`` reaching ``tube_diameter/2 - rigid_clearance``). Motion: ``rpm`` with an
     optional linear ``ramp_time`` [s] from rest; positive rpm conveys along +axis for either
-    handedness. Axis from ``origin``, tilted ``inclination_deg`` above the horizontal x axis
-    (90 = vertical, conveying upwards). ``feed``: ``"periodic"`` (the section repeats along the
-    axis, as Owen & Cleary model screws: particles leaving the top re-enter at the bottom) or
-    ``"closed"`` (end plates at both ends) or ``"open"`` (an inlet plate at s = 0, particles
-    inserted near it at ``feed_rate`` [kg/s] and/or up to ``feed_fill_level``, removed once past
-    s = L; the ``feed_*`` keys are documented in :mod:`warpscrew.feed`).
+    handedness. ``start_time`` [s] holds the screw (blade, shaft, fibre roots) at rest until
+    then, and the ramp starts there: a settle-then-run protocol in one run that keeps every
+    contact's history (kinematics in kernels/drive.py). Axis from ``origin``, tilted
+    ``inclination_deg`` above the horizontal x axis (90 = vertical, conveying upwards).
+    ``feed``: ``"periodic"`` (the section repeats along the axis, as Owen & Cleary model
+    screws: particles leaving the top re-enter at the bottom) or ``"closed"`` (end plates at
+    both ends) or ``"open"`` (an inlet plate at s = 0, particles inserted near it at
+    ``feed_rate`` [kg/s] and/or up to ``feed_fill_level``, removed once past s = L; the
+    ``feed_*`` keys are documented in :mod:`warpscrew.feed`).
     """
 
     tube_diameter: float = 0.070
@@ -275,6 +278,7 @@ class ScrewDesign:
     shaft_material: str = "nylon66"
     rpm: float = 400.0
     ramp_time: float = 0.0
+    start_time: float = 0.0
     inclination_deg: float = 90.0
     origin: Vec3 = (0.0, 0.0, 0.0)
     feed: str = "periodic"
@@ -354,6 +358,7 @@ class ScrewDesign:
             )
         _finite(ent, "rpm", self.rpm)
         _non_negative(ent, "ramp_time", self.ramp_time)
+        _non_negative(ent, "start_time", self.start_time)
         _in_range(
             ent, "inclination_deg", self.inclination_deg, 0.0, 90.0, lo_open=False, hi_open=False
         )

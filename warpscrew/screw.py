@@ -9,6 +9,9 @@ Conventions (documented in ScrewDesign):
   -1 left): positive rpm conveys along +a for either hand.
 * Periodic feed: the section is a whole number of pitches long (closest to ``design.length``,
   at least one) so the blade itself is periodic; closed feed: end plates at s = 0 and s = L.
+* Kinematics: at rest until ``design.start_time``, then a linear ramp over ``ramp_time`` to
+  omega_signed (:func:`drive_speed`, :func:`drive_angle`; the kernels' twin is
+  kernels/drive.py): every part that turns with the screw reads these.
 * Fibres are clamped radially at the shaft surface, spaced d_s + d_j along the root helix
   (Eq. 8), and start pre-bent on a circular arc that trails the rotation and ends with the tip
   touching the wall when the fibre is longer than the clearance (the brush as inserted).
@@ -21,6 +24,29 @@ import math
 import numpy as np
 
 from .scene import Fibre, Plane, Scene, ScrewDesign, Shaft, Tube
+
+
+def drive_speed(omega: float, start_time: float, ramp_time: float, t: float) -> float:
+    """omega(t) [rad/s] of a drive at rest until t0 = ``start_time`` [s], then ramped linearly
+    from rest over T = ``ramp_time`` [s] to ``omega``: 0 for t < t0, omega min(1, (t - t0) / T)
+    after (omega at once without a ramp). The host twin (float64) of kernels/drive.py."""
+    tau = t - start_time
+    if tau < 0.0:
+        return 0.0
+    if ramp_time > 0.0:
+        return omega * min(tau / ramp_time, 1.0)
+    return omega
+
+
+def drive_angle(omega: float, start_time: float, ramp_time: float, t: float) -> float:
+    """phi(t) [rad], the integral of :func:`drive_speed` from 0: with tau = max(t - t0, 0),
+    omega tau^2 / (2 T) for tau < T, omega (tau - T / 2) after, omega tau without a ramp."""
+    tau = max(t - start_time, 0.0)
+    if ramp_time > 0.0:
+        if tau < ramp_time:
+            return omega * tau * tau / (2.0 * ramp_time)
+        return omega * (tau - 0.5 * ramp_time)
+    return omega * tau
 
 
 def _frame(axis: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -184,18 +210,15 @@ class ScrewGeometry:
 
     # ---- kinematics ---------------------------------------------------------------------
     def omega_at(self, t: float) -> float:
-        """Signed shaft speed about +axis [rad/s] with the linear ramp."""
-        ramp = self.design.ramp_time
-        return self.omega * (min(t / ramp, 1.0) if ramp > 0 else 1.0)
+        """Signed shaft speed about +axis [rad/s]: at rest until ``design.start_time``, then
+        the linear ramp over ``design.ramp_time`` (:func:`drive_speed`)."""
+        d = self.design
+        return drive_speed(self.omega, d.start_time, d.ramp_time, t)
 
     def angle_at(self, t: float) -> float:
-        """Shaft rotation angle [rad] at time t (integral of omega_at)."""
-        ramp = self.design.ramp_time
-        if ramp <= 0:
-            return self.omega * t
-        if t < ramp:
-            return self.omega * t * t / (2.0 * ramp)
-        return self.omega * (0.5 * ramp + (t - ramp))
+        """Shaft rotation angle [rad] at time t (integral of omega_at, :func:`drive_angle`)."""
+        d = self.design
+        return drive_angle(self.omega, d.start_time, d.ramp_time, t)
 
     # ---- filling ------------------------------------------------------------------------
     def fill_region(self, rmax: float) -> tuple[np.ndarray, np.ndarray]:

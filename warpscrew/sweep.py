@@ -455,6 +455,7 @@ _UNITS = {
     "duration": "s",
     "dt": "s",
     "ramp_time": "s",
+    "start_time": "s",
     "every_time": "s",
     "angular_velocity": "rad/s",
     "max_impact_speed": "m/s",

@@ -30,6 +30,7 @@ import dataclasses
 import importlib.resources
 import math
 import os
+import re
 from decimal import Decimal, localcontext
 from pathlib import Path
 from typing import Any
@@ -96,6 +97,7 @@ _SCREW_FIELDS: tuple[_FieldSpec, ...] = (
     ("rigid_clearance", "rigidClearance", "double", _LEN),
     ("rpm", "rpm", "double", _ONE),
     ("ramp_time", "rampTime", "double", _ONE),
+    ("start_time", "startTime", "double", _ONE),
     ("inclination_deg", "inclinationDeg", "double", _ONE),
     ("origin", "origin", "point3d", _LEN),
     ("feed", "feed", "token", _ONE),
@@ -619,9 +621,215 @@ def _layer_arcs(layer: Any) -> list[tuple[str, str]]:
     return arcs
 
 
+# --- safety: bound what a file claims before usd-core reads it ----------------------------
+
+#: the largest scene file read [bytes] (its arrays are bounded by its size; see budget.py)
+MAX_FILE_BYTES = 2**31
+#: the most sections a crate's table of contents may list (usd-core writes 6)
+CRATE_MAX_SECTIONS = 64
+#: LZ4's largest expansion (a run of one byte; 255:1) and the integer coding's (2 bits an
+#: int): a section of S bytes cannot decode to more than these multiples of S
+_LZ4_RATIO = 256
+_INT_PER_BYTE = 4 * _LZ4_RATIO
+_CRATE_MAGIC = b"PXR-USDC"
+_BOOTSTRAP = 88  # ident[8], version[8], tocOffset int64, reserved int64[8]
+
+
+def _claim_error(source: str, section: str, field: str, value: Any, expected: str) -> SceneError:
+    return SceneError(f"crate section {section}", field, value, expected, source=source)
+
+
+def check_crate_header(path: str | os.PathLike[str], source: str | None = None) -> None:
+    """Refuse a binary crate (.usdc, or .usd starting ``PXR-USDC``) whose header claims more
+    than the file holds, before usd-core opens it (a claimed 1 GiB of tokens in a 1 KiB file
+    otherwise keeps usd-core busy for minutes).
+
+    Checked: the bootstrap (magic, version, TOC offset inside the file); the table of contents
+    (section count at most ``CRATE_MAX_SECTIONS`` and fitting the file, each section's name
+    printable, start >= the bootstrap, start + size within the file, sections disjoint); and
+    the counts at the head of the known sections against what their bytes can decode to:
+    TOKENS (numTokens <= uncompressedSize <= 256 x compressedSize, compressedSize <= the
+    section), STRINGS (4 bytes an index), FIELDS, FIELDSETS, PATHS, SPECS (at most 1024
+    integers a byte of LZ4-compressed integer coding)."""
+    import struct
+
+    path = os.fspath(path)
+    source = source or path
+    try:
+        size = os.path.getsize(path)
+        with open(path, "rb") as fh:
+            boot = fh.read(_BOOTSTRAP)
+            if not boot.startswith(_CRATE_MAGIC):
+                return
+            if len(boot) < _BOOTSTRAP:
+                raise _claim_error(source, "bootstrap", "size", len(boot), f"{_BOOTSTRAP} bytes")
+            version = tuple(boot[8:11])
+            (toc,) = struct.unpack_from("<q", boot, 16)
+            if version[0] != 0 or version[1] > 20:
+                raise _claim_error(source, "bootstrap", "version", version, "a crate version 0.x")
+            if not (_BOOTSTRAP <= toc <= size - 8):
+                raise _claim_error(
+                    source, "bootstrap", "tocOffset", toc, f"an offset inside the file ({size} B)"
+                )
+            fh.seek(toc)
+            (count,) = struct.unpack("<Q", fh.read(8))
+            if count > CRATE_MAX_SECTIONS or toc + 8 + 32 * count > size:
+                raise _claim_error(
+                    source,
+                    "toc",
+                    "numSections",
+                    count,
+                    f"at most {CRATE_MAX_SECTIONS} sections of 32 B within the file "
+                    f"({size - toc - 8} B after the offset)",
+                )
+            raw = fh.read(32 * count)
+            sections: dict[str, tuple[int, int]] = {}
+            spans = []
+            for k in range(count):
+                name_b, start, length = struct.unpack_from("<16sqq", raw, 32 * k)
+                name = name_b.split(b"\0", 1)[0].decode("ascii", "replace")
+                if not name.isprintable() or not name:
+                    raise _claim_error(source, f"#{k}", "name", name_b, "a printable name")
+                if not (_BOOTSTRAP <= start and 0 <= length and start + length <= size):
+                    raise _claim_error(
+                        source,
+                        name,
+                        "start/size",
+                        (start, length),
+                        f"a section inside the file ({size} B)",
+                    )
+                sections[name] = (start, length)
+                spans.append((start, start + length, name))
+            spans.sort()
+            for (_a0, a1, an), (b0, _b1, bn) in zip(spans, spans[1:]):
+                if b0 < a1:
+                    raise _claim_error(source, bn, "start", b0, f"a section after {an} (ends {a1})")
+
+            def head(name: str, n: int) -> tuple[int, ...] | None:
+                if name not in sections:
+                    return None
+                start, length = sections[name]
+                if length < 8 * n:
+                    return None
+                fh.seek(start)
+                return struct.unpack(f"<{n}Q", fh.read(8 * n))
+
+            if version >= (0, 4, 0):
+                tok = head("TOKENS", 3)
+                if tok is not None:
+                    n_tok, raw_size, packed = tok
+                    room = sections["TOKENS"][1] - 24
+                    if packed > room:
+                        raise _claim_error(
+                            source, "TOKENS", "compressedSize", packed, f"at most {room} B"
+                        )
+                    if raw_size > _LZ4_RATIO * packed + 64:
+                        raise _claim_error(
+                            source,
+                            "TOKENS",
+                            "uncompressedSize",
+                            raw_size,
+                            f"at most {_LZ4_RATIO} x its {packed} compressed bytes",
+                        )
+                    if n_tok > raw_size:
+                        raise _claim_error(
+                            source,
+                            "TOKENS",
+                            "numTokens",
+                            n_tok,
+                            f"at most one token a byte of its {raw_size} bytes",
+                        )
+            strings = head("STRINGS", 1)
+            if strings is not None and 8 + 4 * strings[0] > sections["STRINGS"][1]:
+                raise _claim_error(
+                    source,
+                    "STRINGS",
+                    "count",
+                    strings[0],
+                    f"at most {(sections['STRINGS'][1] - 8) // 4} (4 B each)",
+                )
+            for name in ("FIELDS", "FIELDSETS", "PATHS", "SPECS"):
+                h = head(name, 1)
+                if h is not None and h[0] > _INT_PER_BYTE * sections[name][1] + 64:
+                    raise _claim_error(
+                        source,
+                        name,
+                        "count",
+                        h[0],
+                        f"at most {_INT_PER_BYTE} a byte of its {sections[name][1]} B",
+                    )
+    except (OSError, struct.error) as exc:
+        raise SceneError(
+            "layer", "file", path, f"a readable USD crate ({exc})", source=source
+        ) from None
+
+
+#: ``bool name = value`` / ``int name = value`` in a .usda (usd-core reads nan, 1e300 and 2 as
+#: true, 2.5 as the int 2: the text is checked first)
+_USDA_SCALAR = re.compile(
+    r"^[ \t]*(?:custom[ \t]+)?(?:uniform[ \t]+)?(bool|int|int64|uint)[ \t]+"
+    r"(\"?[\w:.]+\"?)[ \t]*=[ \t]*([^\s(]+)",
+    re.MULTILINE,
+)
+_BOOL_TEXT = {"0", "1", "true", "false"}
+_INT_TEXT = re.compile(r"[-+]?\d+")
+
+
+def check_usda_text(path: str | os.PathLike[str], source: str | None = None) -> None:
+    """Refuse a text layer whose bool or int attributes hold what usd-core would read
+    leniently (``bool = nan`` as true, ``int = 2.5`` as 2): a SceneError naming the line, the
+    attribute and the value."""
+    path = os.fspath(path)
+    source = source or path
+    with open(path, "rb") as fh:
+        data = fh.read(MAX_FILE_BYTES + 1)
+    if not data.lstrip().startswith(b"#usda"):
+        return
+    text = data.decode("utf-8", "replace")
+    for m in _USDA_SCALAR.finditer(text):
+        kind, name, value = m.group(1), m.group(2).strip('"'), m.group(3).rstrip(",;)")
+        ok = value.lower() in _BOOL_TEXT if kind == "bool" else bool(_INT_TEXT.fullmatch(value))
+        if kind == "bool" and ok:
+            ok = value in _BOOL_TEXT  # USD spells them 0/1 or lower-case true/false
+        if not ok:
+            line = text.count("\n", 0, m.start()) + 1
+            raise SceneError(
+                f"line {line}",
+                name,
+                value,
+                "true or false (1 or 0)" if kind == "bool" else f"a whole number ({kind})",
+                source=source,
+            )
+
+
+def check_file_claims(path: str | os.PathLike[str], source: str | None = None) -> None:
+    """Before usd-core opens ``path``: its size at most ``MAX_FILE_BYTES``, a crate's header
+    within the file (:func:`check_crate_header`), a text layer's bools and ints strict
+    (:func:`check_usda_text`)."""
+    path = os.fspath(path)
+    source = source or path
+    try:
+        size = os.path.getsize(path)
+    except OSError as exc:
+        raise SceneError("layer", "file", path, f"a readable file ({exc})", source=source) from None
+    if size > MAX_FILE_BYTES:
+        raise SceneError("layer", "file size", size, f"at most {MAX_FILE_BYTES} B", source=source)
+    try:
+        with open(path, "rb") as fh:
+            magic = fh.read(8)
+    except OSError as exc:
+        raise SceneError("layer", "file", path, f"a readable file ({exc})", source=source) from None
+    if magic == _CRATE_MAGIC:
+        check_crate_header(path, source)
+    else:
+        check_usda_text(path, source)
+
+
 def _open_layer(path: str, source: str) -> Any:
     from pxr import Sdf
 
+    if os.path.isfile(path):
+        check_file_claims(path, source)
     try:
         existing = Sdf.Layer.Find(path)
         layer = Sdf.Layer.FindOrOpen(path)
