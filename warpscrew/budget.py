@@ -182,6 +182,7 @@ class Part:
     entity: str
     key: str
     value: Any
+    fixed: bool = False  # a fixed overhead (no scene key drives it)
 
 
 @dataclasses.dataclass
@@ -196,7 +197,9 @@ class Estimate:
         return float(sum(p.nbytes for p in self.parts))
 
     def largest(self) -> Part:
-        return max(self.parts, key=lambda p: p.nbytes)
+        """The largest part a scene key drives (a fixed overhead only if nothing else)."""
+        keyed = [p for p in self.parts if not p.fixed] or self.parts
+        return max(keyed, key=lambda p: p.nbytes)
 
     def describe(self) -> str:
         return ", ".join(
@@ -345,7 +348,7 @@ def estimate(scene: Scene, duration: float | None = None, dt: float | None = Non
     if fibres and n:
         parts.append(Part("particle-fibre lists", n, n * COUPLING_PARTICLE_BYTES, *max(counts)[1:]))
     # grids, probes ---------------------------------------------------------------------------
-    parts.append(Part("hash grids", 1, GRID_BYTES, "settings", "neighbour_skin", s.neighbour_skin))
+    parts.append(Part("hash grids", 1, GRID_BYTES, "run", "hash grids", GRID_BYTES, fixed=True))
     o = scene.output
     parts.append(
         Part(
@@ -401,8 +404,8 @@ def _refuse_memory(est: Estimate, limit: float, where: str) -> None:
         top.key,
         top.value,
         f"a scene within the memory budget: this one asks for {_fmt_bytes(total)} "
-        f"({share:.0%} of it the {top.what}, {top.count:.3g} items), above {where} "
-        f"({_fmt_bytes(limit)})",
+        f"({share:.0%} of it the {top.what}, {top.count:.3g} items), above the budget of "
+        f"{_fmt_bytes(limit)} ({where})",
     )
 
 
@@ -438,7 +441,7 @@ def check_lattice(entity: str, key: str, value: Any, points: float) -> None:
             key,
             value,
             f"a fill region within the memory budget: its lattice has {points:.3g} candidate "
-            f"points ({_fmt_bytes(need)}), above {where} ({_fmt_bytes(limit)})",
+            f"points ({_fmt_bytes(need)}), above the budget of {_fmt_bytes(limit)} ({where})",
         )
 
 
