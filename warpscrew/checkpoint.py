@@ -187,12 +187,11 @@ def scene_from_dict(data: dict[str, Any]) -> Scene:
 
 #: arrays rewritten before every use, which a checkpoint neither saves nor needs: the fibre
 #: carrier's (angle, rate) for the next outer step, written before each advance or replay
-#: (FibreSystem.set_carrier_motion). Per-fibre systems have it since session 13, so files
-#: written before then lack it, and per-node files of then hold it: both resume. The fibres'
-#: bounding spheres of the all-segments list build (FibreCoupling.fibre_center, fibre_bound,
-#: session 15) and the split build's lane counts (_lane_count: allocated where the split build
-#: is on, the CUDA default since session 15, so a CPU file resumed on CUDA lacks them) are
-#: rewritten by every build before it reads them.
+#: (FibreSystem.set_carrier_motion). Older per-fibre files lack it and per-node files hold it:
+#: both resume. The fibres' bounding spheres of the all-segments list build
+#: (FibreCoupling.fibre_center, fibre_bound) and the split build's lane counts (_lane_count:
+#: allocated where the split build is on, the CUDA default, so a CPU file resumed on CUDA lacks
+#: them) are rewritten by every build before it reads them.
 _TRANSIENT_ARRAYS = frozenset({"_carrier_motion", "fibre_center", "fibre_bound", "_lane_count"})
 
 
