@@ -276,10 +276,10 @@ class FibreCoupling:
         self._kernel = None
         periodic = sim.screw is not None and sim.screw.periodic
         # "auto": on CUDA the grid-free search where its particles x segments tests per build
-        # stay few, under a conditional graph node (below): H100, default screw (8.0e6
-        # tests), lagged checks, 0.164-0.176 against 0.201 ms/step with the grid, the same
-        # torque within 1.4e-4 (benchmarks/README.md, session 11); the grid on the CPU, where
-        # a build of all pairs would cost a full pass of 8e6 tests
+        # stay few, under a conditional graph node (below): on the default screw (8.0e6
+        # tests) faster than the grid's build, which no conditional node can hold, with the
+        # same torque within 1.4e-4; the grid on the CPU, where a build of all pairs would
+        # cost a full pass of 8e6 tests
         cuda = wp.get_device(dev).is_cuda
         if s.fibre_candidate_search == "auto":
             few = n * self.segment_count <= ALL_SEGMENTS_MAX_TESTS
@@ -291,14 +291,13 @@ class FibreCoupling:
         self.fibre_bounds_test = True  # selects the candidate kernels, one lane and split
         # CUDA: build the list under a conditional graph node (wp.capture_if) on the device
         # flag, as the CPU does, so the steps between builds launch none of it. For the
-        # all_segments build only: with the hash grid inside, the H200 refused to instantiate
-        # such a step graph (session 7); the all_segments build has only kernels in its body.
-        # Measured in session 11 (above); benchmarks/gpu_suite.py "conditional" A/Bs it.
+        # all_segments build only: with the hash grid's sort and memsets inside, CUDA refuses
+        # to instantiate such a step graph; the all_segments build has only kernels in its
+        # body. benchmarks/gpu_suite.py "conditional" A/Bs it.
         self.conditional_build_on_cuda = self.candidate_search == "all_segments"
         self._split_candidate_build = False  # (split_candidate_build)
         self._lane_count: wp.array | None = None
-        # CUDA: the all-segments build in lanes (H100, session 15: 0.1252, 0.1252 against
-        # 0.1265, 0.1280 ms per default-screw step, alternating; 9.34-9.42 against 9.51 s)
+        # CUDA: the all-segments build in lanes (the same list; faster on the default screw)
         self.split_candidate_build = cuda and self.candidate_search == "all_segments"
         # the rebuild flag is set by the neighbour list's own displacement tests
         from .kernels.neighbours import displacement_kernel
@@ -400,9 +399,8 @@ class FibreCoupling:
         """The all-segments build split over CANDIDATE_SPLIT_LANES threads per particle
         (kernels/fibre_coupling.py split_candidate_kernels; the same list, entry for entry),
         each lane over a range of fibres, testing their bounding spheres first: the CUDA
-        default since session 15 (H100, default screw: 0.1252 and 0.1252 against 0.1265 and
-        0.1280 ms per step as run, alternating in one call; over segments without the
-        spheres it was not shown faster, H200, session 14). Set it before the first step:
+        default (faster on the default screw as run; split over segments without the
+        spheres it was not shown faster). Set it before the first step:
         its lane counts are allocated here, not at a build, which may be inside a
         conditional graph node's body (kernels only)."""
         return self._split_candidate_build
@@ -631,10 +629,10 @@ class FibreCoupling:
         device = wp.get_device(sim.device)
         while True:
             # CUDA: launched every step (reading the flag would synchronise). A conditional
-            # graph node around it captured, but the H200 refused to instantiate that step
-            # graph (cudaGraphInstantiate: invalid argument; the hash grid's sort and
-            # memsets inside the body, session 7), so on CUDA the conditional is opt-in, for
-            # the grid-free build only (conditional_build_on_cuda)
+            # graph node around the grid build captures, but CUDA refuses to instantiate that
+            # step graph (cudaGraphInstantiate: invalid argument; the hash grid's sort and
+            # memsets inside the body), so on CUDA the conditional is for the grid-free build
+            # only (conditional_build_on_cuda)
             if device.is_cuda and not (
                 self.conditional_build_on_cuda and self.candidate_search == "all_segments"
             ):
