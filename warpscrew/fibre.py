@@ -753,14 +753,12 @@ class FibreSystem:
             or (choice == "auto" and self.device.is_cuda)
         )
         # per_block: the per-node phases of all inner steps in one launch (a block per fibre);
-        # "auto" on CUDA since session 7: the default screw on the H200, 0.402 against 0.806
-        # ms/step for per_node with graphs, bitwise the same (benchmarks/README.md)
+        # "auto" on CUDA: half the step time of per_node with graphs on the default screw,
+        # bitwise the same
         self.per_block = self.per_node and choice != "per_node"
         # per_warp: the per-block phases with the lanes trading values through shuffles;
-        # "auto" on CUDA since session 14 where a fibre fits a warp: the default screw on the
-        # H200 (step graphs, lagged checks), 0.1391 against 0.1509 ms/step as run and one
-        # simulated second in 12.14 against 13.47 s, bitwise per_block (gpu_check;
-        # benchmarks/README.md, session 14)
+        # "auto" on CUDA where a fibre fits a warp: about 8 % faster than per_block on the
+        # default screw as run (step graphs, lagged checks), bitwise per_block (gpu_check)
         self.per_warp = self.per_block and (
             choice == "per_warp"
             or (choice == "auto" and self.device.is_cuda and self.nodes_per_fibre <= kp.WARP_LANES)
