@@ -2,8 +2,8 @@
 
 Each particle walks its Verlet list of fibre segments (built from a hash grid of segment
 midpoints with query radius r_p + L_seg/2 + r_f + skin, rebuilt only when a particle or a node
-moved half the skin: :func:`fibre_candidate_kernels`; it replaced a grid query per particle and
-step, default screw 6.72 -> 6.06 ms/step on the CPU), finds the closest point
+moved half the skin: :func:`fibre_candidate_kernels`, cheaper than a grid query per particle and
+step), finds the closest point
 c = x_a + t (x_b - x_a) of each candidate segment, and applies
 Hertz-Mindlin with per-contact history against a capsule of the fibre's true radius r_f, so the
 fibre surface is continuous (no gaps between nodes). Contact history lives in K_f slots per
@@ -305,8 +305,7 @@ def make_particle_fibre_kernel(
         if n_candidates == 0:
             # most particles are far from every fibre (default screw, settled: 8 500
             # candidates over 10 000 particles): clear the slots and skip the rest, whose
-            # sums would add zeros. With the shared contact func: 0.96-1.01 ms per step
-            # against the session-14 kernel's 1.07-1.09 (CPU, one thread, alternating)
+            # sums would add zeros (about 10 % off the contact kernel on the CPU)
             clear_contact_slots(i, 0, capacity, slot_segment_out)
             return
         xi0 = particle_position[i]
@@ -832,7 +831,7 @@ def split_candidate_kernels(periodic: bool, precision: str = "float32", fibre_bo
 
     The single-thread build walks every (image, segment) pair of a particle in turn, a chain
     of particles x 3 x segments dependent tests that on the GPU leaves most SMs idle (10 000
-    particles are 40 blocks) and runs about 0.13 ms on the default screw (H200, session 14).
+    particles are 40 blocks) and takes about 0.13 ms per build on the default screw.
     Here lane t of particle i walks the t-th of ``lanes`` contiguous ranges of the flat index
     k = (image + 1) S + s (S segments), in order: the ``count`` kernel counts its hits, the
     ``fill`` kernel writes them from slot sum_{u < t} count_u on. The concatenation in lane
