@@ -3,8 +3,8 @@
 The per-fibre kernel of ``kernels/fibre.py`` gives one thread a whole fibre and all the inner
 steps of an outer step: ideal on the CPU (one launch, no synchronisation), but on a GPU the
 default screw has only 100 fibres, so 100 threads each walk 15 inner steps x 9 nodes in
-sequence and the launch is bound by the latency of their dependent memory accesses (0.79 of
-1.16 ms per step on an H100, benchmarks/README.md). Here one inner step is three launches:
+sequence and the launch is bound by the latency of their dependent memory accesses (about 70 %
+of a GPU step with that kernel). Here one inner step is three launches:
 
 1. :func:`fibre_bond_kernel`, one thread per bond: the bond loads (``bond_load``) into
    per-bond arrays (no atomics: each node gathers its two bonds next, deterministically);
@@ -27,8 +27,8 @@ steps of an outer step in *one* launch: a CUDA block per fibre, one thread per n
 rotation: the rows of the tridiagonal system and the orientation drift (quaternion exponential
 and normalisation) one thread per node, only the Thomas recurrences on lane 0. Even replayed
 from a graph, the 45 per-node launches of an outer step cost a few microseconds each in launch
-latency; the block kernel pays that once: the default screw on an H200 ran 0.402 against 0.806
-ms/step, bitwise the same (benchmarks/README.md, session 7), so ``"auto"`` picks it on CUDA.
+latency; the block kernel pays that once (half the per-node step on the default screw, bitwise
+the same), so ``"auto"`` picks it on CUDA where a fibre does not fit the per-warp kernel.
 """
 
 import functools
@@ -406,7 +406,7 @@ def warp_kernel(with_wall: bool):
           d_(j-1)) / den_j; back substitution w_j = d_j - c_j w_(j+1) from lane j + 1. The same
           operations on the same values in the same order as lane 0's loops, one lane at a
           time. The matrix is the model's, the same in every inner step, so c_j and den_j
-          are relayed once before the inner steps and each step relays only d (session 15);
+          are relayed once before the inner steps and each step relays only d;
         - w_1 from lane 1 to lane 0's drive torque (``root_torque_of``) and clamp pose
           (``carrier_pose_of``), beside the other lanes' orientation drift (disjoint nodes).
 
