@@ -4,10 +4,11 @@ new order (warpscrew/simulation.py ``_sort_particles``, ``settings.particle_sort
 
 Why: the pair kernel gathers j's position and velocity for each list entry. With spheres
 numbered at random those gathers hit random cache lines; numbered along the cells they mostly
-hit lines that i's own neighbours (or the previous thread's) already brought in. Measured on
-the 2-core VM, 100k bed, one thread: a randomly numbered bed ran at 0.58x (best block) to
-0.73x (median) of the lattice-numbered one, and sorting it gave back 1.42x / 1.44x
-(benchmarks/README.md, session 8).
+hit lines that i's own neighbours (or the previous thread's) already brought in. On a 100k bed
+on one CPU thread a randomly numbered bed ran at 0.58x (best block) to 0.73x (median) of the
+lattice-numbered one, and sorting it gave back 1.42x / 1.44x (``python -m benchmarks.ab --n
+100000 --variant order=shuffled,settings.particle_sort=off --variant
+order=shuffled,settings.particle_sort=cells``).
 
 The key of a sphere is its cell (edge ``cell`` [m], about one diameter) in one of two orders:
 
