@@ -1,4 +1,4 @@
-"""Experiment, not adopted (session 11): sphere-sphere contact on a half list as three passes
+"""Experiment, not adopted: sphere-sphere contact on a half list as three passes
 over a flat batch of list entries, to let LLVM vectorise the pair law on the CPU.
 
 Warp 1.20 compiles CPU kernels with ``-march=native`` and vectorises a kernel whose arrays are
@@ -21,7 +21,7 @@ kernel's; ``main`` checks that before it times anything.
 
     python -m benchmarks.cpu_pair_batch --n 10000
 
-What it measured (benchmarks/README.md, session 11): bitwise equal, but slower. Pass 2 did
+What it measured (benchmarks/README.md, "Tried and not kept"): bitwise equal, but slower. Pass 2 did
 not vectorise (LLVM: "cannot identify array bounds" for the c * stride + e channel index),
 and the scalar gather and scatter passes alone cost more than the one-pass kernel. What was
 adopted instead is kernels/pair_batched.py (``settings.pair_pass = "batched"``): gather and
