@@ -8,10 +8,10 @@ Run A steps the screw pitch (300 particles, 4 fibre segments) ``--steps`` steps.
 same, except that after its first step one coordinate of one fibre node is moved by one ulp
 (``numpy.nextafter``), about the rounding a reordered float32 sum of node loads leaves. Prints
 and records the largest particle distance between the runs and the largest difference of
-their drive-torque series relative to its largest value. Session 15 (AMD EPYC VM): 4.9e-3 m
-and 3.8e-3 after 1500 steps, the size of the two-pass contact's difference from the one-pass
-kernel on an H100 (2.5e-3 m, 3.1e-3): granular contact networks amplify any rounding
-difference, so such paths are compared statistically (benchmarks/README.md, Session 15).
+their drive-torque series relative to its largest value: 4.9e-3 m and 3.8e-3 after 1500 steps
+on the CPU, the size of the two-pass contact's difference from the one-pass kernel on a GPU
+(2.5e-3 m, 3.1e-3): granular contact networks amplify any rounding difference, so such paths
+are compared statistically.
 """
 
 from __future__ import annotations
