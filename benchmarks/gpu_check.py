@@ -168,7 +168,7 @@ def small_screw(device: str) -> dict:
     pitch = math.pi * base.screw.tube_diameter * math.tan(math.radians(20.0))
     runs = {}
     # the bitwise comparisons run the one-pass contact kernel: the two-pass one (the CUDA
-    # default since session 15) adds a particle's node loads from several threads, in an
+    # default) adds a particle's node loads from several threads, in an
     # order that changes run to run; it is compared apart, against itself and one pass
     for kernel, graphs, overlap, two_pass in (
         ("per_fibre", False, False, False),
