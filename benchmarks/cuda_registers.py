@@ -7,8 +7,8 @@ Warp compiles each module ahead of time for the given architecture with NVRTC
 is read from the cubin: the ``EIATTR_REGCOUNT`` attribute of its ``.nv.info`` sections. The
 registers decide how many warps an SM keeps resident (65 536 registers per SM on sm_90: 64
 registers per thread allow 32 warps of the 64), and resident warps hide the latency of the
-pair loop's neighbour gathers, which bounds the dense bed on the GPU. This is a static figure: it predicts occupancy, not speed; gpu_pair_tuning
-measures the speed.
+pair loop's neighbour gathers, which bounds the dense bed on the GPU. This is a static
+figure: it predicts occupancy, not speed; gpu_pair_tuning measures the speed.
 
 Kernels: the dense bed's pair kernel (full list, uniform), the same without ``uniform``, its
 wall kernel, the fused wall + pair kernel, each with register caps 64 and 96, and the default
