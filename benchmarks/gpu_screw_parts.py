@@ -61,7 +61,7 @@ def main() -> None:
         "conditional_build_on_cuda; with settings.fibre_candidate_search=all_segments)",
     )
     p.add_argument(
-        "--deferred", action="store_true", help="Simulation.lagged_checks off (session 9's)"
+        "--deferred", action="store_true", help="Simulation.lagged_checks off (deferred checks)"
     )
     p.add_argument("--out", default="gpu_screw_parts.json")
     a = p.parse_args()
