@@ -12,7 +12,7 @@ the host spends in Python (the GPU can only be as fast as the host feeds it).
 
 ``--variant key=value`` overrides the scene (repeatable); ``--fast-fibres`` compiles the fibre
 kernel's module with fast_math (the gpu_suite experiment); ``--whole-rebuild-steps`` runs
-rebuild steps as before session 12, whole and uncaptured. Prints a table; ``--out`` gets JSON.
+rebuild steps whole and uncaptured. Prints a table; ``--out`` gets JSON.
 
     python -m benchmarks.gpu_step_anatomy --device cuda:0 --out anatomy.json
 """
@@ -36,7 +36,7 @@ def main() -> None:
     p.add_argument(
         "--whole-rebuild-steps",
         action="store_true",
-        help="run rebuild steps whole and uncaptured (before session 12), not as head and "
+        help="run rebuild steps whole and uncaptured, not as head and "
         "tail graphs around the rebuild (Simulation._rebuild_step_graphed)",
     )
     p.add_argument(
