@@ -149,11 +149,11 @@ def settling_bed(
     }
 
 
-# default-screw variants "fibre_kernel:graphs[:softening]": the session-3 path (one thread
-# per fibre, plain launches), the per-node fibre kernel without and with CUDA graphs, and the
-# last two with 10x particle softening (below the noise in docs/tradeoff.md); "one_stream":
-# the fibres not on their own CUDA stream (as before session 6); per_block: all inner steps
-# of an outer step in one launch, a block per fibre (session 7)
+# default-screw variants "fibre_kernel:graphs[:softening]": one thread per fibre with plain
+# launches, the per-node fibre kernel without and with CUDA graphs, and the last two with 10x
+# particle softening (below the noise in docs/tradeoff.md); "one_stream": the fibres not on
+# their own CUDA stream; per_block: all inner steps of an outer step in one launch, a block
+# per fibre
 SCREW_VARIANTS = (
     "per_fibre:off,per_node:off,per_node:on:one_stream,per_node:on,per_node:on:10:one_stream,"
     "per_node:on:10,per_block:off:one_stream,per_block:on:one_stream,per_block:on,per_block:on:10"
@@ -172,7 +172,7 @@ def screw(
     (fibres and particle forces in order on one CUDA stream, Simulation.overlap_streams off)
     or "fused" (the wall + pair kernel, Simulation.fuse_wall_pairs) or "apart_kicks" (the
     kick and the rebuild statistics in their own launches: Simulation.fuse_kicks and
-    fuse_rebuild_test off, the session-7 path) or "all_segments" (the particle-fibre list
+    fuse_rebuild_test off) or "all_segments" (the particle-fibre list
     built without a hash grid: settings.fibre_candidate_search) or "conditional" (that build
     under a conditional graph node on CUDA: FibreCoupling.conditional_build_on_cuda) or
     "name=value" (settings.name = value, a number or a choice: e.g. fibre_step_safety=0.8)
@@ -181,8 +181,8 @@ def screw(
     per-warp fibre kernel's module compiled with Warp's ``fast_math``, NVRTC
     ``--use_fast_math``: approximate division and square root, denormals flushed).
     Without "all_segments" the variant pins the grid search, so the engine's CUDA default
-    since session 11 (all_segments under a conditional node, settings
-    fibre_candidate_search = auto) is the variant "...:all_segments:conditional";
+    (all_segments under a conditional node, settings fibre_candidate_search = auto) is the
+    variant "...:all_segments:conditional";
     ``layout``: the contact list's ``settings.neighbour_layout``."""
     import warpscrew as ws
 
@@ -228,7 +228,7 @@ def screw(
         sim.fuse_kicks = False
         sim.fuse_rebuild_test = False
     sim.fibres.conditional_build_on_cuda = conditional
-    if deferred:  # host checks every K steps, each a synchronisation (the session-9 path)
+    if deferred:  # host checks every K steps, each a synchronisation
         sim.lagged_checks = False
     if fast_fibres:  # before the first launch compiles the fibre kernel's (unique) module
         kernel = getattr(sim.fibres.system, "_block_kernel", None)
