@@ -173,9 +173,6 @@ def cmd_run(args: argparse.Namespace) -> int:
         from .preflight import plan_run
 
         plan = plan_run(scene, args.device, args.duration, checkpoint_every=args.checkpoint_every)
-        print(f"warpscrew: {plan.describe()}", file=sys.stderr)
-        for line in plan.warnings:
-            print(f"warpscrew: warning: {line}", file=sys.stderr)
         if args.check:
             print(f"check          {scene.name}: valid; {plan.describe()[len('plan: ') :]}")
             for line in plan.warnings:
@@ -185,6 +182,11 @@ def cmd_run(args: argparse.Namespace) -> int:
             scene, device=args.device, threads=args.threads, deterministic=args.deterministic
         )
         duration = args.duration
+        # before stepping: the step count and the estimated wall time (stderr under --json)
+        out = sys.stderr if args.json else sys.stdout
+        print(f"plan           {plan.describe()[len('plan: ') :]}", file=out, flush=True)
+        for line in plan.warnings:
+            print(f"warning        {line}", file=out, flush=True)
     checkpoint = default_checkpoint(args, scene.name)
     try:
         if duration is None or round(duration / sim.dt) > 0:

@@ -179,6 +179,8 @@ def plan_run(
         budget.check_time_step(scene.time_step.dt)
     budget.check_memory(scene, device, duration=duration)
     check_overlaps(scene.spheres.position, scene.spheres.radius)
+    if strict_mode():  # a refusal before Warp; the warning is the Simulation's (logged once)
+        check_fibres(scene, strict=True)
     position, radius, material, velocity = host_particles(scene)
     report = choose_time_step(scene, radius, material, position, velocity)
     dt, why = report.dt, report.limit or "the time-step policy"
