@@ -96,8 +96,8 @@ def test_resume_is_bitwise(tmp_path, make, n, m):
     part.save_checkpoint(str(path))
     assert not (tmp_path / "run.ckpt.tmp").exists()  # atomic: the temp file was renamed
     if scene.fibres or scene.screw is not None:
-        # the carrier motion is rewritten before every advance: not saved, so files written
-        # before per-fibre systems had it (session 13) resume too
+        # the carrier motion is rewritten before every advance: not saved, so older per-fibre
+        # files, which lack it, resume too
         with np.load(path, allow_pickle=False) as z:
             assert not any(k.endswith("_carrier_motion") for k in z.files)
     resumed = ws.Simulation.resume(str(path), scene=scene)
@@ -220,7 +220,7 @@ def test_results_table_atomic(tmp_path):
 
 
 def test_split_fibre_build_state_is_not_saved(tmp_path):
-    """The split fibre-list build (the CUDA default since session 15) keeps lane counts that
+    """The split fibre-list build (the CUDA default) keeps lane counts that
     every build rewrites before reading them, and the fibres' bounding spheres likewise: a
     checkpoint saves none of them, so a CPU file resumes on CUDA and an older CUDA file
     resumes today. Written here with the split build switched on, it resumes bitwise."""
