@@ -82,8 +82,8 @@ def test_screw_steps_from_graphs_are_bitwise_the_plain_steps(cpu_graphs, kernel)
 @pytest.mark.parametrize("pair_list", ["full", "half"])
 def test_bed_steps_from_graphs_are_bitwise_the_plain_steps(cpu_graphs, pair_list):
     # half: the CPU's batched pair pass, whose entry map is reallocated when the settling
-    # box's entries outgrow it; the graphs must follow (they replayed freed arrays before
-    # the map's addresses joined the key, session 12)
+    # box's entries outgrow it; the graphs must follow (the map's addresses are in the graph
+    # key, else a replay reads freed arrays)
     # (named: "auto" takes the gather pass on hosts whose gathers are slow, cpu_gathers_pay)
     scene = packed_box(pair_list, **({"pair_pass": "batched"} if pair_list == "half" else {}))
     plain = ws.Simulation(scene.with_overrides({"settings.cuda_graphs": False}), check_interval=8)
