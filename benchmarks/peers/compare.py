@@ -6,8 +6,9 @@ Alternating (L, W, L, W, ...) on the same machine cancels slow drifts of the hos
 neighbours) that two runs at different times would fold into the ratio. Each round runs both
 codes from the same initial bed with the same warm-up and timed step counts; warpscrew's mean
 bed height is checked against the LIGGGHTS run of the same round (see
-``benchmarks/settling_bed.py`` for the tolerance) before its speed counts. Reports the per-round rates and the median ratio
-``warpscrew / LIGGGHTS`` of sphere-steps/s. Both results records are written per round.
+``benchmarks/settling_bed.py`` for the tolerance) before its speed counts. Reports the
+per-round rates and the median ratio ``warpscrew / LIGGGHTS`` of sphere-steps/s. Both results
+records are written per round.
 """
 
 from __future__ import annotations
