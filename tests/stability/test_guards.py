@@ -1,7 +1,6 @@
 """Run-time guards that stay on: non-finite state, a particle moving more than a quarter of its
 radius in one step, contact-list overflow -- each stops the run with a message that says which
-particle, where, when, and which knob to change. A particle escaping the tube has no guard in
-the engine yet (strict xfail below: it turns into a failure when the guard lands)."""
+particle, where, when, and which knob to change -- and a particle escaping the tube."""
 
 from __future__ import annotations
 
