@@ -31,7 +31,7 @@ import warp as wp
 from .errors import CapacityError, SceneError, StabilityError
 from .kernels import fibre as kf
 from .kernels import fibre_parallel as kp
-from .parallel import Launcher
+from .parallel import Launcher, ScopedCapture, may_capture
 from .scene import Fibre, Material, Settings, Tube
 
 SHEAR_COEFFICIENT = 0.9
@@ -852,9 +852,11 @@ class FibreSystem:
             return
         key = (float(h), int(steps))
         graph = self._graphs.get(key)
-        if graph is None and self.use_graphs and key in self._graphs_seen:
+        # not beside other threads' launches (Launcher.fork): a capture then would record
+        # theirs too (warpscrew/parallel.py, docs/concurrency.md); it waits for a step alone
+        if graph is None and self.use_graphs and key in self._graphs_seen and may_capture():
             try:
-                with wp.ScopedCapture(device=self.device, force_module_load=False) as capture:
+                with ScopedCapture(self.device) as capture:
                     self._launch_per_node(h, steps)
                 graph = self._graphs[key] = capture.graph
             except Exception as err:  # noqa: BLE001 - any capture failure: run uncaptured

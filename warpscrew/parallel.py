@@ -14,6 +14,15 @@ read-modify-writes, not atomic across threads).
 
 Results do not depend on the thread count for gather kernels; the chunk boundaries are fixed
 by (dim, threads), so a run is bitwise repeatable for a given thread count.
+
+What may run at once and what is serialized is written down in docs/concurrency.md. In short:
+Warp's open CPU graph capture is one per process in Python (the capture that ``wp.launch``
+records into) but per thread in its C++ runtime, so a launch from another thread while one
+thread captures records into that capture from the wrong thread: a data race on the capture's
+native state (SIGSEGV in ``wp_apic_register_cpu_kernel``). So a capture opens only while no
+other thread launches (:func:`capture_section`, refused inside :func:`launching_beside`), and
+threads launch beside each other only while no capture is open; module loads are serialized
+(:data:`_module_lock`). This module uses Warp's public API only.
 """
 
 from __future__ import annotations
@@ -23,12 +32,11 @@ import os
 import threading
 from collections import OrderedDict
 from collections.abc import Callable, Iterator
-from concurrent.futures import Future, ThreadPoolExecutor
+from concurrent.futures import Future, ThreadPoolExecutor, wait
 from contextlib import contextmanager
 from typing import Any
 
 import warp as wp
-from warp._src.codegen import StructInstance
 
 from .errors import SceneError
 
@@ -93,7 +101,132 @@ REPLAY_RECORDS = 128
 
 
 def _is_struct(value: Any) -> bool:
-    return isinstance(value, StructInstance)
+    return wp.types.is_struct(value)
+
+
+class CaptureRefused(RuntimeError):
+    """A graph capture asked for while other threads launch Warp work, or work on several
+    threads asked for while a capture is open (docs/concurrency.md)."""
+
+
+class _Gate:
+    """The process-wide record of Warp work on several threads and of the open graph capture.
+
+    Warp keeps the open CPU capture in one process-wide Python variable (every thread's
+    ``wp.launch`` records into it) while its C++ runtime records only the capturing thread's
+    launches; a second thread launching during a capture therefore mutates the capture's native
+    state at the same time as the capturing thread (heap corruption, SIGSEGV). The gate makes
+    the two exclusive: :func:`launching_beside` counts the sections in which threads launch
+    beside each other, :func:`capture_section` the open capture (one thread, nestable). Neither
+    waits for the other (a capture waiting for threads that wait for it would deadlock): the
+    one that comes second is refused with :class:`CaptureRefused`."""
+
+    def __init__(self) -> None:
+        self.lock = threading.Lock()
+        self.beside = 0  # sections with several threads launching, in flight
+        self.owner: int | None = None  # the thread holding the open capture
+        self.depth = 0  # nested capture sections of the owner
+
+
+_gate = _Gate()
+#: Warp's module load (codegen, compile, LLVM load) is not guarded against two threads loading
+#: at once; a launcher loads every kernel under this lock before its first launch
+_module_lock = threading.RLock()
+
+
+@contextmanager
+def launching_beside() -> Iterator[None]:
+    """A section in which this thread and others launch Warp work at once; refused while a
+    graph capture is open on any thread."""
+    with _gate.lock:
+        if _gate.owner is not None:
+            raise CaptureRefused(
+                "Warp work on several threads was asked for while a graph capture is open "
+                "(docs/concurrency.md)"
+            )
+        _gate.beside += 1
+    try:
+        yield
+    finally:
+        with _gate.lock:
+            _gate.beside -= 1
+
+
+def may_capture() -> bool:
+    """Whether a graph capture may open now on this thread: no other thread launches and no
+    other thread captures."""
+    return _gate.beside == 0 and _gate.owner in (None, threading.get_ident())
+
+
+@contextmanager
+def capture_section() -> Iterator[None]:
+    """Hold the right to capture: refused (:class:`CaptureRefused`) while other threads launch
+    (:func:`launching_beside`) or another thread captures; nestable on one thread."""
+    me = threading.get_ident()
+    with _gate.lock:
+        if _gate.beside or _gate.owner not in (None, me):
+            raise CaptureRefused(
+                "a graph capture was asked for while other threads launch Warp work "
+                "(docs/concurrency.md)"
+            )
+        _gate.owner = me
+        _gate.depth += 1
+    try:
+        yield
+    finally:
+        with _gate.lock:
+            _gate.depth -= 1
+            if _gate.depth == 0:
+                _gate.owner = None
+
+
+class ScopedCapture:
+    """``wp.ScopedCapture`` inside :func:`capture_section`: the graph (``graph`` after the
+    context) of the launches made inside it on this thread, refused while other threads
+    launch. Every capture warpscrew opens goes through this class or
+    :class:`SegmentedCapture`."""
+
+    def __init__(self, device: Any) -> None:
+        self.device = device
+        self.graph: Any = None
+        self._section: Any = None
+        self._scope: Any = None
+
+    def __enter__(self) -> ScopedCapture:
+        section = capture_section()
+        section.__enter__()
+        try:
+            scope = wp.ScopedCapture(device=self.device, force_module_load=False)
+            scope.__enter__()
+        except BaseException:
+            section.__exit__(None, None, None)
+            raise
+        self._section, self._scope = section, scope
+        return self
+
+    def __exit__(self, exc_type: Any, exc: Any, traceback: Any) -> Any:
+        try:
+            return self._scope.__exit__(exc_type, exc, traceback)
+        finally:
+            self.graph = self._scope.graph
+            self._section.__exit__(None, None, None)
+
+
+def _capturing_here(device: Any) -> bool:
+    """Whether this thread captures (a split launch or a fork is then recorded in order on
+    this thread). A capture on another thread is not this thread's: work on several threads
+    is then refused (:func:`launching_beside`), never recorded into it."""
+    owner = _gate.owner
+    if owner is not None:
+        return owner == threading.get_ident()
+    return wp.get_device(device).is_capturing  # a capture opened outside warpscrew
+
+
+def load_kernel(kernel: Any, device: Any) -> None:
+    """Load ``kernel``'s module on ``device`` under :data:`_module_lock` (a module is loaded
+    by one thread at a time; a loaded one returns at once)."""
+    with _module_lock:
+        wp.load_module(kernel.module, device=device)
 
 
 class _Record:
@@ -134,7 +267,8 @@ class Launcher:
         self.threads = int(threads)
         self._pool = ThreadPoolExecutor(self.threads - 1) if self.threads > 1 else None
         self._task: ThreadPoolExecutor | None = None  # Launcher.submit's thread
-        self._loaded: set[int] = set()
+        # kernels whose module this launcher loaded (id -> kernel: held, so no id is reused)
+        self._loaded: dict[int, Any] = {}
         # a floor on every range's size; tests lower it to force splits on small scenes
         self.min_chunk = MIN_CHUNK
         # replay recorded launches (see run); WARPSCREW_LAUNCH_REPLAY=0 turns it off
@@ -189,16 +323,14 @@ class Launcher:
                 before_first()
             self.run(kernel, dim, [*args(0), 0], block_dim)
             return 1
-        if id(kernel) not in self._loaded:  # compile once, before threads race to do it
-            wp.load_module(kernel.module, device=self.device)
-            self._loaded.add(id(kernel))
+        self._load(kernel)  # compile once, before threads race to do it
         ranges = [(count, [*args(k), first]) for k, (first, count) in enumerate(parts)]
         if self._capture is not None and not self._no_cut:
             # a segmented capture (Launcher.capture): the split launch runs on the threads
             # between two graphs, on every replay; ``before_first`` then runs at each replay
             # too, so the arguments it forms are those of the replay
             self._capture.cut(lambda: self._launch_ranges(kernel, ranges, before_first))
-        elif wp.get_device(self.device).is_capturing:
+        elif _capturing_here(self.device):
             # a plain graph, or a part of a segmented one that must not be cut (no_cuts),
             # records launches in the order they are made and replays them on one thread:
             # the ranges are recorded one after another from this thread (pool threads
@@ -219,17 +351,22 @@ class Launcher:
         # each range replays its own recorded launch (``run`` with the range as part of the
         # key): packing a launch's arguments holds the GIL for ~50 us, which the ranges of
         # plain wp.launch calls paid one after the other
-        futures = [
-            self._pool.submit(self.run, kernel, count, range_args, None, k)
-            for k, (count, range_args) in enumerate(ranges)
-            if k > 0
-        ]
-        if before_first is not None:
-            before_first()
-        count, range_args = ranges[0]
-        self.run(kernel, count, range_args)
-        for f in futures:
-            f.result()  # re-raises a launch error from a worker
+        with launching_beside():
+            futures = [
+                self._pool.submit(self.run, kernel, count, range_args, None, k)
+                for k, (count, range_args) in enumerate(ranges)
+                if k > 0
+            ]
+            try:
+                if before_first is not None:
+                    before_first()
+                count, range_args = ranges[0]
+                self.run(kernel, count, range_args)
+            finally:
+                # the section ends only when every range has (even where this thread failed)
+                wait(futures)
+            for f in futures:
+                f.result()  # re-raises a launch error from a worker
 
     @contextmanager
     def no_cuts(self) -> Iterator[None]:
@@ -249,7 +386,7 @@ class Launcher:
         :class:`SegmentedCapture`, which keeps split launches on the threads; otherwise
         ``wp.ScopedCapture``."""
         if self._pool is None:
-            return wp.ScopedCapture(device=self.device, force_module_load=False)
+            return ScopedCapture(self.device)
         return SegmentedCapture(self)
 
     def submit(self, fn: Callable[..., Any], *args: Any) -> Future:
@@ -262,7 +399,7 @@ class Launcher:
         # wait for them, which a pool worker waiting on its own pool would deadlock
         if self._task is None:
             self._task = ThreadPoolExecutor(1)
-        return self._task.submit(fn, *args)
+        return self._task.submit(_beside_caller, fn, args)
 
     def fork(self, aside: Callable[[], None], main: Callable[[], None]) -> None:
         """``aside()`` on :meth:`submit`'s thread while this thread runs ``main()``; returns
@@ -274,11 +411,11 @@ class Launcher:
         if self._capture is not None and not self._no_cut:
             self._capture.fork(aside, main)
             return
-        if self._pool is None or wp.get_device(self.device).is_capturing:
+        if self._pool is None or _capturing_here(self.device):
             aside()
             main()
             return
-        _run_beside(self.submit(aside), main)
+        _fork(self, aside, main)
 
     def run(
         self, kernel: Any, dim: int, args: list, block_dim: int | None = None, part: int = 0
@@ -293,6 +430,15 @@ class Launcher:
         (Warp's default when None); ``part``: the index range of a split launch (ranges of
         equal size launch with the same dim and arrays, so each keeps its own record)."""
         self.launched += 1
+        owner = _gate.owner
+        if owner is not None and owner != threading.get_ident():
+            # Warp would record this launch into the other thread's capture (module docstring)
+            raise CaptureRefused(
+                f"{kernel.key} launched on one thread while another captures a graph "
+                "(docs/concurrency.md)"
+            )
+        if id(kernel) not in self._loaded:
+            self._load(kernel)
         if not self.replay or dim == 0:
             wp.launch(kernel, dim, inputs=args, device=self.device, block_dim=block_dim)
             return
@@ -321,6 +467,13 @@ class Launcher:
                     self._records.popitem(last=False)
         rec.command.launch()
 
+    def _load(self, kernel: Any) -> None:
+        """Load ``kernel``'s module before its first launch from this launcher, one thread at
+        a time (:func:`load_kernel`): a first launch on a worker thread would otherwise load
+        (and perhaps compile) the module while other threads launch or load theirs."""
+        load_kernel(kernel, self.device)
+        self._loaded[id(kernel)] = kernel
+
     def ranges(self, dim: int, min_chunk: int = MIN_CHUNK) -> int:
         """How many ranges a launch of ``dim`` indices uses."""
         return len(self.chunks(dim, min_chunk)) if self._pool is not None else 1
@@ -330,6 +483,20 @@ class Launcher:
             if pool is not None:
                 pool.shutdown(wait=True)
         self._pool = self._task = None
+
+
+def _beside_caller(fn: Callable[..., Any], args: tuple) -> Any:
+    """``fn(*args)`` on a worker thread, counted as launching beside the caller (no capture
+    may open meanwhile: :func:`launching_beside`)."""
+    with launching_beside():
+        return fn(*args)
+
+
+def _fork(launcher: Launcher, aside: Callable[[], None], main: Callable[[], None]) -> None:
+    """``aside()`` on ``launcher``'s submit thread beside ``main()`` on this one, inside
+    :func:`launching_beside`; returns when both are done."""
+    with launching_beside():
+        _run_beside(launcher.submit(aside), main)
 
 
 def _run_beside(future: Future, main: Callable[[], None]) -> None:
@@ -377,12 +544,20 @@ class SegmentedCapture:
         self.launcher = launcher
         self.graph: SegmentedGraph | None = None
         self._parts: list[Any] = []
+        self._section: Any = None
 
     def __enter__(self) -> SegmentedCapture:
         if self.launcher._capture is not None:
             raise RuntimeError("a segmented capture is already open on this launcher")
         self._parts = []
-        self._begin()
+        section = capture_section()  # no other thread launches while this one captures
+        section.__enter__()
+        try:
+            self._begin()
+        except BaseException:
+            section.__exit__(None, None, None)
+            raise
+        self._section = section
         self.launcher._capture = self
         return self
 
@@ -390,12 +565,10 @@ class SegmentedCapture:
         wp.capture_begin(device=self.launcher.device, force_module_load=False)
 
     def _end(self) -> None:
-        graph = wp.capture_end(device=self.launcher.device)
-        recording = getattr(graph, "_apic_capture", None)
-        # a graph that recorded nothing (a cut at the start, or two cuts in a row) would
-        # only cost a replay call: keep the others
-        if recording is None or recording.operation_count > 0:
-            self._parts.append(graph)
+        # every graph is kept, also one that recorded nothing (a cut at the start, or two
+        # cuts in a row): Warp's public API does not tell, and replaying an empty CPU graph
+        # costs one call
+        self._parts.append(wp.capture_end(device=self.launcher.device))
 
     def cut(self, host_part: Callable[[], None]) -> None:
         """End the current graph, put ``host_part`` after it and open the next graph."""
@@ -422,9 +595,7 @@ class SegmentedCapture:
         finally:
             launcher._capture = self
         graph_aside, graph_main = graphs
-        self._parts.append(
-            lambda: _run_beside(launcher.submit(graph_aside.launch), graph_main.launch)
-        )
+        self._parts.append(lambda: _fork(launcher, graph_aside.launch, graph_main.launch))
         self._begin()
 
     def __exit__(self, exc_type: Any, exc: Any, traceback: Any) -> None:
@@ -435,6 +606,8 @@ class SegmentedCapture:
             if exc_type is None:
                 raise
             return
+        finally:
+            self._section.__exit__(None, None, None)
         if exc_type is None:
             self.graph = SegmentedGraph(self._parts)
 

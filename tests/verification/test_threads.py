@@ -8,6 +8,8 @@ small scenes by lowering the launcher's range floor (``launcher.min_chunk``).
 
 from __future__ import annotations
 
+import threading
+
 import numpy as np
 import pytest
 import warp as wp
@@ -205,8 +207,9 @@ def _scale_add(src: wp.array(dtype=float), factor: float, dst: wp.array(dtype=fl
 
 def test_a_segmented_capture_replays_split_launches_in_order() -> None:
     # parallel.SegmentedCapture: a launch split over threads becomes a host part between two
-    # graphs. Here the capture starts with a split launch (the empty graph before it is
-    # dropped), then one plain and one split launch.
+    # graphs. Here the capture starts with a split launch, then one plain and one split launch; the
+    # empty graphs before the first and after the last are kept (Warp's public API does not
+    # tell an empty graph).
     # dst = (((dst * 2 + src) * 3 + src) * 5 + src) per replay, in that order; replaying
     # twice from dst = 1, src = i gives the closed form below.
     launcher = Launcher("cpu", 2)
@@ -221,11 +224,86 @@ def test_a_segmented_capture_replays_split_launches_in_order() -> None:
     assert np.all(dst.numpy() == 1.0)  # nothing runs during a capture
     graph = capture.graph
     kinds = [isinstance(p, wp.Graph) for p in graph.parts]
-    assert kinds == [False, True, False]  # split, graph (the plain launch), split
+    # (empty graph), split, graph (the plain launch), split, (empty graph)
+    assert kinds == [True, False, True, False, True]
     i = np.arange(n, dtype=np.float64) % 97
     expected = np.ones(n)
     for _ in range(2):
         ws.parallel.replay(graph)
         expected = ((expected * 2 + i) * 3 + i) * 5 + i  # the three launches, in order
         assert np.array_equal(dst.numpy(), expected.astype(np.float32))
+    launcher.close()
+
+
+def test_no_graph_capture_opens_while_another_thread_launches(monkeypatch) -> None:
+    """The SIGSEGV of the test suite (docs/concurrency.md): Warp keeps the open CPU capture
+    in one process-wide Python variable but records natively per thread, so a capture opened
+    on the fibre thread of Launcher.fork while the main thread launched the wall and pair
+    kernels had the main thread record into it at the same time (a data race on the
+    capture's native state). With CPU graphs on, fibres of the per-node kernel and two
+    threads, the fibre system met its inner-step key again on a plain (first-met) step and
+    captured it beside the particle forces. Every capture must open on the thread that
+    steps the simulation, with no other thread launching."""
+    from test_step_graphs import small_screw
+
+    monkeypatch.setenv("WARPSCREW_CPU_GRAPHS", "1")
+    opened: list[tuple[str, bool]] = []
+    begin = wp.capture_begin
+
+    def spy(*args, **kwargs):
+        opened.append((threading.current_thread().name, ws.parallel._gate.beside > 0))
+        return begin(*args, **kwargs)
+
+    monkeypatch.setattr(wp, "capture_begin", spy)
+    sim = ws.Simulation(small_screw(True, "per_node"), threads=2, check_interval=16)
+    sim.launcher.min_chunk = 1
+    assert sim.fibres.system.per_node and sim.fibres.system.use_graphs
+    sim.step(600)
+    assert sim._step_graphs and len(opened) > 10  # steps were captured and replayed
+    main = threading.main_thread().name
+    # the fibre thread captured nothing; no capture opened while threads launched beside
+    assert all(name == main and not beside for name, beside in opened), opened
+
+
+def test_capture_and_launches_beside_it_refuse_each_other() -> None:
+    """What Warp would race on is refused with a clear error instead (parallel._Gate): a
+    capture asked for on the fork's other thread while this one launches, and a launch from
+    another thread while a capture is open."""
+    launcher = Launcher("cpu", 2)
+    n = 64
+    src = wp.zeros(n, dtype=float, device="cpu")
+    dst = wp.zeros(n, dtype=float, device="cpu")
+    wp.load_module(_scale_add.module, device="cpu")
+    refused: list[str] = []
+
+    def aside() -> None:
+        assert not ws.parallel.may_capture()
+        try:
+            with ws.parallel.ScopedCapture("cpu"):
+                pass
+        except ws.parallel.CaptureRefused as err:
+            refused.append(str(err))
+
+    launcher.fork(aside, lambda: launcher.run(_scale_add, n, [src, 1.0, dst, 0]))
+    assert len(refused) == 1 and "docs/concurrency.md" in refused[0]
+    assert ws.parallel.may_capture()  # the section closed with the fork
+
+    inside, release = threading.Event(), threading.Event()
+
+    def capture() -> None:
+        with ws.parallel.ScopedCapture("cpu"):
+            launcher.run(_scale_add, n, [src, 2.0, dst, 0])  # recorded, not run
+            inside.set()
+            release.wait(10)
+
+    thread = threading.Thread(target=capture)
+    thread.start()
+    assert inside.wait(10)
+    with pytest.raises(ws.parallel.CaptureRefused):
+        launcher.run(_scale_add, n, [src, 3.0, dst, 0])
+    with pytest.raises(ws.parallel.CaptureRefused):
+        launcher.fork(lambda: None, lambda: None)
+    release.set()
+    thread.join()
+    assert np.all(dst.numpy() == 0.0)  # nothing ran: the refused launches and the capture
     launcher.close()
