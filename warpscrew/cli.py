@@ -118,7 +118,6 @@ def cmd_run(args: argparse.Namespace) -> int:
         preflight.STRICT = True
     import warpscrew as ws
 
-    from .checkpoint import RunInterrupted
     from .errors import SceneError
 
     overrides = parse_overrides(args.set)
@@ -188,6 +187,8 @@ def cmd_run(args: argparse.Namespace) -> int:
         for line in plan.warnings:
             print(f"warning        {line}", file=out, flush=True)
     checkpoint = default_checkpoint(args, scene.name)
+    from .checkpoint import RunInterrupted  # imports Warp: only once the run is on
+
     try:
         if duration is None or round(duration / sim.dt) > 0:
             results = sim.run(

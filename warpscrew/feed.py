@@ -90,11 +90,19 @@ from .scene import (
     _non_negative,
     _positive,
 )
-from .state import list_flat, list_rows, particle_rows, row_array
 
 if TYPE_CHECKING:
     from .model import Model, ParticleInit
     from .simulation import Simulation
+
+
+def _state() -> Any:
+    """warpscrew.state, imported when a feed runs: it imports Warp, and scene validation
+    (validate_feed) must not, so that a refused scene costs no Warp start-up."""
+    from . import state
+
+    return state
+
 
 #: solid fraction used for the automatic capacity (random close packing)
 PACKING = 0.64
@@ -441,7 +449,7 @@ class OpenFeed:
         n = sim.model.particle_count
         self.buffers: dict[str, Any] = {}
         for name, owner, key, stride, fill in self._slots():
-            cur = row_array(owner, key)
+            cur = _state().row_array(owner, key)
             host = cur.numpy()[: n * stride]
             if fill:
                 buf = wp.full(spec.capacity * stride, fill, dtype=cur.dtype, device=sim.device)
@@ -465,7 +473,7 @@ class OpenFeed:
     def _slots(self) -> list[tuple[str, Any, Any, int, int]]:
         """(name, owner, attribute or list index, rows per particle, fill value) of every
         per-particle array (warpscrew/state.py particle_rows)."""
-        return particle_rows(self.sim)
+        return _state().particle_rows(self.sim)
 
     def _lattice(self) -> np.ndarray:
         """Lattice points (world) of the inlet zone with room for a particle (before jitter)."""
@@ -664,7 +672,7 @@ class OpenFeed:
         self.inserted_count += k
         gathered: dict[str, np.ndarray] = {}
         for name, owner, key, stride, _fill in self._slots():
-            host = row_array(owner, key).numpy()[: n_old * stride]
+            host = _state().row_array(owner, key).numpy()[: n_old * stride]
             shape = host.shape[1:]
             rows = host.reshape((n_old, stride) + shape)
             new_rows = self._new_rows(name, k, stride, shape, host.dtype, new_x, new_r, new_m)
@@ -717,6 +725,7 @@ class OpenFeed:
         new_of_old = np.full(max(n_old, 1), -1, dtype=np.int64)
         new_of_old[keep] = np.arange(len(keep))
         slot_major = self.sim.slot_major
+        list_rows = _state().list_rows
         idx = list_rows(st.neighbour_index.numpy(), n_old, cap, slot_major)[keep].astype(np.int64)
         cnt = st.neighbour_count.numpy()[:n_old][keep]
         spr = list_rows(st.neighbour_spring.numpy(), n_old, cap, slot_major)[keep]
@@ -736,7 +745,7 @@ class OpenFeed:
         cnt = np.concatenate([valid.sum(axis=1), np.zeros(k, np.int64)]).astype(np.int32)
         size = max(n_new * cap, 1)
         st.neighbour_index = wp.array(
-            list_flat(enc, slot_major) if n_new else np.zeros(size, np.int32),
+            _state().list_flat(enc, slot_major) if n_new else np.zeros(size, np.int32),
             dtype=int,
             device=dev,
         )
@@ -744,7 +753,7 @@ class OpenFeed:
             cnt if n_new else np.zeros(1, np.int32), dtype=int, device=dev
         )
         st.neighbour_spring = wp.array(
-            list_flat(spr, slot_major) if n_new else np.zeros((1, 3), np.float32),
+            _state().list_flat(spr, slot_major) if n_new else np.zeros((1, 3), np.float32),
             dtype=wp.vec3,
             device=dev,
         )

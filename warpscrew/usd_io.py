@@ -556,6 +556,7 @@ def load_scene(
     """
     path = _resolve_name(path_or_name)
     source = str(path)
+    check_file_claims(path, source)  # before usd-core (or pxr's import) sees the file
     stage = _open_stage(path, allow_external)
     try:
         scene = _Reader(stage, source).read()
