@@ -40,24 +40,23 @@ import warp as wp
 
 from .errors import SceneError
 
-# below this many indices per thread a split costs more than it saves. Measured on the 2-core
-# VM (benchmarks/threads.py, 2026-12-14, nothing else running): with plain wp.launch calls per
-# range (session 5) 2 threads ran the 10k settling bed at 0.74x and the 5k bed at 0.39x of one
+# below this many indices per thread a split costs more than it saves. Measured on a 2-vCPU VM
+# (benchmarks/threads.py, nothing else running): with plain wp.launch calls per range, 2 threads ran the 10k settling bed at 0.74x and the 5k bed at 0.39x of one
 # thread, the default screw (100 fibres, 10k particles) at 1.02x, but the 100k bed at 1.31x
 # (loose) and 1.57x (settled, benchmarks/peers/compare.py): split only ranges of >= 32768
-# particles (fibres: >= 512). Since session 7 each range replays its own recorded launch, but
+# particles (fibres: >= 512). With each range replaying its own recorded launch,
 # splitting every particle kernel of the 10k bed (MIN_CHUNK 4096) still ran it no faster than
 # splitting the pair kernel alone (PAIR_MIN_CHUNK): 2.81e6/2.60e6 against 2.97e6/2.90e6
 # sphere-steps/s (peers.compare --threads 2), so the memory-bound kernels keep this floor
 MIN_CHUNK = 32768
 # the sphere-pair kernel is compute-bound (~200 ns per sphere on the dense bed), so it pays the
-# handoff from this many spheres per range. Session 7 (benchmarks/threads.py, 10k dense bed,
+# handoff from this many spheres per range. On the 10k dense bed (benchmarks/threads.py,
 # split launches replayed): splitting the pair kernel alone ran it 1.55x faster (2.25 ->
 # 1.45 ms), while the memory-bound kicks gained nothing (0.36 -> 0.36 ms) and a 10k-element
 # add lost (70 -> 170 us): the handoff costs ~50-100 us and the VM's two vCPUs share memory
 # bandwidth. Used only where the second core is free (not beside the fibre overlap).
-# Session 13 (the batched pair pass of session 11, about twice as fast per sphere, and CPU
-# step graphs on both threads; settled dense beds of benchmarks/peers/bed.py, 2 threads,
+# With the batched pair pass (about twice as fast per sphere) and CPU step graphs on both
+# threads ( settled dense beds of benchmarks/peers/bed.py, 2 threads,
 # ms/step, median of 3 x 300-500 steps, split at 4096 against never): 10k 1.386-1.446 vs
 # 1.096-1.100 (the split loses 1.3x: its handoff, the scatter buffers' zeroing and their
 # sum cost more than half the pair pass), 20k 2.25-2.31 vs 2.30-3.26 (even), 30k 3.58 vs
@@ -632,7 +631,7 @@ def graphs_supported(device: Any) -> bool:
 #: on a host whose gathers are slow (:func:`cpu_gathers_pay` False) the batched pair pass
 #: still pays on lists whose skin is at most this fraction of the largest radius: most of
 #: their entries touch, and the batched loop evaluates the law for every entry where the
-#: gather pass stops at the overlap test. Zen EPYC, session 16: the 10k dense bed (skin 0.3)
+#: gather pass stops at the overlap test. On a Zen 1 EPYC the 10k dense bed (skin 0.3)
 #: ran 2.811e6 sphere-steps/s batched against 2.588e6 gather (6 rounds; two other A/Bs
 #: even), the default screw (skin 0.8, 46 % of the entries touching) 1.289e6 against 1.556e6
 BATCHED_SKIN_LIMIT = 0.5
@@ -654,12 +653,11 @@ def cpu_gathers_pay(cpuinfo: str = "/proc/cpuinfo") -> bool:
     host, so a checkpoint resumed on another CPU may take the other pass: bitwise the same
     on one thread and wherever the pairs are not split over threads.
 
-    Measured (benchmarks/README.md, session 16): on an AMD EPYC of family 23 model 1 (Zen) the
+    Measured (docs/performance.md): on an AMD EPYC of family 23 model 1 (Zen) the
     settled default screw (step 20 000 checkpoint, ``benchmarks.ab``, 5 rounds in alternation)
     ran 1.556e6 sphere-steps/s with the gather pass against 1.289e6 batched on one thread
     (1.653e6 against 1.432e6 on two), and the 10k dense bed 2.807e6 against 2.683e6 (medians);
-    on the Intel Xeon of sessions 1-13 the batched pass halved the bed's pair time (1.47 ->
-    0.78 ms, session 11). Zen 2 (the rest of family 23) is included from its published gather
+    on an Intel Xeon the batched pass halved the bed's pair time (1.47 -> 0.78 ms). Zen 2 (the rest of family 23) is included from its published gather
     latencies, not measured here; Zen 3 and later (family 25+) keep the batched pass."""
     try:
         with open(cpuinfo) as f:
@@ -682,5 +680,5 @@ def cpu_step_graphs_default(device: Any) -> bool:
     WARPSCREW_CPU_GRAPHS=0, on any thread count (with several threads the launches split over
     them stay split, between graphs: :class:`SegmentedCapture`). Step graphs remove the
     Python cost of each launch: the 10k dense bed on one thread ran 1.17-1.30 ms/step against
-    1.42-2.11 plain (benchmarks/README.md, session 12)."""
+    1.42-2.11 plain."""
     return not wp.get_device(device).is_cuda and os.environ.get("WARPSCREW_CPU_GRAPHS") != "0"
