@@ -41,13 +41,14 @@ import warp as wp
 from .errors import SceneError
 
 # below this many indices per thread a split costs more than it saves. Measured on a 2-vCPU VM
-# (benchmarks/threads.py, nothing else running): with plain wp.launch calls per range, 2 threads ran the 10k settling bed at 0.74x and the 5k bed at 0.39x of one
-# thread, the default screw (100 fibres, 10k particles) at 1.02x, but the 100k bed at 1.31x
-# (loose) and 1.57x (settled, benchmarks/peers/compare.py): split only ranges of >= 32768
-# particles (fibres: >= 512). With each range replaying its own recorded launch,
-# splitting every particle kernel of the 10k bed (MIN_CHUNK 4096) still ran it no faster than
-# splitting the pair kernel alone (PAIR_MIN_CHUNK): 2.81e6/2.60e6 against 2.97e6/2.90e6
-# sphere-steps/s (peers.compare --threads 2), so the memory-bound kernels keep this floor
+# (benchmarks/threads.py, nothing else running): with plain wp.launch calls per range, 2
+# threads ran the 10k settling bed at 0.74x and the 5k bed at 0.39x of one thread, the default
+# screw (100 fibres, 10k particles) at 1.02x, but the 100k bed at 1.31x (loose) and 1.57x
+# (settled, benchmarks/peers/compare.py): split only ranges of >= 32768 particles (fibres:
+# >= 512). With each range replaying its own recorded launch, splitting every particle kernel
+# of the 10k bed (MIN_CHUNK 4096) still ran it no faster than splitting the pair kernel alone
+# (PAIR_MIN_CHUNK): 2.81e6/2.60e6 against 2.97e6/2.90e6 sphere-steps/s (peers.compare
+# --threads 2), so the memory-bound kernels keep this floor
 MIN_CHUNK = 32768
 # the sphere-pair kernel is compute-bound (~200 ns per sphere on the dense bed), so it pays the
 # handoff from this many spheres per range. On the 10k dense bed (benchmarks/threads.py,
@@ -56,8 +57,8 @@ MIN_CHUNK = 32768
 # add lost (70 -> 170 us): the handoff costs ~50-100 us and the VM's two vCPUs share memory
 # bandwidth. Used only where the second core is free (not beside the fibre overlap).
 # With the batched pair pass (about twice as fast per sphere) and CPU step graphs on both
-# threads ( settled dense beds of benchmarks/peers/bed.py, 2 threads,
-# ms/step, median of 3 x 300-500 steps, split at 4096 against never): 10k 1.386-1.446 vs
+# threads (settled dense beds of benchmarks/peers/bed.py, 2 threads, ms/step, median of
+# 3 x 300-500 steps, split at 4096 against never): 10k 1.386-1.446 vs
 # 1.096-1.100 (the split loses 1.3x: its handoff, the scatter buffers' zeroing and their
 # sum cost more than half the pair pass), 20k 2.25-2.31 vs 2.30-3.26 (even), 30k 3.58 vs
 # 3.71, 100k 14.4 vs 19.6 (the split wins 1.36x). So ranges of >= 10240 spheres: the 10k bed
@@ -657,8 +658,9 @@ def cpu_gathers_pay(cpuinfo: str = "/proc/cpuinfo") -> bool:
     settled default screw (step 20 000 checkpoint, ``benchmarks.ab``, 5 rounds in alternation)
     ran 1.556e6 sphere-steps/s with the gather pass against 1.289e6 batched on one thread
     (1.653e6 against 1.432e6 on two), and the 10k dense bed 2.807e6 against 2.683e6 (medians);
-    on an Intel Xeon the batched pass halved the bed's pair time (1.47 -> 0.78 ms). Zen 2 (the rest of family 23) is included from its published gather
-    latencies, not measured here; Zen 3 and later (family 25+) keep the batched pass."""
+    on an Intel Xeon the batched pass halved the bed's pair time (1.47 -> 0.78 ms). Zen 2 (the
+    rest of family 23) is included from its published gather latencies, not measured here;
+    Zen 3 and later (family 25+) keep the batched pass."""
     try:
         with open(cpuinfo) as f:
             text = f.read(1 << 16)
