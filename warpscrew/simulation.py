@@ -170,9 +170,8 @@ class Simulation:
         self._particle_id_host: np.ndarray | None = None
         # CUDA: overlap_streams advances the fibres on their own stream beside the particle
         # forces (_step_launches), bitwise the one-stream order (the two write disjoint
-        # arrays; gpu_check on the H200). On by default since session 7: the default screw
-        # with the per-block fibre kernel, H200, 0.402 against 0.425 ms/step on one stream
-        # (benchmarks/README.md); a no-op without fibres or on the CPU
+        # arrays; gpu_check). On by default: about 5 % off the default screw's step against
+        # one stream; a no-op without fibres or on the CPU
         self.overlap_streams = True
         # two CPU threads (_overlap_fibres): the particle-fibre coupling runs after the fibre
         # advance on the advance's thread, beside the wall and pair forces, its particle loads
@@ -196,9 +195,8 @@ class Simulation:
         # the CPU: steps replayed from CPU graphs with lagged host checks by default
         # (check_interval 16, as on CUDA), where a step can be captured at all. Where two CPU
         # threads advance the fibres beside the particle forces (_overlap_fibres) the two
-        # parts are graphs of their own, replayed on the two threads (Launcher.fork; until
-        # session 16 such steps ran plain: on the default screw that overlap beat one-thread
-        # graphs, 2.44 against 2.91 ms/step, session 13). Decided here, at this thread count.
+        # parts are graphs of their own, replayed on the two threads (Launcher.fork), so the
+        # overlap and the graphs both pay. Decided here, at this thread count.
         cpu_graphs = (
             graphable and not self._check_interval_given and cpu_step_graphs_default(self.device)
         )
@@ -221,10 +219,9 @@ class Simulation:
         from one static host struct per dtype (native/hashgrid.cpp
         ``hash_grid_update_device_impl``), so a captured build replays the descriptor of
         whichever grid of that dtype the host built last: the particle grid, built at every
-        plain rebuild, would overwrite the fibre grid's at every replay (found in review,
-        session 14; such scenes, over 2^24 particles x segments or with
-        ``fibre_candidate_search = "grid"``, have run uncaptured since). The CPU records a
-        build and replays it per grid."""
+        plain rebuild, would overwrite the fibre grid's at every replay. Such scenes (over
+        2^24 particles x segments, or with ``fibre_candidate_search = "grid"``) run
+        uncaptured. The CPU records a build and replays it per grid."""
         fib = self.fibres
         return bool(
             wp.get_device(self.device).is_cuda
