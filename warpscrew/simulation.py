@@ -341,7 +341,7 @@ class Simulation:
     def batch_kick_drift(self) -> bool:
         """Whether the first half kick and drift run batched for the CPU's vector units
         (kernels/integrate_batched.py: blocks of spheres in one clang-vectorised loop, bitwise
-        the per-sphere kernel; 10k bed, one thread: see benchmarks/README.md, session 11).
+        the per-sphere kernel; 0.244 -> 0.063 ms per step on the 10k bed, one thread).
         The default on the CPU with float32 positions and the rebuild test of host checks
         every step or none; set False for the per-sphere kernel."""
         return self._kick_drift_block is not None
@@ -427,8 +427,8 @@ class Simulation:
                 "atomics, in no fixed order)",
             )
         # the contact list's layout (kernels/neighbours.py): "auto" is slot-major on CUDA
-        # (H100, dense 1M bed: 9.18e8 -> 1.285e9 sphere-steps/s, benchmarks/README.md
-        # session 5) and particle-major on the CPU (a particle's entries in one cache line)
+        # (coalesced reads: 1.40x on the dense 1M bed) and particle-major on the CPU (a
+        # particle's entries in one cache line)
         self.slot_major = s.neighbour_layout == "slot_major" or (
             s.neighbour_layout == "auto" and cuda
         )
@@ -450,13 +450,12 @@ class Simulation:
             self._k_pairs_batched = make_batched_pair_kernel(s.rolling_model != "none")
         # full list: the wall and pair kernels fused into one pass over the spheres, bitwise
         # the two launches (tests/verification/test_pair_list.py; gpu_check on the H200).
-        # On by default on CUDA for scenes without fibres since session 7 (H200, dense bed,
-        # fused against apart: 1.57e8/1.23e8 at 10k, 9.31e8/8.79e8 at 100k, 1.487e9/1.356e9 and
-        # 1.417e9/1.383e9 at 1M); the default screw measured 0.425 fused against 0.402 ms/step
-        # apart, so scenes with fibres keep the two launches
+        # On by default on CUDA for scenes without fibres (dense bed, fused against apart:
+        # 1.28x at 10k, 1.06x at 100k, 1.02-1.10x at 1M); on the default screw the fused
+        # kernel was 6 % slower, so scenes with fibres keep the two launches
         self.fuse_wall_pairs = wp.get_device(self.device).is_cuda and self.fibres is None
         # CUDA threads per block of the pair and fused kernels (None: Warp's 256); a tuning
-        # knob measured by gpu_suite --block-dims (benchmarks/README.md, session 7)
+        # knob measured by gpu_suite --block-dims (128 did not pay)
         self.pair_block_dim: int | None = None
         self._k_wall_pairs = None if self.half_list else self.wall_pair_kernel()
         from .kernels.integrate import period_vectors_f64
