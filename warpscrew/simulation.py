@@ -926,8 +926,8 @@ class Simulation:
             ):
                 # a synchronous build (set-up, resume) before lagged in-step builds leaves
                 # room for twice the largest count, so that an overflow they would find only
-                # two steps late stays rare (the default screw on CUDA: a count of 17 within
-                # 0.03 s where set-up had 16 entries; session 14, H200)
+                # two steps late stays rare (the default screw on CUDA reached a count of 17
+                # within 0.03 s where set-up had 16 entries)
                 peak = int(new_count.numpy()[:n].max())
                 if 2 * peak > cap:
                     need = min(2 * peak, MAX_CAPACITY)
@@ -1348,8 +1348,7 @@ class Simulation:
         its own zeroed load arrays, added to the main ones after (kernels/particle_pairs.py:
         the CPU backend's atomics are not atomic across threads); those ranges touch neither
         the main load arrays nor the wall state, so they run while this thread runs the walls
-        and then range 0, the same sums in the same order as walls before all pairs (10k
-        dense bed, 2 threads: see benchmarks/README.md, session 7)."""
+        and then range 0, the same sums in the same order as walls before all pairs."""
         from .kernels.particle_pairs import add_particle_loads
 
         n = self.model.particle_count
@@ -1762,7 +1761,7 @@ class Simulation:
 
     def _fibre_stream_due(self) -> bool:
         """Whether this step advances the fibres on the CUDA fibre stream: not at step 0,
-        which loads every kernel module and stays on one stream (as since session 7)."""
+        which loads every kernel module and stays on one stream."""
         return (
             self._fibre_stream is not None
             and bool(self.model.particle_count)
@@ -1898,8 +1897,7 @@ class Simulation:
             fib.couple(self, history_dt=self.dt, particles_tested=True)
             # the torque sum on the main stream, after the coupling: the build's conditional
             # node pauses the capture, which CUDA refuses while a forked stream has unjoined
-            # work (error 904) and after which that stream is outside the capture (error 905;
-            # both H200)
+            # work (error 904) and after which that stream is outside the capture (error 905)
             if not fused_torque:
                 fib.accumulate_torque()
         else:
