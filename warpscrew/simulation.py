@@ -449,7 +449,7 @@ class Simulation:
 
             self._k_pairs_batched = make_batched_pair_kernel(s.rolling_model != "none")
         # full list: the wall and pair kernels fused into one pass over the spheres, bitwise
-        # the two launches (tests/verification/test_pair_list.py; gpu_check on the H200).
+        # the two launches (tests/verification/test_pair_list.py; gpu_check on a GPU).
         # On by default on CUDA for scenes without fibres (dense bed, fused against apart:
         # 1.28x at 10k, 1.06x at 100k, 1.02-1.10x at 1M); on the default screw the fused
         # kernel was 6 % slower, so scenes with fibres keep the two launches
