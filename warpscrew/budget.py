@@ -516,6 +516,19 @@ def check_steps(
         )
 
 
+def check_run(scene: Scene, device: str, dt: float, duration: float) -> None:
+    """``Simulation.run``'s check before stepping: the step count and estimated wall time
+    (:func:`check_steps`) and the memory of the run's probe series (the rest of the scene is
+    allocated by now)."""
+    est = estimate(scene, duration=duration, dt=dt)
+    probes = [p for p in est.parts if p.what == "probe series"]
+    limit, where = budget_bytes(device)
+    if limit is not None and probes and probes[0].nbytes > limit:
+        _refuse_memory(Estimate(probes, est.particles, est.fibres, est.fibre_nodes), limit, where)
+    steps, wall = plan_steps(dt, duration, device, est.particles, est.fibre_nodes)
+    check_steps(steps, wall, dt, duration)
+
+
 def describe_plan(
     steps: float, wall: float, dt: float, duration: float, est: Estimate, device: str
 ) -> str:

@@ -2068,6 +2068,9 @@ class Simulation:
         duration = self.scene.duration if duration is None else float(duration)
         if not (duration > 0 and math.isfinite(duration)):
             raise SceneError("run", "duration", duration, "a finite number > 0 [s]")
+        from .budget import check_run
+
+        check_run(self.scene, self.device, self.dt, duration)  # steps, wall time, probe memory
         every = 0
         if checkpoint_every is not None:
             if checkpoint is None:

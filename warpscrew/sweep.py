@@ -134,6 +134,10 @@ def parse_grid(items: Iterable[str] | None) -> dict[str, list[str]]:
     return grid
 
 
+#: the most points a grid may expand to (each is a run)
+MAX_POINTS = 100_000
+
+
 def expand_grid(grid: dict[str, Sequence[Any]]) -> list[dict[str, Any]]:
     """The Cartesian product of ``grid`` in row-major order (the last key varies fastest)."""
     if not isinstance(grid, dict) or not grid:
@@ -142,6 +146,9 @@ def expand_grid(grid: dict[str, Sequence[Any]]) -> list[dict[str, Any]]:
         if isinstance(values, (str, bytes)) or not isinstance(values, Sequence) or not values:
             raise SceneError("sweep", f"grid[{key!r}]", values, "a non-empty list of values")
     keys = list(grid)
+    size = math.prod(len(grid[k]) for k in keys)
+    if size > MAX_POINTS:  # counted before the product is built
+        raise SceneError("sweep", "grid", f"{size} points", f"at most {MAX_POINTS} points")
     return [dict(zip(keys, combo)) for combo in itertools.product(*(grid[k] for k in keys))]
 
 
@@ -535,7 +542,9 @@ def write_figures(
             ax_t.legend(fontsize="small")
         for ax in (ax_t, ax_q):
             ax.grid(True, alpha=0.3)
-        path = os.path.join(fig_dir, key.replace("/", "_") + ".png")
+        from .paths import safe_stem
+
+        path = os.path.join(fig_dir, safe_stem(key, "key") + ".png")
         _atomic_write(path, lambda tmp, fig=fig: fig.savefig(tmp, dpi=120, format="png"))
         paths.append(path)
     return paths
@@ -648,6 +657,10 @@ def run_sweep(
         params = {k: columns[k][i] for k in keys}
         try:
             point_scene = scene.with_overrides(point)
+            # each point's memory budget before anything runs (warpscrew/budget.py)
+            from .budget import check_memory
+
+            check_memory(point_scene, kind, duration=duration)
             point_error = None
         except Exception as err:  # noqa: BLE001  (record any bad value, run the others)
             point_scene, point_error = None, _error_text(err)
