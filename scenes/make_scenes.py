@@ -77,7 +77,7 @@ def flexible_screw() -> tuple[Scene, Docs]:
             "that cannot replay its CUDA graph (H200: 0.500 -> 0.325 ms per step; one CPU "
             "thread: 4.9 -> 4.1 ms with the fibre step below). The list is complete at any "
             "skin; the trade-off study found every design quantity within the seed noise "
-            "(docs/tradeoff.md, session 10).",
+            "(docs/tradeoff.md).",
         ),
         (
             "/World/PhysicsScene",
@@ -85,7 +85,7 @@ def flexible_screw() -> tuple[Scene, Docs]:
             "0.8 of the fibres' damped explicit bound instead of the engine's 0.5: 10 fibre "
             "inner steps per particle step instead of 15 (plucked fibres diverge at 0.94-1.02; "
             "docs/fibres.md). The trade-off study found every design quantity within the seed "
-            "noise (docs/tradeoff.md, session 10).",
+            "noise (docs/tradeoff.md).",
         ),
         (
             "/World/PhysicsScene",
@@ -96,7 +96,7 @@ def flexible_screw() -> tuple[Scene, Docs]:
             "deflection of a tip-loaded cantilever over the bending one is 3 E I/(kappa G A L^2) "
             "= (3/16)(E/(kappa G))(d/L)^2 = 0.09 % at full stiffness, 0.3 % at 0.3 (d = 1 mm, "
             "L = 26 mm). The trade-off study found every design quantity within the seed noise "
-            "(mean torque 0.09 % against 0.13 % noise; docs/tradeoff.md, session 10); 0.1 "
+            "(mean torque 0.09 % against 0.13 % noise; docs/tradeoff.md); 0.1 "
             "moved the torque 0.5 %, and 0.01 17 %.",
         ),
         (
