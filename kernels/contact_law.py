@@ -81,28 +81,36 @@ def mindlin_tangential(
     """Mindlin tangential spring with per-contact history; the Coulomb cap acts on the spring.
 
     The stored spring is first rotated into the current tangent plane (projected, then rescaled
-    to keep its length, as LIGGGHTS does), then incremented by v_t dt; S_t = 8 G* sqrt(R* delta).
+    to keep its length, as LAMMPS' ``pair granular`` does; LIGGGHTS projects without the
+    rescale), then incremented by v_t dt; S_t = 8 G* sqrt(R* delta), c = 2 sqrt(5/6) zeta
+    sqrt(S_t m*), L = mu F_n.
 
-    * stick, ``S_t |xi| <= mu F_n``: F_t = -S_t xi - 2 sqrt(5/6) zeta sqrt(S_t m*) v_t,
-      scaled down to |F_t| = mu F_n where the dashpot lifts it past Coulomb (xi unchanged);
-    * slide, ``S_t |xi| > mu F_n``: xi is rescaled so that S_t |xi| = mu F_n, and
-      F_t = -mu F_n xi / |xi| = -S_t xi, with no dashpot.
+    * slide, ``S_t |xi| > L``: xi is rescaled so that S_t |xi| = L, and F_t = -L xi / |xi|
+      = -S_t xi, with no dashpot;
+    * stick, ``S_t |xi| <= L``: F_t = -S_t xi - c v_t, scaled down to |F_t| = L where the
+      dashpot lifts it past Coulomb, the spring kept.
 
-    This is the sliding branch of LIGGGHTS 3.8 ``tangential_model_history.h`` (and of
-    Thornton, Cummins & Cleary 2013, "An investigation of the comparative behaviour of
-    alternative contact force models during inelastic collisions", Powder Technol. 233). The
-    plastic slip of a sliding step is the part of the trial spring that the cap removes,
-    (1 - mu F_n / (S_t |xi|)) xi, which is parallel to xi: the friction force is antiparallel
-    to it, so the energy friction dissipates is never negative. LAMMPS' ``gran/hertz/history``
-    instead caps spring plus dashpot and resets the spring to ``-(F + c v_t) / S_t``; when
-    ``c |v_t| > mu F_n`` that spring points along the slip and friction adds energy (the spin
-    and rebound velocity of Chung & Ooi test 6 then miss rigid-body theory by 10-17 %).
-    In the stick branch an unloading spring may push along the relative velocity; that is
-    the elastic energy it stored being returned, not friction. LIGGGHTS leaves the stick
-    branch's dashpot uncapped, so its |F_t| exceeds mu F_n at the start of an oblique impact
-    (while S_t |xi| is still below mu F_n and c |v_t| above it); here |F_t| <= mu F_n holds at
-    every step, as Coulomb's law and the rigid-body impulse theory of Chung & Ooi's tests 5-8
-    require.
+    The sliding branch is LIGGGHTS 3.8 ``tangential_model_history.h`` (and Thornton, Cummins &
+    Cleary 2013, "An investigation of the comparative behaviour of alternative contact force
+    models during inelastic collisions", Powder Technol. 233). The plastic slip of a sliding
+    step is the part of the trial spring the cap removes, (1 - L / (S_t |xi|)) xi, parallel to
+    xi: the friction force is antiparallel to it, so the energy friction dissipates, L times
+    that slip, is never negative. LAMMPS' ``gran/hertz/history`` instead caps spring plus
+    dashpot and resets the spring to ``-(F + c v_t) / S_t``; when ``c |v_t| > L`` that spring
+    points along the slip and friction adds energy (over Chung & Ooi test 6's sliding range the
+    rebound velocity and the spin change then fall 12-25 % short of rigid-body theory).
+
+    The stick branch's cap is ours. LIGGGHTS leaves that dashpot uncapped: at the onset of an
+    oblique or spinning impact F_n is mostly its own dashpot, c |v_t| exceeds L while S_t |xi|
+    is still below it, and |F_t| reaches many times mu F_n; over test 6's sliding range the
+    tangential impulse then exceeds mu (1 + e) m* v_n and the rebound velocity and spin change
+    overshoot rigid-body theory by 11-14 %. Capped, they match it within 0.1 %
+    (tests/verification/test_chung_ooi.py). Keeping the spring while the total is capped stores
+    no energy that the bodies did not pay for: with s = -S_t xi, d = -c v_t and |s| <= L <
+    |s + d|, the energy the bodies lose in the step, -F_t . v_t dt = L (s + d) . d dt /
+    (c |s + d|), is at least what the spring stores, S_t xi . v_t dt = s . d dt / c, because
+    L u . d >= |u| s . d for u = s + d (docs/contact.md). An unloading spring may push along
+    the relative velocity; that is the elastic energy it stored coming back, not friction.
     """
     length_old = wp.length(spring)
     xi = spring - wp.dot(spring, normal) * normal
