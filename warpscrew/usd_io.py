@@ -625,7 +625,7 @@ def _layer_arcs(layer: Any) -> list[tuple[str, str]]:
 # --- safety: bound what a file claims before usd-core reads it ----------------------------
 
 #: the largest scene file read [bytes] (its arrays are bounded by its size; see budget.py)
-MAX_FILE_BYTES = 2**31
+MAX_FILE_BYTES = 2**30
 #: the most sections a crate's table of contents may list (usd-core writes 6)
 CRATE_MAX_SECTIONS = 64
 #: LZ4's largest expansion (a run of one byte; 255:1) and the integer coding's (2 bits an
@@ -768,8 +768,8 @@ def check_crate_header(path: str | os.PathLike[str], source: str | None = None) 
 #: ``bool name = value`` / ``int name = value`` in a .usda (usd-core reads nan, 1e300 and 2 as
 #: true, 2.5 as the int 2: the text is checked first)
 _USDA_SCALAR = re.compile(
-    r"^[ \t]*(?:custom[ \t]+)?(?:uniform[ \t]+)?(bool|int|int64|uint)[ \t]+"
-    r"(\"?[\w:.]+\"?)[ \t]*=[ \t]*([^\s(]+)",
+    rb"^[ \t]*(?:custom[ \t]+)?(?:uniform[ \t]+)?(bool|int|int64|uint)[ \t]+"
+    rb"(\"?[\w:.]+\"?)[ \t]*=[ \t]*([^\s(]+)",
     re.MULTILINE,
 )
 _BOOL_TEXT = {"0", "1", "true", "false"}
@@ -779,28 +779,34 @@ _INT_TEXT = re.compile(r"[-+]?\d+")
 def check_usda_text(path: str | os.PathLike[str], source: str | None = None) -> None:
     """Refuse a text layer whose bool or int attributes hold what usd-core would read
     leniently (``bool = nan`` as true, ``int = 2.5`` as 2): a SceneError naming the line, the
-    attribute and the value."""
+    attribute and the value. The file is scanned through a memory map (no copy)."""
+    import mmap
+
     path = os.fspath(path)
     source = source or path
     with open(path, "rb") as fh:
-        data = fh.read(MAX_FILE_BYTES + 1)
-    if not data.lstrip().startswith(b"#usda"):
-        return
-    text = data.decode("utf-8", "replace")
-    for m in _USDA_SCALAR.finditer(text):
-        kind, name, value = m.group(1), m.group(2).strip('"'), m.group(3).rstrip(",;)")
-        ok = value.lower() in _BOOL_TEXT if kind == "bool" else bool(_INT_TEXT.fullmatch(value))
-        if kind == "bool" and ok:
-            ok = value in _BOOL_TEXT  # USD spells them 0/1 or lower-case true/false
-        if not ok:
-            line = text.count("\n", 0, m.start()) + 1
-            raise SceneError(
-                f"line {line}",
-                name,
-                value,
-                "true or false (1 or 0)" if kind == "bool" else f"a whole number ({kind})",
-                source=source,
-            )
+        if os.fstat(fh.fileno()).st_size == 0:
+            return
+        with mmap.mmap(fh.fileno(), 0, access=mmap.ACCESS_READ) as data:
+            if not data[:64].lstrip().startswith(b"#usda"):
+                return
+            for m in _USDA_SCALAR.finditer(data):
+                kind = m.group(1).decode()
+                name = m.group(2).decode("utf-8", "replace").strip('"')
+                value = m.group(3).decode("utf-8", "replace").rstrip(",;)")
+                if kind == "bool":
+                    ok = value in _BOOL_TEXT  # USD spells them 0/1 or lower-case true/false
+                else:
+                    ok = bool(_INT_TEXT.fullmatch(value))
+                if not ok:
+                    line = data[: m.start()].count(b"\n") + 1
+                    raise SceneError(
+                        f"line {line}",
+                        name,
+                        value,
+                        "true or false (1 or 0)" if kind == "bool" else f"a whole number ({kind})",
+                        source=source,
+                    )
 
 
 def check_file_claims(path: str | os.PathLike[str], source: str | None = None) -> None:
