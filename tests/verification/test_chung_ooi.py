@@ -348,6 +348,27 @@ def test_5_gross_sliding_at_constant_normal_speed(material: str) -> None:
                                                         rel=0.02), angle  # fmt: skip
 
 
+@pytest.mark.xfail(strict=True, reason="no-slip Mindlin departs from the FEM below v_t / (mu v_n)"
+                   " = 5.5: r omega' / (mu v_n) is 7 % of the FEM's at 0.29, 54 % at 1.2, 93 % at "
+                   "3.3 (and the paper's DEM lies beyond the FEM); docs/contact.md")  # fmt: skip
+@pytest.mark.parametrize("material", list(T5))
+def test_5_transition_within_the_fem_and_the_papers_dem(material: str) -> None:
+    """Below gross sliding the references are the FEM and the paper's DEM curve of the material
+    (digitised); the band between them, read to 1 % of the axes, is the spread allowed."""
+    solid, dem_curve = T5[material]
+    radius, vn, e, mu = 1.0e-5, 5.0, 1.0, 0.3
+    for angle in ANGLES_DEG:
+        vt = vn * math.tan(math.radians(angle))
+        x = vt / (mu * vn)
+        if x > 5.0:
+            continue
+        _, _, wy, _, _, _ = wall_rebound(solid, radius, vt, vn, 0.0, e, mu)
+        y = -radius * wy / (mu * vn)
+        band = np.array([[x, np.interp(x, c[:, 0], c[:, 1])] for c in (T5_SPIN_FEM, dem_curve)])
+        lo, hi = band[:, 1].min() - 0.06, band[:, 1].max() + 0.06  # 1 % of the 6-unit axis
+        assert lo <= y <= hi, (material, x, y, lo, hi)
+
+
 T6 = {"al-alloy": (AL_ALLOY, T6_BETA_ALLOY), "nylon": (NYLON, T6_BETA_NYLON)}
 
 
@@ -371,10 +392,9 @@ def test_6_spinning_sphere_on_a_wall_over_the_spin_range(material: str) -> None:
             assert within_curve(chi, -s1 / s0, beta_curve, 25.0, 1.6), (chi, -s1 / s0)
 
 
-@pytest.mark.xfail(strict=True, reason="no-slip Mindlin (a total-displacement spring, with the "
-                   "normal damping ratio on the tangential dashpot) departs from the paper's test-6"
-                   " curves where the contact sticks (chi > 1.5): beta -0.04 against -0.34 (Al "
-                   "alloy) at chi = 24; docs/contact.md")  # fmt: skip
+@pytest.mark.xfail(strict=True, reason="where the contact sticks (chi > 1.5) no-slip Mindlin's "
+                   "beta departs from the paper's test-6 curves: -0.041 against -0.342 (Al alloy) "
+                   "and -0.021 against -0.116 (nylon) at chi = 24; docs/contact.md")  # fmt: skip
 @pytest.mark.parametrize("material", list(T6))
 def test_6_stick_regime_matches_the_papers_curve(material: str) -> None:
     solid, beta_curve = T6[material]
