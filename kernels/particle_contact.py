@@ -19,6 +19,14 @@ import functools
 import warp as wp
 from warpscrew.kernels.contact_law import hertz_coulomb, hertz_mindlin
 from warpscrew.kernels.drive import drive_speed
+from warpscrew.kernels.energy import (
+    LEDGER_DRIVE_POWER,
+    LEDGER_WALL_POWER,
+    EnergyLoads,
+    contact_terms,
+    ledger_add_contact,
+    ledger_add_wall_power,
+)
 from warpscrew.kernels.helicoid import (
     Helicoid,
     helicoid_closest_rel,
@@ -185,6 +193,7 @@ def make_particle_wall_loads(
     shafts: bool,
     helicoid: bool = False,
     precision: str = "float32",
+    ledger: bool = False,
 ):
     """The sphere-wall loads of one sphere, as a ``wp.func`` for one physics variant (cached):
     ``particle_wall_loads(i, ...) -> (force [N], torque [N m], rolling budget [N m], contact
@@ -192,9 +201,12 @@ def make_particle_wall_loads(
     walls' moments to ``shaft_torque`` and raising ``guard`` for an escaped sphere. Used by the
     wall kernel (:func:`make_particle_force_kernel`) and by the fused wall + pair kernel of
     warpscrew/kernels/particle_pairs.py; the arguments are those of the wall kernel.
+    ``ledger``: each contact's parts also go to ``energy`` (kernels/energy.py), a moving
+    wall's power too; without it ``energy`` is never read (callers pass ``EnergyLoads()``).
     """
     position_vec = position_vector(precision)
     pair_law = hertz_mindlin if tangential == "mindlin" else hertz_coulomb
+    terms_of = contact_terms(tangential)
 
     @wp.func(module="unique")
     def particle_wall_loads(
@@ -216,6 +228,7 @@ def make_particle_wall_loads(
         wall_spring: wp.array(dtype=wp.vec3),
         shaft_torque: wp.array(dtype=wp.float64),
         guard: wp.array(dtype=int),
+        energy: EnergyLoads,
     ):
         xi = particle_position[i]
         vi = particle_velocity[i]
@@ -239,11 +252,12 @@ def make_particle_wall_loads(
                     arm = ri - overlap
                     v_rel = vi + wp.cross(wi, -arm * n)
                     p = mat_i * pairs.material_count + walls.plane_material[w]
+                    spring_old = wall_spring[slot]
                     cf = pair_law(
                         overlap,
                         n,
                         v_rel,
-                        wall_spring[slot],
+                        spring_old,
                         ri,
                         mi,
                         pairs.youngs[p],
@@ -255,6 +269,12 @@ def make_particle_wall_loads(
                     wall_spring[slot] = cf.spring
                     force += cf.force
                     torque += wp.cross(-arm * n, cf.force)
+                    if wp.static(ledger):
+                        terms = terms_of(
+                            cf, spring_old, n, v_rel, overlap, ri, mi, pairs.shear[p],
+                            pairs.youngs[p], pairs.damping[p], pairs.friction[p], dt,
+                        )  # fmt: skip
+                        ledger_add_contact(energy, i, terms, -arm * n, 1.0)
                     if wp.static(rolling):
                         rolling_budget += pairs.rolling[p] * cf.normal_force * arm
                     contacts += 1
@@ -274,11 +294,12 @@ def make_particle_wall_loads(
                     arm = ri - overlap
                     v_rel = vi + wp.cross(wi, -arm * n)
                     p = mat_i * pairs.material_count + walls.tube_material[w]
+                    spring_old = wall_spring[slot]
                     cf = pair_law(
                         overlap,
                         n,
                         v_rel,
-                        wall_spring[slot],
+                        spring_old,
                         ri,
                         mi,
                         pairs.youngs[p],
@@ -290,6 +311,12 @@ def make_particle_wall_loads(
                     wall_spring[slot] = cf.spring
                     force += cf.force
                     torque += wp.cross(-arm * n, cf.force)
+                    if wp.static(ledger):
+                        terms = terms_of(
+                            cf, spring_old, n, v_rel, overlap, ri, mi, pairs.shear[p],
+                            pairs.youngs[p], pairs.damping[p], pairs.friction[p], dt,
+                        )  # fmt: skip
+                        ledger_add_contact(energy, i, terms, -arm * n, 1.0)
                     if wp.static(rolling):
                         rolling_budget += pairs.rolling[p] * cf.normal_force * arm
                     contacts += 1
@@ -314,11 +341,12 @@ def make_particle_wall_loads(
                     v_wall = wp.cross(omega * a, lever)
                     v_rel = vi + wp.cross(wi, -arm * n) - v_wall
                     p = mat_i * pairs.material_count + walls.shaft_material[w]
+                    spring_old = wall_spring[slot]
                     cf = pair_law(
                         overlap,
                         n,
                         v_rel,
-                        wall_spring[slot],
+                        spring_old,
                         ri,
                         mi,
                         pairs.youngs[p],
@@ -330,6 +358,13 @@ def make_particle_wall_loads(
                     wall_spring[slot] = cf.spring
                     force += cf.force
                     torque += wp.cross(-arm * n, cf.force)
+                    if wp.static(ledger):
+                        terms = terms_of(
+                            cf, spring_old, n, v_rel, overlap, ri, mi, pairs.shear[p],
+                            pairs.youngs[p], pairs.damping[p], pairs.friction[p], dt,
+                        )  # fmt: skip
+                        ledger_add_contact(energy, i, terms, -arm * n, 1.0)
+                        ledger_add_wall_power(energy, i, terms, cf.force, v_wall, LEDGER_WALL_POWER)
                     if wp.static(rolling):
                         rolling_budget += pairs.rolling[p] * cf.normal_force * arm
                     contacts += 1
@@ -352,11 +387,12 @@ def make_particle_wall_loads(
                 lever = helicoid_lever(hel, xi, rel, arm * n)  # contact point - origin
                 v_rel = vi + wp.cross(wi, -arm * n) - helicoid_velocity_rel(hel, lever, t)
                 p = mat_i * pairs.material_count + hel.material
+                spring_old = wall_spring[slot]
                 cf = pair_law(
                     overlap,
                     n,
                     v_rel,
-                    wall_spring[slot],
+                    spring_old,
                     ri,
                     mi,
                     pairs.youngs[p],
@@ -368,6 +404,14 @@ def make_particle_wall_loads(
                 wall_spring[slot] = cf.spring
                 force += cf.force
                 torque += wp.cross(-arm * n, cf.force)
+                if wp.static(ledger):
+                    terms = terms_of(
+                        cf, spring_old, n, v_rel, overlap, ri, mi, pairs.shear[p],
+                        pairs.youngs[p], pairs.damping[p], pairs.friction[p], dt,
+                    )  # fmt: skip
+                    ledger_add_contact(energy, i, terms, -arm * n, 1.0)
+                    v_wall = helicoid_velocity_rel(hel, lever, t)
+                    ledger_add_wall_power(energy, i, terms, cf.force, v_wall, LEDGER_DRIVE_POWER)
                 if wp.static(rolling):
                     rolling_budget += pairs.rolling[p] * cf.normal_force * arm
                 contacts += 1
@@ -449,6 +493,7 @@ def make_particle_force_kernel(
     helicoid: bool = False,
     precision: str = "float32",
     near_only: bool = False,
+    ledger: bool = False,
 ):
     """Build the force kernel for one physics variant.
 
@@ -461,8 +506,13 @@ def make_particle_force_kernel(
     ``"float32"`` or ``"float64"`` particle positions (see the module docstring).
     ``near_only``: spheres whose ``wall_near`` flag is 0 (:func:`make_wall_near_kernel`) get
     zero sums without a wall test, bitwise what the full test gives them (no overlap, springs
-    already zero); without it ``wall_near`` is not read.
+    already zero); without it ``wall_near`` is not read. ``ledger``: the energy ledger's
+    variant (:func:`make_wall_ledger_kernel`).
     """
+    if ledger:
+        return make_wall_ledger_kernel(
+            tangential, rolling, planes, tubes, shafts, helicoid, precision, near_only
+        )
     position_vec = position_vector(precision)
     wall_loads = make_particle_wall_loads(
         tangential, rolling, planes, tubes, shafts, helicoid, precision
@@ -517,6 +567,7 @@ def make_particle_force_kernel(
             wall_spring,
             shaft_torque,
             guard,
+            EnergyLoads(),
         )
         particle_force[i] = force
         particle_torque[i] = torque
@@ -524,3 +575,82 @@ def make_particle_force_kernel(
         particle_contacts[i] = contacts
 
     return particle_force
+
+
+@functools.cache
+def make_wall_ledger_kernel(
+    tangential: str,
+    rolling: bool,
+    planes: bool,
+    tubes: bool,
+    shafts: bool,
+    helicoid: bool = False,
+    precision: str = "float32",
+    near_only: bool = False,
+):
+    """The wall kernel of :func:`make_particle_force_kernel` with the energy ledger: the same
+    loads, and each contact's parts added to ``energy`` (kernels/energy.py), its one extra
+    argument before ``first`` (warpscrew/energy.py passes it)."""
+    position_vec = position_vector(precision)
+    wall_loads = make_particle_wall_loads(
+        tangential, rolling, planes, tubes, shafts, helicoid, precision, True
+    )
+
+    @wp.kernel(module="unique")
+    def particle_force_ledger(
+        # model
+        particle_radius: wp.array(dtype=float),
+        particle_mass: wp.array(dtype=float),
+        particle_material: wp.array(dtype=int),
+        pairs: PairParams,
+        walls: Walls,
+        # state in
+        particle_position: wp.array(dtype=position_vec),
+        particle_velocity: wp.array(dtype=wp.vec3),
+        particle_angular_velocity: wp.array(dtype=wp.vec3),
+        time: wp.array(dtype=wp.float64),
+        # parameters
+        dt: float,
+        # outputs (springs are updated in place)
+        wall_spring: wp.array(dtype=wp.vec3),
+        particle_force: wp.array(dtype=wp.vec3),
+        particle_torque: wp.array(dtype=wp.vec3),
+        particle_rolling: wp.array(dtype=float),
+        particle_contacts: wp.array(dtype=int),
+        shaft_torque: wp.array(dtype=wp.float64),
+        guard: wp.array(dtype=int),
+        wall_near: wp.array(dtype=int),
+        energy: EnergyLoads,
+        first: int,
+    ):
+        i = wp.tid() + first
+        if wp.static(near_only):
+            if wall_near[i] == 0:
+                particle_force[i] = wp.vec3(0.0)
+                particle_torque[i] = wp.vec3(0.0)
+                particle_rolling[i] = 0.0
+                particle_contacts[i] = 0
+                return
+        force, torque, rolling_budget, contacts = wall_loads(
+            i,
+            particle_radius,
+            particle_mass,
+            particle_material,
+            pairs,
+            walls,
+            particle_position,
+            particle_velocity,
+            particle_angular_velocity,
+            time,
+            dt,
+            wall_spring,
+            shaft_torque,
+            guard,
+            energy,
+        )
+        particle_force[i] = force
+        particle_torque[i] = torque
+        particle_rolling[i] = rolling_budget
+        particle_contacts[i] = contacts
+
+    return particle_force_ledger

@@ -25,6 +25,12 @@ import functools
 
 import warp as wp
 from warpscrew.kernels.contact_law import hertz_coulomb, hertz_mindlin
+from warpscrew.kernels.energy import (
+    EnergyLoads,
+    contact_terms,
+    ledger_add_contact,
+    ledger_add_reaction,
+)
 from warpscrew.kernels.neighbours import list_slot
 from warpscrew.kernels.particle_contact import PairParams, Walls, make_particle_wall_loads
 from warpscrew.kernels.precision import image_shift, position_vector, separation
@@ -32,7 +38,12 @@ from warpscrew.kernels.precision import image_shift, position_vector, separation
 
 @functools.cache
 def make_pair_loads(
-    tangential: str, rolling: bool, half: bool, precision: str = "float32", uniform: bool = False
+    tangential: str,
+    rolling: bool,
+    half: bool,
+    precision: str = "float32",
+    uniform: bool = False,
+    ledger: bool = False,
 ):
     """The pair loads of one sphere as a ``wp.func`` (cached): ``particle_pair_loads(i, ...)
     -> (force [N], torque [N m], rolling budget [N m], contact count)`` of sphere i from its
@@ -44,9 +55,13 @@ def make_pair_loads(
     scattered to j; ``precision``: ``"float32"`` or ``"float64"`` particle positions;
     ``uniform``: every sphere has sphere i's radius, mass and material (a monodisperse
     one-material scene), so j's are not gathered (the same values: bitwise the general code on
-    such a scene)."""
+    such a scene); ``ledger``: each contact's parts also go to ``energy`` (kernels/energy.py;
+    the reaction to j on a half list, the scalars halved on a full list, where both spheres
+    see the pair), which is never read without it (callers pass ``EnergyLoads()``)."""
     position_vec = position_vector(precision)
     pair_law = hertz_mindlin if tangential == "mindlin" else hertz_coulomb
+    terms_of = contact_terms(tangential)
+    pair_weight = 1.0 if half else 0.5
 
     @wp.func(module="unique")
     def particle_pair_loads(
@@ -72,6 +87,7 @@ def make_pair_loads(
         particle_torque: wp.array(dtype=wp.vec3),
         particle_rolling: wp.array(dtype=float),
         particle_contacts: wp.array(dtype=int),
+        energy: EnergyLoads,
     ):
         xi = particle_position[i]
         vi = particle_velocity[i]
@@ -107,11 +123,12 @@ def make_pair_loads(
                 else:
                     p = mat_i * pairs.material_count + particle_material[j]
                     mj = particle_mass[j]
+                spring_old = neighbour_spring[slot]
                 cf = pair_law(
                     overlap,
                     n,
                     v_rel,
-                    neighbour_spring[slot],
+                    spring_old,
                     ri * rj / (ri + rj),
                     mi * mj / (mi + mj),
                     pairs.youngs[p],
@@ -134,6 +151,14 @@ def make_pair_loads(
                             particle_rolling, j, pairs.rolling[p] * cf.normal_force * arm_j
                         )
                     wp.atomic_add(particle_contacts, j, 1)
+                if wp.static(ledger):
+                    terms = terms_of(
+                        cf, spring_old, n, v_rel, overlap, ri * rj / (ri + rj), mi * mj / (mi + mj),
+                        pairs.shear[p], pairs.youngs[p], pairs.damping[p], pairs.friction[p], dt,
+                    )  # fmt: skip
+                    ledger_add_contact(energy, i, terms, -arm_i * n, pair_weight)
+                    if wp.static(half):
+                        ledger_add_reaction(energy, j, terms, arm_j * n)
             else:
                 neighbour_spring[slot] = wp.vec3(0.0)
         return force, torque, rolling_budget, contacts
@@ -148,12 +173,16 @@ def make_pair_kernel(
     precision: str = "float32",
     cuda_max_registers: int | None = None,
     uniform: bool = False,
+    ledger: bool = False,
 ):
     """The pair kernel for one physics variant (the arguments as :func:`make_pair_loads`): it
     adds the pair loads to the force arrays the wall kernel assigned. ``cuda_max_registers``
     caps the registers per thread of the CUDA build (``__maxnreg__``: more resident warps to
     hide the gathers' latency, at the price of spills; the same arithmetic, so bitwise;
-    benchmarks/gpu_pair_tuning.py measures it); None leaves the choice to the compiler."""
+    benchmarks/gpu_pair_tuning.py measures it); None leaves the choice to the compiler.
+    ``ledger``: the energy ledger's variant (:func:`make_pair_ledger_kernel`)."""
+    if ledger:
+        return make_pair_ledger_kernel(tangential, rolling, half, precision, uniform)
     position_vec = position_vector(precision)
     pair_loads = make_pair_loads(tangential, rolling, half, precision, uniform)
 
@@ -202,6 +231,7 @@ def make_pair_kernel(
             particle_torque,
             particle_rolling,
             particle_contacts,
+            EnergyLoads(),
         )
         if wp.static(half):  # other threads add to i too
             wp.atomic_add(particle_force, i, force)
@@ -289,6 +319,7 @@ def make_wall_pair_kernel(
             wall_spring,
             shaft_torque,
             guard,
+            EnergyLoads(),
         )
         force, torque, rolling_budget, contacts = pair_loads(
             i,
@@ -309,6 +340,7 @@ def make_wall_pair_kernel(
             particle_torque,
             particle_rolling,
             particle_contacts,
+            EnergyLoads(),
         )
         particle_force[i] = wall_force + force
         particle_torque[i] = wall_torque + torque
@@ -342,3 +374,82 @@ def add_particle_loads(
     particle_torque[i] = particle_torque[i] + extra_torque[i]
     particle_rolling[i] = particle_rolling[i] + extra_rolling[i]
     particle_contacts[i] = particle_contacts[i] + extra_contacts[i]
+
+
+@functools.cache
+def make_pair_ledger_kernel(
+    tangential: str,
+    rolling: bool,
+    half: bool,
+    precision: str = "float32",
+    uniform: bool = False,
+):
+    """The pair kernel of :func:`make_pair_kernel` with the energy ledger: the same loads, and
+    each contact's parts added to ``energy`` (kernels/energy.py), its one extra argument
+    before ``first``. Its scatter to j (half list) is an atomic: on the CPU one thread runs it
+    (warpscrew/energy.py)."""
+    position_vec = position_vector(precision)
+    pair_loads = make_pair_loads(tangential, rolling, half, precision, uniform, True)
+
+    @wp.kernel(module="unique")
+    def particle_pairs_ledger(
+        # model
+        particle_radius: wp.array(dtype=float),
+        particle_mass: wp.array(dtype=float),
+        particle_material: wp.array(dtype=int),
+        pairs: PairParams,
+        # state in
+        particle_position: wp.array(dtype=position_vec),
+        particle_velocity: wp.array(dtype=wp.vec3),
+        particle_angular_velocity: wp.array(dtype=wp.vec3),
+        neighbour_index: wp.array(dtype=int),
+        neighbour_count: wp.array(dtype=int),
+        # parameters
+        slot_stride: wp.vec2i,
+        period: position_vec,
+        dt: float,
+        # outputs (springs updated in place; forces added to)
+        neighbour_spring: wp.array(dtype=wp.vec3),
+        particle_force: wp.array(dtype=wp.vec3),
+        particle_torque: wp.array(dtype=wp.vec3),
+        particle_rolling: wp.array(dtype=float),
+        particle_contacts: wp.array(dtype=int),
+        energy: EnergyLoads,
+        first: int,
+    ):
+        i = wp.tid() + first
+        force, torque, rolling_budget, contacts = pair_loads(
+            i,
+            particle_radius,
+            particle_mass,
+            particle_material,
+            pairs,
+            particle_position,
+            particle_velocity,
+            particle_angular_velocity,
+            neighbour_index,
+            neighbour_count,
+            slot_stride,
+            period,
+            dt,
+            neighbour_spring,
+            particle_force,
+            particle_torque,
+            particle_rolling,
+            particle_contacts,
+            energy,
+        )
+        if wp.static(half):
+            wp.atomic_add(particle_force, i, force)
+            wp.atomic_add(particle_torque, i, torque)
+            if wp.static(rolling):
+                wp.atomic_add(particle_rolling, i, rolling_budget)
+            wp.atomic_add(particle_contacts, i, contacts)
+        else:
+            particle_force[i] = particle_force[i] + force
+            particle_torque[i] = particle_torque[i] + torque
+            if wp.static(rolling):
+                particle_rolling[i] = particle_rolling[i] + rolling_budget
+            particle_contacts[i] = particle_contacts[i] + contacts
+
+    return particle_pairs_ledger

@@ -517,6 +517,10 @@ class Settings:
     fastest), ``"morton"`` (Z-order), ``"off"``, or ``"auto"`` (cells from 65 536 particles
     without an open feed, else off); outputs keep the particles' own numbering; it changes only
     the order of float sums.
+    ``energy_ledger``: account for the run's energy (warpscrew/energy.py, docs/energy.md): the
+    inputs, the stored energy, each dissipation and the residual as ``energy_*`` series [J];
+    off by default, and compiled out when off. On, it runs the one-pass (gather) contact
+    kernels, unfused kicks and, on the CPU, one thread.
     """
 
     tangential_model: str = "mindlin"
@@ -541,9 +545,12 @@ class Settings:
     coarse_graining: float = 1.0
     particle_sort: str = "auto"
     particle_sort_interval: int = 1000
+    energy_ledger: bool = False
 
     def validate(self) -> None:
         ent = "settings"
+        if not isinstance(self.energy_ledger, bool):
+            raise SceneError(ent, "energy_ledger", self.energy_ledger, "true or false")
         _choice(ent, "tangential_model", self.tangential_model, ("mindlin", "coulomb"))
         _choice(ent, "rolling_model", self.rolling_model, ("constant", "none"))
         _choice(ent, "precision", self.precision, ("float32", "float64"))

@@ -144,6 +144,9 @@ class Simulation:
             self.set_threads(self.threads)
         self.dt = self._combined_dt()
         self.state = State(self.model, scene.settings.contacts_per_particle)
+        from .energy import attach_energy  # settings.energy_ledger; None: compiled out
+
+        self.energy = attach_energy(self)
         self.time = 0.0
         self.step_count = 0
         self._build_kernels()
@@ -212,6 +215,8 @@ class Simulation:
         if n:
             self._rebuild_neighbours()
             self._compute_forces(history_dt=0.0)
+        if self.energy is not None:
+            self.energy.start()
 
     def _hash_grid_descriptors_alias(self) -> bool:
         """CUDA, a fibre list built on a hash grid of the same dtype as the particles' grid:
@@ -297,7 +302,9 @@ class Simulation:
         ws = self.model.wall_set
         walls = bool(ws.planes or ws.tubes or ws.shafts)
         near_skip = near_skip and walls and ws.helicoid is None and self.model.particle_count > 0
-        self._k_force = make_particle_force_kernel(*variant, near_only=near_skip)
+        self._k_force = make_particle_force_kernel(
+            *variant, near_only=near_skip, ledger=self._ledger_on()
+        )
         self._wall_near = None
         self._k_wall_near = None
         # without the skip the kernel gets a stand-in it never reads (allocated here, never
@@ -442,8 +449,10 @@ class Simulation:
             self.half_list,
             precision=s.precision,
             uniform=self.model.uniform_particles,
+            ledger=self._ledger_on(),
         )
-        self.batched_pairs = self._resolve_pair_pass(cuda)
+        # the energy ledger runs the gather pass (kernels/particle_pairs.py ledger variant)
+        self.batched_pairs = self._resolve_pair_pass(cuda) and not self._ledger_on()
         if self.batched_pairs:
             from .kernels.pair_batched import make_batched_pair_kernel
 
@@ -453,7 +462,9 @@ class Simulation:
         # On by default on CUDA for scenes without fibres (dense bed, fused against apart:
         # 1.28x at 10k, 1.06x at 100k, 1.02-1.10x at 1M); on the default screw the fused
         # kernel was 6 % slower, so scenes with fibres keep the two launches
-        self.fuse_wall_pairs = wp.get_device(self.device).is_cuda and self.fibres is None
+        self.fuse_wall_pairs = (
+            wp.get_device(self.device).is_cuda and self.fibres is None and not self._ledger_on()
+        )
         # CUDA threads per block of the pair and fused kernels (None: Warp's 256); a tuning
         # knob measured by gpu_suite --block-dims (128 did not pay)
         self.pair_block_dim: int | None = None
@@ -475,7 +486,7 @@ class Simulation:
         # kick-drift when nothing reads the velocities in between (step(): not the last step
         # of a call, no probe frame due, no open feed); bitwise the separate launches on the
         # CPU (tests/verification/test_fused_steps.py). False: every step launches its kick
-        self.fuse_kicks = True
+        self.fuse_kicks = not self._ledger_on()  # the ledger reads every step's forces
         self._kick_pending = False  # the last step's kick is still to do (fused into the next)
         self._defer_kick = False  # this step leaves its kick to the next one
         if self.periodic:
@@ -1106,6 +1117,15 @@ class Simulation:
             wp.zeros(n * cap, dtype=wp.vec3, device=self.device),
         )
 
+    def _ledger_on(self) -> bool:
+        """Whether the energy ledger is on (``settings.energy_ledger``: warpscrew/energy.py):
+        the contact kernels are built in their ledger variants."""
+        return getattr(self, "energy", None) is not None
+
+    def _ledger_outputs(self) -> list:
+        """The ledger variants' extra outputs (before ``first``), none without the ledger."""
+        return [] if self.energy is None else self.energy.outputs
+
     def _wall_variant(self) -> tuple:
         """The wall kernels' compile-time variant: (tangential model, rolling on, planes,
         tubes, shafts, helicoid, precision), as make_particle_force_kernel takes it."""
@@ -1205,6 +1225,7 @@ class Simulation:
                     st.shaft_torque,
                     st.guard,
                     self._wall_near_flags(),
+                    *self._ledger_outputs(),
                 ],
             )
 
@@ -1370,7 +1391,7 @@ class Simulation:
                 kernel,
                 dim,
                 inputs=common,
-                outputs=main,
+                outputs=main + self._ledger_outputs(),
                 min_chunk=chunk,
                 block_dim=self.pair_block_dim,
             )
@@ -1707,6 +1728,8 @@ class Simulation:
         n = md.particle_count
         # the kick-drift just run (launched or replayed) did any pending kick
         self._kick_pending = bool(n and self._defer_kick)
+        if self.energy is not None:  # the step's share of the ledger, before the kick
+            self.energy.before_kick()
         if n and not self._defer_kick:
             self.launcher.launch(
                 particle_kick,
@@ -2026,6 +2049,8 @@ class Simulation:
         the state is at the full step (velocities too: a step whose kick was fused into the
         next kick-drift is never the last one of a call, see ``fuse_kicks``)."""
         n = int(n)
+        if n > 0 and self.step_count == 0:
+            self.probes.initial_frame()  # the t = 0 frame, before the first step
         for k in range(n):
             self._defer_kick = (
                 self.fuse_kicks
@@ -2090,6 +2115,7 @@ class Simulation:
                 )
             every = max(1, int(round(ce / self.dt)))
         steps = int(round(duration / self.dt))
+        self.probes.end_step = self.step_count + steps  # a frame at the end time
         if record is not None:
             self.probes.attach_recorder(record)
         if usd_trajectory is not None:

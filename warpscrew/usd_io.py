@@ -158,6 +158,11 @@ _SETTINGS_FIELDS: tuple[_FieldSpec, ...] = (
     ("particle_sort", "settings:particleSort", "token", _ONE),
     ("particle_sort_interval", "settings:particleSortInterval", "int", _ONE),
 )
+# settings written only where they differ from their default (a diagnostic switch, so that
+# the packaged scenes need not carry it), read like the others
+_SETTINGS_OPTIONAL_FIELDS: tuple[_FieldSpec, ...] = (
+    ("energy_ledger", "settings:energyLedger", "bool", _ONE),
+)
 _OUTPUT_FIELDS: tuple[_FieldSpec, ...] = (
     ("every_time", "output:everyTime", "double", _ONE),
     ("every_steps", "output:everySteps", "int", _ONE),
@@ -347,6 +352,9 @@ def _build_stage(scene: Scene) -> Any:
     _set(psp, "duration", "double", scene.duration)
     _set_fields(psp, scene.time_step, _TIME_STEP_FIELDS)
     _set_fields(psp, scene.settings, _SETTINGS_FIELDS)
+    for fld, attr, usd_type, _dim in _SETTINGS_OPTIONAL_FIELDS:
+        if getattr(scene.settings, fld) != getattr(Settings(), fld):
+            _set(psp, attr, usd_type, getattr(scene.settings, fld))
     _set_fields(psp, scene.output, _OUTPUT_FIELDS)
 
     # materials ---------------------------------------------------------------------------
@@ -1331,7 +1339,7 @@ class _Reader:
         if dur is not None:
             out["duration"] = dur
         out["time_step"] = self.fields(ps, TimeStep, _TIME_STEP_FIELDS)
-        out["settings"] = self.fields(ps, Settings, _SETTINGS_FIELDS)
+        out["settings"] = self.fields(ps, Settings, _SETTINGS_FIELDS + _SETTINGS_OPTIONAL_FIELDS)
         out["output"] = self.fields(ps, Output, _OUTPUT_FIELDS)
         self.check_unknown(ps)
         return out

@@ -1,0 +1,251 @@
+"""The energy ledger (``settings.energy_ledger``): where a run's energy comes from and goes.
+
+Off by default, and then nothing of it is compiled or launched. On, the contact kernels are
+built in their ledger variants (kernels/particle_contact.py, particle_pairs.py,
+fibre_coupling.py), which split every contact force into its parts, and
+kernels/energy.py turns the parts into work with the integrator's own velocities; the
+fibres advance through the ledger's fibre kernel (kernels/energy.py ``fibre_advance_ledger``),
+the per-fibre advance with the work of each of its loads summed over the inner steps. The
+ledger runs the simple paths: the one-pass (gather) pair kernel, not the CPU's batched pass;
+walls and pairs in two launches, not fused; the second half kick of every step launched on
+its own (no kick fusion); one CPU thread (its float64 sums are atomics).
+
+Series, each [J] (docs/energy.md says how each is integrated in time), at every probe frame:
+
+inputs
+    ``energy_gravity_work``, ``energy_drive_work`` (the screw: its flight and the fibre roots,
+    int T omega dt), ``energy_wall_work`` (rotating shafts, the screw's core among them),
+    ``energy_feed_in``, ``energy_feed_out`` (kinetic energy of inserted and removed
+    particles; open feeds only), ``energy_input`` (their sum, the outflow subtracted);
+stored
+    ``energy_kinetic`` and ``energy_rotational`` (particles), ``energy_fibre_kinetic``
+    (free nodes, translation and rotation), ``energy_fibre_elastic`` (stretch, shear,
+    bending and twist of the bonds), ``energy_hertz`` (the normal potential of every
+    contact), ``energy_stored_change`` (their change since the start);
+dissipated (the work of the other forces, positive when taken from the motion)
+    ``energy_normal_damping``, ``energy_tangential_damping``, ``energy_friction`` (the
+    Coulomb cap's slip), ``energy_tangential_spring`` (what the tangential springs hold and
+    gave back: no potential, since their stiffness changes with the overlap),
+    ``energy_rolling``, ``energy_fibre_damping`` (bond dashpots, translation and rotation),
+    ``energy_dissipated`` (their sum);
+``energy_residual``
+    ``energy_input - energy_stored_change - energy_dissipated``: the integration error of
+    the conservative forces (the Hertz and bond springs), and of the coupling between
+    particles and fibres.
+
+Also ``particle_speed_peak`` and ``fibre_node_speed_peak`` [m/s]: the largest speed over every
+step since the previous frame (the frame maxima without the ledger are in warpscrew/probes.py).
+"""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING, Any
+
+import warp as wp
+
+if TYPE_CHECKING:
+    from .simulation import Simulation
+
+INPUTS = ("energy_gravity_work", "energy_drive_work", "energy_wall_work")
+STORED = (
+    "energy_kinetic",
+    "energy_rotational",
+    "energy_fibre_kinetic",
+    "energy_fibre_elastic",
+    "energy_hertz",
+)
+DISSIPATED = (
+    "energy_normal_damping",
+    "energy_tangential_damping",
+    "energy_friction",
+    "energy_tangential_spring",
+    "energy_rolling",
+    "energy_fibre_damping",
+)
+FEED = ("energy_feed_in", "energy_feed_out")
+TOTALS = ("energy_input", "energy_stored_change", "energy_dissipated", "energy_residual")
+SPEEDS = ("particle_speed_peak", "fibre_node_speed_peak")
+# every series the ledger adds to the results, with its unit
+UNITS: dict[str, str] = {
+    **{k: "J" for k in INPUTS + FEED + STORED + DISSIPATED + TOTALS},
+    "energy_hertz_work": "J",
+    "energy_rounding": "J",
+    **{k: "m/s" for k in SPEEDS},
+}
+
+
+class EnergyLedger:
+    """The ledger of one :class:`~warpscrew.simulation.Simulation` (``sim.energy``).
+
+    Built by :func:`attach_energy` before the simulation's first force evaluation;
+    :meth:`start` takes level 0, :meth:`before_kick` every step (Simulation._end_step_kick),
+    :meth:`values` the series at a probe frame."""
+
+    def __init__(self, sim: Simulation) -> None:
+        from .kernels import energy as ke
+
+        self.sim = sim
+        self.device = sim.device
+        dev = sim.device
+        self._ke = ke
+        n = max(sim.model.particle_count, 1)
+        self.loads = self._energy_loads(n)
+        f64 = wp.float64
+        self.ledger = wp.zeros(ke.TERM_COUNT, dtype=f64, device=dev)
+        self.pending = wp.zeros(ke.TERM_COUNT, dtype=f64, device=dev)
+        self.now = wp.zeros(ke.NOW_COUNT, dtype=f64, device=dev)
+        self.speed_max = wp.zeros(1, dtype=float, device=dev)
+        self.speed_peak = 0.0  # since the last frame [m/s]
+        self.feed_in = 0.0
+        self.feed_out = 0.0
+        self.initial: dict[str, float] | None = None
+        self.fibre: Any = None
+
+    def _energy_loads(self, n: int):
+        ke = self._ke
+        loads = ke.EnergyLoads()
+        loads.vector = wp.zeros((n, ke.VECTOR_COLUMNS), dtype=wp.vec3, device=self.device)
+        loads.scalar = wp.zeros((n, ke.SCALAR_COLUMNS), dtype=float, device=self.device)
+        return loads
+
+    # ---- the contact kernels' extra argument ---------------------------------------------
+    @property
+    def outputs(self) -> list[Any]:
+        """The ledger variants' extra outputs (the :class:`EnergyLoads` rows), placed before
+        ``first``; resized when an open feed changed the particle count."""
+        n = max(self.sim.model.particle_count, 1)
+        if self.loads.vector.shape[0] < n:
+            self.loads = self._energy_loads(n)
+        return [self.loads]
+
+    # ---- per step ---------------------------------------------------------------------------
+    def _launch(self, full_step: int) -> None:
+        sim = self.sim
+        st, md = sim.state, sim.model
+        n = md.particle_count
+        self.now.zero_()
+        if not n:
+            return
+        wp.launch(
+            self._ke.particle_energy,
+            n,
+            inputs=[
+                md.particle_mass,
+                md.particle_inertia,
+                st.particle_velocity,
+                st.particle_angular_velocity,
+                st.particle_force,
+                st.particle_torque,
+                st.particle_rolling,
+                wp.vec3(*sim.scene.gravity),
+                sim.dt,
+                full_step,
+            ],
+            outputs=[self.outputs[0], self.ledger, self.pending, self.now, self.speed_max],
+            device=self.device,
+        )
+
+    def start(self) -> None:
+        """Level 0, after the set-up force evaluation: the first half kick's work pending, the
+        stored energy of the start."""
+        self.pending.zero_()
+        self._launch(1)
+        self.initial = self._stored()
+        self.sim.results.meta["units"] = dict(UNITS)
+
+    def before_kick(self) -> None:
+        """The step's share, with the velocities before its second half kick."""
+        self.pending.zero_()  # the last step's pending work is in the ledger now
+        self._launch(0)
+
+    # ---- open feeds ------------------------------------------------------------------------
+    def feed_transfer(self, inserted: float, removed: float) -> None:
+        """Kinetic energy [J] an open feed's events put in and took out (warpscrew/feed.py)."""
+        self.feed_in += float(inserted)
+        self.feed_out += float(removed)
+
+    # ---- reading -------------------------------------------------------------------------
+    def _stored(self) -> dict[str, float]:
+        ke = self._ke
+        now = self.now.numpy()
+        out = {
+            "energy_kinetic": float(now[ke.NOW_KINETIC]),
+            "energy_rotational": float(now[ke.NOW_ROTATION]),
+            "energy_hertz": float(now[ke.NOW_HERTZ]),
+            "energy_fibre_kinetic": 0.0,
+            "energy_fibre_elastic": 0.0,
+        }
+        if self.fibre is not None:
+            out.update(self.fibre.stored())
+        return out
+
+    def values(self) -> dict[str, float]:
+        """The ledger at the current (full) step [J], and the peak speeds since the last call
+        [m/s]."""
+        ke = self._ke
+        terms = self.ledger.numpy() - self.pending.numpy()
+        fibre = self.fibre.terms() if self.fibre is not None else {}
+        out: dict[str, float] = {
+            "energy_gravity_work": float(terms[ke.TERM_GRAVITY]) + fibre.get("gravity", 0.0),
+            "energy_drive_work": float(terms[ke.TERM_DRIVE]) + fibre.get("drive", 0.0),
+            "energy_wall_work": float(terms[ke.TERM_WALL]),
+            "energy_normal_damping": float(terms[ke.TERM_NORMAL_DAMPING])
+            + fibre.get("normal_damping", 0.0),
+            "energy_tangential_damping": float(terms[ke.TERM_TANGENT_DAMPING])
+            + fibre.get("tangent_damping", 0.0),
+            "energy_friction": float(terms[ke.TERM_FRICTION]) + fibre.get("friction", 0.0),
+            "energy_tangential_spring": float(terms[ke.TERM_TANGENT_SPRING])
+            + fibre.get("tangent_spring", 0.0),
+            "energy_rolling": float(terms[ke.TERM_ROLLING]),
+            "energy_fibre_damping": fibre.get("fibre_damping", 0.0),
+            "energy_hertz_work": float(terms[ke.TERM_HERTZ_WORK]) + fibre.get("hertz_work", 0.0),
+            "energy_rounding": float(terms[ke.TERM_ROUNDING]) + fibre.get("rounding", 0.0),
+        }
+        stored = self._stored()
+        out.update(stored)
+        if self.sim.feed is not None:
+            out["energy_feed_in"] = self.feed_in
+            out["energy_feed_out"] = self.feed_out
+        initial = self.initial or stored
+        out["energy_input"] = sum(out[k] for k in INPUTS) + self.feed_in - self.feed_out
+        out["energy_stored_change"] = sum(stored[k] - initial[k] for k in STORED)
+        out["energy_dissipated"] = sum(out[k] for k in DISSIPATED)
+        out["energy_residual"] = (
+            out["energy_input"] - out["energy_stored_change"] - out["energy_dissipated"]
+        )
+        peak = self.speed_max.numpy()
+        out["particle_speed_peak"] = float(peak[0])
+        self.speed_max.zero_()
+        if self.fibre is not None:
+            out["fibre_node_speed_peak"] = self.fibre.take_speed_peak()
+        return out
+
+
+def attach_energy(sim: Simulation) -> EnergyLedger | None:
+    """The ledger of ``sim`` where its scene asks for one (``settings.energy_ledger``), else
+    None. On the CPU it runs the simulation on one thread."""
+    if not sim.scene.settings.energy_ledger:
+        return None
+    if sim.fibres is not None:
+        from .errors import SceneError
+
+        raise SceneError(
+            "settings", "energy_ledger", True, "a scene without fibres for now (fibre part next)"
+        )
+    if not wp.get_device(sim.device).is_cuda and sim.threads != 1:
+        sim.set_threads(1)
+    return EnergyLedger(sim)
+
+
+def ledger_report(results: Any) -> dict[str, float]:
+    """The last frame's ledger of a run's :class:`~warpscrew.probes.Results`, with the
+    residual as a fraction of the total input (``residual_fraction``)."""
+    out = {k: float(results[k][-1]) for k in results.keys() if k in UNITS}
+    total = out.get("energy_input", 0.0)
+    out["residual_fraction"] = (
+        abs(out.get("energy_residual", 0.0)) / abs(total) if total else float("nan")
+    )
+    return out
+
+
+__all__ = ["UNITS", "EnergyLedger", "attach_energy", "ledger_report"]
