@@ -172,11 +172,13 @@ def engine_impact(
     partner: tuple[Solid, float, float] | None = None,
     partner_velocity=(0.0, 0.0, 0.0),
     partner_spin=(0.0, 0.0, 0.0),
+    precision: str = "float32",
 ):
     """Run one impact in ws.Simulation; return (velocities, angular velocities) after it.
 
     Without ``partner`` the sphere hits the plane z = 0 made of a material RIGID times stiffer;
-    ``partner = (solid, radius, density)`` puts a second sphere below it (tests 1, 7, 8)."""
+    ``partner = (solid, radius, density)`` puts a second sphere below it (tests 1, 7, 8).
+    ``precision`` is the engine's ``settings.precision`` (positions in float64 or float32)."""
     ma = mass(solid, radius)
     b = ws.SceneBuilder(gravity=(0.0, 0.0, 0.0))
     b.add_material("a", youngs_modulus=solid.youngs, poisson_ratio=solid.poisson,
@@ -211,6 +213,7 @@ def engine_impact(
         e_star = effective_moduli(solid, other)[0]
     t_c = hertz_duration(r_star, m_star, e_star, approach)
     b.set_time_step(dt=t_c / STEPS, restitution_tolerance=None)
+    b.set_settings(precision=precision)
     sim = ws.Simulation(b.build())
     sim.step(STEPS)
     while sim.contact_count():
@@ -513,6 +516,10 @@ def _engine_case(name: str) -> None:
     kw = {}
     if partner is not None:
         kw = dict(partner=partner, partner_velocity=pv, partner_spin=pw)
+    if name.startswith("8"):
+        # 50 um of overlap at 0.6 m from the origin: float32 positions (ulp 6e-8 m) would move
+        # e by 0.2 %; the engine's float64 positions are the setting for such a scene
+        kw["precision"] = "float64"
     vel, ang = engine_impact(solid, radius, v, w, restitution=e, friction=mu, **kw)
     # the same impact through the harness (same law, integrator and geometry; float32 both)
     hk = {}
