@@ -30,27 +30,62 @@ def parse_overrides(items: list[str] | None) -> dict[str, str]:
     return out
 
 
-def _format_summary(sim: Any, summary: dict[str, Any]) -> str:
-    lines = [
-        f"scene          {sim.scene.name} on {sim.device}",
-        f"particles      {sim.model.particle_count}"
-        + (f", fibres {sim.fibres.system.fibre_count}" if sim.fibres is not None else ""),
-        f"time step      {sim.time_step_report.describe()}",
-        f"simulated      {sim.time:.4g} s in {summary.get('wall_time', 0.0):.3g} s wall "
-        f"({sim.step_count} steps)",
-    ]
-    if "mean_torque" in summary:
-        lines += [
-            f"drive torque   {summary['mean_torque']:.4g} N m (std {summary['torque_std']:.3g})",
-            f"power          {summary['mean_power']:.4g} W",
-            f"mass flow      {summary['mass_flow']:.4g} kg/s",
-            f"axial speed    {summary['mean_axial_speed']:.4g} m/s",
-        ]
-    if "mean_mean_speed" in summary:
-        lines.append(f"mean speed     {summary['mean_mean_speed']:.4g} m/s")
-    if "mean_kinetic_energy" in summary:
-        lines.append(f"kinetic energy {summary['mean_kinetic_energy']:.4g} J")
+def _summary_value(value: Any) -> str:
+    """A summary value as text, the same as its JSON (floats by repr: every digit)."""
+    if value is None:
+        return "null"
+    if isinstance(value, str):
+        return value
+    if isinstance(value, float):
+        return repr(value)
+    if isinstance(value, (bool, int)):
+        return json.dumps(value)
+    return json.dumps(value, default=float)
+
+
+def _format_summary(summary: dict[str, Any]) -> str:
+    """The run summary as text: one line per key of the ``--json`` summary, with the same
+    value and its unit (warpscrew.probes.SUMMARY_UNITS), then the notes, warnings and the
+    comparison with the models (the ``comparison`` key) as a table."""
+    from .probes import SUMMARY_UNITS
+
+    lines = []
+    for key, value in summary.items():
+        if key in ("notes", "warnings", "comparison"):
+            continue
+        unit = SUMMARY_UNITS.get(key, "")
+        text = _summary_value(value)
+        # a number carries its unit; null has none
+        lines.append(f"{key:24s} {text} {unit if value is not None else ''}".rstrip())
+    for key, label in (("notes", "note"), ("warnings", "warning")):
+        items = summary.get(key, [])
+        if key == "notes" and not items:
+            lines.append(f"{'notes':24s} []")
+        for item in items:
+            lines.append(f"{label:24s} {item}")
+    if summary.get("comparison") is not None:
+        from .analytic import format_comparison
+
+        lines += ["", format_comparison(summary["comparison"])]
     return "\n".join(lines)
+
+
+def _add_comparison(summary: dict[str, Any], scene: Any) -> None:
+    """Put the DEM beside the analytic model and ISO 7119 (``comparison``) when the run has
+    the means it needs; otherwise a note says why not."""
+    if scene.screw is None:
+        return
+    if summary.get("mean_torque") is None or summary.get("mean_power") is None:
+        summary.setdefault("notes", []).append(
+            "no comparison with the models: no mean torque and power (too few frames)"
+        )
+        return
+    try:
+        from .analytic import compare
+
+        summary["comparison"] = compare(summary, scene)
+    except (ImportError, AttributeError, WarpscrewError) as err:
+        summary.setdefault("notes", []).append(f"no comparison with the models: {err}")
 
 
 def _number(option: str, text: str | None, *, integer: bool = False, positive: bool = True) -> Any:
@@ -207,21 +242,14 @@ def cmd_run(args: argparse.Namespace) -> int:
     summary = results.summary()
     if plan is not None and plan.warnings:
         summary["warnings"] = list(plan.warnings)
+    for key, path in (("recording", args.record), ("usd", args.usd)):
+        if path:
+            summary[key] = path
+    _add_comparison(summary, scene)
     if args.json:
         print(json.dumps(summary, indent=2, default=float))
-        return 0
-    print(_format_summary(sim, summary))
-    if scene.screw is not None:
-        try:
-            from .analytic import compare, format_comparison
-
-            print(format_comparison(compare(summary, scene)))
-        except (ImportError, AttributeError):
-            pass
-    if args.record:
-        print(f"recording      {args.record}")
-    for line in summary.get("warnings", ()):
-        print(f"warning        {line}")
+    else:
+        print(_format_summary(summary))
     return 0
 
 

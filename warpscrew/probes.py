@@ -11,7 +11,21 @@ sum(m v.a) / L, the exact mean flux through any cross-section; otherwise = ``mas
 ``fill_level`` [-] particle volume / annulus volume; ``shaft_angle`` [rad]. An open feed
 (warpscrew/feed.py) adds ``feed_inserted_mass``, ``feed_removed_mass``, ``feed_system_mass``
 [kg], ``feed_inserted_count``, ``feed_removed_count``, ``particle_count`` [-],
-``inlet_mass_flow`` and ``outlet_mass_flow`` [kg/s].
+``inlet_mass_flow`` and ``outlet_mass_flow`` [kg/s]. ``particle_speed_max`` and, with fibres,
+``fibre_node_speed_max`` [m/s]: the largest speed at the frame. The energy ledger
+(``settings.energy_ledger``, warpscrew/energy.py) adds the ``energy_*`` series [J] and the
+peak speeds over every step since the previous frame, ``particle_speed_peak`` and
+``fibre_node_speed_peak`` [m/s]; ``Results.meta["units"]`` gives the unit of each.
+
+Cadence (:meth:`Probes.frame_due`, a function of the step number alone, so a resumed run keeps
+it): a frame at t = 0 (the initial state, taken before the first step), then frame k at the
+step nearest to k ``output.every_time`` (step n with (n - 1/2) dt < k T <= (n + 1/2) dt,
+computed from k, never accumulated, so frame times drift by no more than dt/2), and one at the
+last step of :meth:`~warpscrew.Simulation.run` (its end time) when that step is not already on
+the cadence. ``output.every_steps`` > 0 (and an open feed, whose events fall every
+round(feed_interval / dt) steps) takes frames every that many steps instead. The t = 0 frame
+has no interval behind it: the interval means (``drive_torque``, ``power``,
+``mass_flow_plane``, the feed's flows) and ``contact_count`` (no force pass yet) are 0 there.
 """
 
 from __future__ import annotations
@@ -24,6 +38,60 @@ import numpy as np
 
 if TYPE_CHECKING:
     from .simulation import Simulation
+
+
+#: the series whose steady-part means :meth:`Results.summary` reports as ``mean_<key>``
+#: (the last two: open feed only)
+SUMMARY_SERIES = (
+    "drive_torque",
+    "power",
+    "mass_flow",
+    "mean_axial_velocity",
+    "mean_speed",
+    "kinetic_energy",
+    "contact_count",
+    "fill_level",
+    "inlet_mass_flow",
+    "outlet_mass_flow",
+)
+#: frames after the start-up a mean needs, and a standard deviation
+MIN_FRAMES_MEAN = 1
+MIN_FRAMES_STD = 2
+#: the unit of every key :meth:`Results.summary` can return ("" for names, counts, ratios)
+SUMMARY_UNITS: dict[str, str] = {
+    "scene": "",
+    "device": "",
+    "particles": "",
+    "fibres": "",
+    "dt": "s",
+    "time_step": "",
+    "start_up": "s",
+    "steps": "",
+    "wall_time": "s",
+    "mean_drive_torque": "N m",
+    "mean_power": "W",
+    "mean_mass_flow": "kg/s",
+    "mean_mean_axial_velocity": "m/s",
+    "mean_mean_speed": "m/s",
+    "mean_kinetic_energy": "J",
+    "mean_contact_count": "",
+    "mean_fill_level": "",
+    "mean_inlet_mass_flow": "kg/s",
+    "mean_outlet_mass_flow": "kg/s",
+    "mean_torque": "N m",
+    "torque_std": "N m",
+    "mean_axial_speed": "m/s",
+    "mass_flow": "kg/s",
+    "simulated_time": "s",
+    "frames": "",
+    "frames_averaged": "",
+    "status": "",
+    "notes": "",
+}
+
+
+def _frames(count: int) -> str:
+    return f"{count} frame" if count == 1 else f"{count} frames"
 
 
 @dataclass
@@ -47,39 +115,54 @@ class Results:
             self.series.setdefault(k, []).append(float(v))
 
     def summary(self, *, settle_fraction: float = 0.5) -> dict[str, Any]:
-        """Means over the last ``1 - settle_fraction`` of the frames (the steady part) and
-        over the ramp-free part; the torque's standard deviation is its fluctuation."""
+        """Means over the steady part: of the m frames at or after t_s = ``start_time +
+        ramp_time`` (``meta["start_up"]``, the screw at full speed; 0 without a screw), the
+        last m - int(m settle_fraction), less the t = 0 frame (no interval behind it). The
+        torque's standard deviation there is its fluctuation. A mean needs
+        ``MIN_FRAMES_MEAN`` such frames and the std ``MIN_FRAMES_STD``: with fewer it is None
+        and ``notes`` says why (a short run is not a failure; ``status`` is then "too few
+        frames"). Units of every key: :data:`SUMMARY_UNITS`."""
         out: dict[str, Any] = dict(self.meta)
         out["wall_time"] = self.wall_time
-        if not self.series.get("time"):
-            return out
-        t = self["time"]
-        start = int(len(t) * settle_fraction)
-        sel = slice(start, None)
-        for key in (
-            "drive_torque",
-            "power",
-            "mass_flow",
-            "mean_axial_velocity",
-            "mean_speed",
-            "kinetic_energy",
-            "contact_count",
-            "fill_level",
-            "inlet_mass_flow",
-            "outlet_mass_flow",
-        ):  # the last two: open feed only
+        t = self["time"] if self.series.get("time") else np.zeros(0)
+        n = len(t)
+        start_up = float(self.meta.get("start_up", 0.0))
+        after = np.flatnonzero(t >= start_up)
+        chosen = after[int(len(after) * settle_fraction) :]
+        steady = np.zeros(n, dtype=bool)
+        steady[chosen] = True
+        steady &= t > 0.0
+        count = int(steady.sum())
+        notes: list[str] = []
+        if count < MIN_FRAMES_MEAN:
+            notes.append(
+                f"too few frames after the start-up for the means: {_frames(count)}, "
+                f"need {MIN_FRAMES_MEAN}"
+            )
+        for key in SUMMARY_SERIES:
             if key in self.series:
-                vals = self[key][sel]
-                out[f"mean_{key}"] = float(np.mean(vals)) if len(vals) else math.nan
+                vals = self[key][steady]
+                out[f"mean_{key}"] = float(np.mean(vals)) if count >= MIN_FRAMES_MEAN else None
         if "drive_torque" in self.series:
             out["mean_torque"] = out["mean_drive_torque"]
-            out["torque_std"] = float(np.std(self["drive_torque"][sel]))
+            if count >= MIN_FRAMES_STD:
+                out["torque_std"] = float(np.std(self["drive_torque"][steady]))
+            else:
+                out["torque_std"] = None
+                if count >= MIN_FRAMES_MEAN:
+                    notes.append(
+                        f"too few frames after the start-up for torque_std: {_frames(count)}, "
+                        f"need {MIN_FRAMES_STD}"
+                    )
         if "mean_axial_velocity" in self.series:
             out["mean_axial_speed"] = out["mean_mean_axial_velocity"]
         if "mass_flow" in self.series:
             out["mass_flow"] = out["mean_mass_flow"]
-        out["simulated_time"] = float(t[-1])
-        out["frames"] = len(t)
+        out["simulated_time"] = float(t[-1]) if n else 0.0
+        out["frames"] = n
+        out["frames_averaged"] = count
+        out["status"] = "ok" if not notes else "too few frames"
+        out["notes"] = notes
         return out
 
     def to_table(self) -> dict[str, np.ndarray]:
@@ -87,19 +170,31 @@ class Results:
 
 
 class Probes:
-    """Samples the simulation every ``output.every_time`` (or ``every_steps``) and feeds the
-    results table and the sinks (Rerun recording, USD trajectory)."""
+    """Samples the simulation at the cadence of the module docstring (``output.every_time``,
+    or ``every_steps``) and feeds the results table and the sinks (Rerun recording, USD
+    trajectory)."""
 
     def __init__(self, sim: Simulation) -> None:
         self.sim = sim
         out = sim.scene.output
+        self.every_time = float(out.every_time)
+        # steps between frames where the cadence is in steps (every_steps, an open feed's
+        # events); otherwise the nominal stride round(T / dt), for information
         self.every_steps = out.every_steps or max(1, int(round(out.every_time / sim.dt)))
+        screw = sim.scene.screw
+        self.by_steps = out.every_steps > 0 or (screw is not None and screw.feed == "open")
+        self.end_step: int | None = None  # the last step of the current run() (a frame)
         self.results = Results()
         self.results.meta = {
             "device": sim.device,
             "dt": sim.dt,
             "particles": sim.model.particle_count,
+            "fibres": 0 if sim.fibres is None else sim.fibres.system.fibre_count,
             "scene": sim.scene.name,
+            "time_step": sim.time_step_report.describe(),
+            # the screw turns at full speed from here on [s] (summary: the steady part)
+            "start_up": 0.0 if screw is None else float(screw.start_time + screw.ramp_time),
+            "steps": 0,
         }
         self.recorder = None
         self.usd_writer = None
@@ -121,10 +216,25 @@ class Probes:
         self.speed_edges = np.linspace(0.0, out.speed_max, out.speed_bins + 1)
 
     # ------------------------------------------------------------------------------------
+    def _cadence_index(self, step_count: int) -> int:
+        """k of the last cadence time k T at or before the middle of step n's successor:
+        floor((n + 1/2) dt / T); frame k falls on the first step where it reaches k."""
+        return math.floor((step_count + 0.5) * self.sim.dt / self.every_time)
+
     def frame_due(self, step_count: int) -> bool:
         """Whether a frame is sampled after the step that ends at ``step_count`` (it reads
-        the full-step state, so that step's kick must not be deferred: Simulation.step)."""
-        return step_count % self.every_steps == 0
+        the full-step state, so that step's kick must not be deferred: Simulation.step).
+        A function of ``step_count`` alone (module docstring)."""
+        if step_count == self.end_step or step_count == 0:
+            return True
+        if self.by_steps:
+            return step_count % self.every_steps == 0
+        return self._cadence_index(step_count) > self._cadence_index(step_count - 1)
+
+    def initial_frame(self) -> None:
+        """The t = 0 frame (the initial state), once, before the first step."""
+        if self.sim.step_count == 0 and not self.results.series.get("time"):
+            self.sample()
 
     def after_step(self) -> None:
         self._steps_since += 1
@@ -157,7 +267,13 @@ class Probes:
             "kinetic_energy": sim.kinetic_energy() if len(v) else 0.0,
             "contact_count": float(sim.contact_count()) if len(v) else 0.0,
             "mean_speed": float(speed.mean()) if len(v) else 0.0,
+            "particle_speed_max": float(speed.max()) if len(v) else 0.0,
         }
+        if sim.fibres is not None:  # the fastest fibre node now [m/s]
+            nodes_v = sim.fibres.system.node_velocity.numpy()
+            values["fibre_node_speed_max"] = float(np.sqrt((nodes_v * nodes_v).sum(1).max()))
+        if getattr(sim, "energy", None) is not None:  # settings.energy_ledger
+            values.update(sim.energy.values())
         if sim.screw is not None:
             omega = sim.screw.omega_at(sim.time)
             # report the torque in the sense of rotation, so that a resisting load is positive
@@ -186,6 +302,7 @@ class Probes:
         self.results.speed_bin_edges = self.speed_edges
         self.results.speed_histogram = hist
         self._steps_since = 0
+        self.results.meta["steps"] = sim.step_count
         self._log_sinks(values, v)
         self.frame += 1
 
@@ -218,14 +335,13 @@ class Probes:
 
         self.recorder = RerunRecorder(path, self.sim.scene)
         self.recorder.log_geometry(walls=self.sim.wall_geometry())
-        if self.sim.step_count == 0:
-            self._log_sinks(None, self.sim.velocities())
-            self.frame += 1
 
     def attach_usd(self, path: str) -> None:
+        """Export the frames from now on to ``path``; its time codes continue the frame
+        numbers (a resumed run's trajectory starts at the checkpoint's frame)."""
         from .usd_export import UsdTrajectoryWriter
 
-        self.usd_writer = UsdTrajectoryWriter(path, self.sim.scene)
+        self.usd_writer = UsdTrajectoryWriter(path, self.sim.scene, first_frame=self.frame)
 
     def _log_sinks(self, values: dict[str, float] | None, v: np.ndarray) -> None:
         sim = self.sim

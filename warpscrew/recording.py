@@ -38,6 +38,7 @@ __all__ = [
     "walls_from_scene",
     "read_entity",
     "read_series",
+    "probe_series_names",
     "ENTITY_PARTICLES",
     "ENTITY_FIBRES",
     "ENTITY_WALLS",
@@ -624,11 +625,39 @@ def read_entity(
     )
 
 
+def probe_series_names(path: str | os.PathLike) -> list[str]:
+    """The probe series (``probes/<key>`` entities with scalars) a ``.rrd`` holds, sorted."""
+    import warnings
+
+    from rerun.chunk import RrdReader
+
+    prefix = f"/{ENTITY_PROBES}/"
+    names: set[str] = set()
+    with warnings.catch_warnings():
+        warnings.filterwarnings("ignore", message=".*no footer.*")  # a crashed run's file
+        reader = RrdReader(os.fspath(path))
+    for chunk in reader.stream():
+        entity = chunk.entity_path
+        if entity.startswith(prefix) and "Scalars:scalars" in chunk.to_record_batch().schema.names:
+            names.add(entity[len(prefix) :])
+    return sorted(names)
+
+
 def read_series(path: str | os.PathLike, key: str) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """A probe series ``probes/<key>`` from a ``.rrd``: ``(frames, sim_time [s], values)``,
-    values float64 exactly as logged."""
+    values float64 exactly as logged. Raises :class:`~warpscrew.SceneError` (a ValueError)
+    naming the series the file holds when it has none called ``key``."""
     import rerun as rr
 
     entity = f"{ENTITY_PROBES}/{rr.escape_entity_path_part(key)}"
     frames, times, cells = read_entity(path, entity, "Scalars:scalars")
+    if not len(frames):
+        names = probe_series_names(path)
+        raise SceneError(
+            "recording",
+            "series",
+            key,
+            f"one of the probe series it holds: {', '.join(names) if names else '(none)'}",
+            source=os.fspath(path),
+        )
     return frames, times, np.asarray([c[0] for c in cells], dtype=np.float64)

@@ -12,10 +12,12 @@
   time-sampled), since time codes are frame numbers.
 
 Time codes are frames: frame ``i`` (the i-th ``write_frame`` call, 0-based) is at time code
-``i``, and ``timeCodesPerSecond = framesPerSecond = 1 / frame_period`` so that a player at
-the stage's rate runs in simulated real time. ``frame_period`` [s] defaults to the scene's
-recording cadence (``output.every_time``, or ``output.every_steps * time_step.dt`` when
-steps are the cadence and ``dt`` is fixed), else it is inferred from the first two frames.
+``first_frame + i`` (``first_frame`` = 0 for a run from t = 0, whose first frame is the
+initial state; a resumed run's export continues the probe frame numbers), and
+``timeCodesPerSecond = framesPerSecond = 1 / frame_period`` so that a player at the stage's
+rate runs in simulated real time. ``frame_period`` [s] defaults to the scene's recording
+cadence (``output.every_time``, or ``output.every_steps * time_step.dt`` when steps are the
+cadence and ``dt`` is fixed), else it is inferred from the first two frames.
 ``metersPerUnit = 1`` and ``upAxis = Z`` (the scene's units and gravity convention).
 
 The stage lives in memory and is written on :meth:`close` (USD layers are not appendable,
@@ -65,6 +67,7 @@ class UsdTrajectoryWriter:
 
     ``path``: ``.usdc`` (binary crate, recommended) or ``.usda``. ``scene`` supplies the
     default ``frame_period`` [s] and the fibre width [m] (``fibre_width`` overrides it).
+    ``first_frame``: the time code of the first frame written (an integer >= 0).
     """
 
     def __init__(
@@ -74,8 +77,15 @@ class UsdTrajectoryWriter:
         *,
         frame_period: float | None = None,
         fibre_width: float | None = None,
+        first_frame: int = 0,
     ) -> None:
         from pxr import Sdf, Usd, UsdGeom
+
+        if isinstance(first_frame, bool) or not isinstance(first_frame, (int, np.integer)):
+            raise SceneError("usd export", "first_frame", first_frame, "an integer >= 0")
+        if first_frame < 0:
+            raise SceneError("usd export", "first_frame", first_frame, "an integer >= 0")
+        self.first_frame = int(first_frame)
 
         self._Sdf, self._Usd, self._UsdGeom = Sdf, Usd, UsdGeom
         self.path = os.fspath(path)
@@ -125,7 +135,7 @@ class UsdTrajectoryWriter:
             raise RuntimeError(f"UsdTrajectoryWriter({self.path!r}) is closed")
         from pxr import Vt
 
-        code = float(self.frames)
+        code = float(self.first_frame + self.frames)
         pos = np.ascontiguousarray(positions, dtype=np.float32).reshape(-1, 3)
         rad = np.ascontiguousarray(radii, dtype=np.float32).reshape(-1)
         if rad.shape[0] != pos.shape[0]:
@@ -170,8 +180,8 @@ class UsdTrajectoryWriter:
             return
         self._closed = True
         stage = self._stage
-        stage.SetStartTimeCode(0.0)
-        stage.SetEndTimeCode(float(max(self.frames - 1, 0)))
+        stage.SetStartTimeCode(float(self.first_frame))
+        stage.SetEndTimeCode(float(self.first_frame + max(self.frames - 1, 0)))
         period = self.frame_period
         if period is not None and period > 0:
             stage.SetTimeCodesPerSecond(1.0 / period)

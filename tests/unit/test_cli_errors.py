@@ -165,7 +165,8 @@ def test_signal_checkpoints_and_resumes(tmp_path, sig, status):
     assert (tmp_path / "run.rrd").stat().st_size > 0  # the recording was flushed and closed
     sim = ws.Simulation.resume(str(ckpt))
     assert sim.step_count > 0
-    assert len(sim.results["time"]) == sim.step_count // 50  # every frame up to the stop kept
+    # every frame up to the stop kept: t = 0, then every 50 steps
+    assert len(sim.results["time"]) == 1 + sim.step_count // 50
     # resume through the CLI for a few more steps
     rc = main(["run", "--resume", str(ckpt), "--duration", str(20 * sim.dt), "--quiet", "--json"])
     assert rc == 0

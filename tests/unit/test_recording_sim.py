@@ -19,6 +19,6 @@ def test_recorded_torque_equals_results(tmp_path) -> None:
     frames, times, torque = read_series(path, "drive_torque")
     expected = sim.results["drive_torque"]
     # exact: the recorder logs the float64 values the probes appended
-    assert len(expected) == 5
+    assert len(expected) == 1 + 100 // 20  # t = 0, then every 20 of the 100 steps
     np.testing.assert_array_equal(torque, expected)
     np.testing.assert_allclose(times, sim.results["time"], atol=1e-9)  # ns timeline

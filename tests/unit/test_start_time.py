@@ -166,7 +166,7 @@ def test_fibre_screw_held_until_start_time_then_ramped() -> None:
         measured.append((sim.time, _root_angle(sim, roots0), float(root_speed.max())))
     res = sim.results
     held = res["time"] <= T0 + 1e-12
-    assert held.sum() == 10 and (~held).sum() == 20
+    assert held.sum() == 1 + 10 and (~held).sum() == 20  # t = 0, then every 10 steps
     # at rest until t0: the drive delivers no power and the probe's angle is zero
     assert np.all(res["power"][held] == 0.0) and np.all(res["shaft_angle"][held] == 0.0)
     assert np.all(res["power"][~held] != 0.0)
@@ -205,7 +205,7 @@ def test_rigid_screw_held_until_start_time_then_ramped(ramp: float) -> None:
     res = sim.results
     omega = sim.screw.omega
     held = res["time"] <= T0 + 1e-12
-    assert held.sum() == 10
+    assert held.sum() == 1 + 10  # t = 0, then every 10 steps to t0
     assert np.all(res["power"][held] == 0.0) and np.all(res["shaft_angle"][held] == 0.0)
     # P = T |omega(t)| at every frame, and the particles on the flight load the drive once it
     # turns (they bounce on the flight)
