@@ -224,19 +224,20 @@ def _fill_of(scene: Scene, k: int) -> str:
 def cadence_warnings(
     scene: Scene, dt: float, duration: float, checkpoint_every: float | None = None
 ) -> list[str]:
-    """Cadences no shorter than the run: no probe frame (or checkpoint) would be taken."""
+    """Cadences no shorter than the run: only the probe frames at t = 0 and at the end time
+    would be taken (and no periodic checkpoint written)."""
     out = []
     o = scene.output
     if o.every_steps:
         if o.every_steps * dt > duration:
             out.append(
                 f"output.every_steps = {o.every_steps} ({o.every_steps * dt:.4g} s) is longer "
-                f"than the run ({duration:.4g} s): no probe frame will be taken"
+                f"than the run ({duration:.4g} s): only the frames at t = 0 and the end"
             )
     elif o.every_time > duration:
         out.append(
             f"output.every_time = {o.every_time:.4g} s is longer than the run "
-            f"({duration:.4g} s): no probe frame will be taken"
+            f"({duration:.4g} s): only the frames at t = 0 and the end"
         )
     if checkpoint_every is not None and checkpoint_every > duration:
         out.append(
