@@ -29,9 +29,10 @@ test  geometry                           materials, radius, speeds, e, mu
 The sweeps run through tests/verification/impact_harness.py, which integrates each impact in one
 Warp kernel with the engine's velocity Verlet, geometry and pair law (``hertz_mindlin``): a whole
 sweep costs milliseconds, so every published input runs by default. The engine itself
-(``ws.Simulation`` from ``ws.SceneBuilder``) runs a representative case of every test by default
-and the whole sweeps under ``-m slow``. dt = t_c / 400 (t_c the undamped Hertz duration), where
-the discretisation error of the quantities below is < 0.1 %.
+(``ws.Simulation`` from ``ws.SceneBuilder``) runs representative cases by default and, under
+``-m slow``, the rest of them and every published input of tests 4-8, equal to the harness.
+dt = t_c / 400 (t_c the undamped Hertz duration), where the discretisation error of the
+quantities below is < 0.1 %.
 
 References: closed forms are computed here with the formula beside each assertion. Hertz
 (Johnson 1985, section 11.2) for tests 1-3; rigid-body impulse theory with Coulomb sliding
@@ -553,3 +554,51 @@ def test_engine_runs_the_benchmark(name: str) -> None:
 @pytest.mark.parametrize("name", [n for n in ENGINE_CASES if n not in DEFAULT_ENGINE])
 def test_engine_runs_the_benchmark_slow(name: str) -> None:
     _engine_case(name)
+
+
+def _sweep(test: int):
+    """Every published input of tests 4-8 as (solid, radius, velocity, spin, e, mu, partner,
+    partner velocity, partner spin)."""
+    for angle in ANGLES_DEG:
+        th = math.radians(angle)
+        if test == 4:
+            for solid in (AL_OXIDE, AL_ALLOY):
+                v = (3.9 * math.sin(th), 0, -3.9 * math.cos(th))
+                yield solid, 0.0025, v, (0, 0, 0), 0.98, 0.092, None, None, None
+        elif test == 5:
+            for solid in (STEEL, POLYETHYLENE):
+                yield (solid, 1e-5, (5.0 * math.tan(th), 0, -5.0), (0, 0, 0), 1.0, 0.3, None,
+                       None, None)  # fmt: skip
+        else:
+            w = 2.0 * math.tan(th)  # omega R = v_n tan(theta), R = 0.1 m, v_n = 0.2 m/s
+            for solid in (AL_ALLOY, NYLON if test in (6, 8) else COPPER):
+                if test == 6:
+                    yield solid, 0.1, (0, 0, -0.2), (0, w, 0), 0.5, 0.4, None, None, None
+                elif test == 7:
+                    yield (solid, 0.1, (0, 0, -0.2), (0, w, 0), 0.5, 0.4,
+                           (solid, 0.1, solid.density), (0, 0, 0.2), (0, -w, 0))  # fmt: skip
+                else:
+                    yield (solid, 0.1, (0, 0, -0.2), (0, w, 0), 0.5, 0.4,
+                           (solid, 0.5, 1000 * solid.density), (0, 0, 0), (0, 0, 0))  # fmt: skip
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("test", [4, 5, 6, 7, 8])
+def test_engine_equals_the_harness_over_the_sweeps(test: int) -> None:
+    """The engine (ws.Simulation) over every published input of tests 4-8 leaves each impact
+    with the harness's velocities within 1e-3 of the incident scale, so the harness's results
+    above are the engine's."""
+    for solid, radius, v, w, e, mu, partner, pv, pw in _sweep(test):
+        kw, hk = {}, {}
+        if partner is not None:
+            kw = dict(partner=partner, partner_velocity=pv, partner_spin=pw,
+                      precision="float64" if test == 8 else "float32")  # fmt: skip
+            hk = dict(solid_b=partner[0], radius_b=partner[1], density_b=partner[2],
+                      velocity_b=pv, angular_velocity_b=pw)  # fmt: skip
+        vel, ang = engine_impact(solid, radius, v, w, restitution=e, friction=mu, **kw)
+        r = impact(solid_a=solid, radius_a=radius, velocity_a=v, angular_velocity_a=w,
+                   restitution=e, friction=mu, steps_per_contact=STEPS, **hk)  # fmt: skip
+        scale_v = max(max(abs(x) for x in v), abs(w[1]) * radius)
+        np.testing.assert_allclose(vel[0], r.velocity[0], rtol=0, atol=1e-3 * scale_v)
+        np.testing.assert_allclose(ang[0] * radius, r.angular_velocity[0] * radius, rtol=0,
+                                   atol=1e-3 * scale_v)  # fmt: skip
