@@ -31,8 +31,8 @@ Warp kernel with the engine's velocity Verlet, geometry and pair law (``hertz_mi
 sweep costs milliseconds, so every published input runs by default. The engine itself
 (``ws.Simulation`` from ``ws.SceneBuilder``) runs representative cases by default and, under
 ``-m slow``, the rest of them and every published input of tests 4-8, equal to the harness.
-dt = t_c / 400 (t_c the undamped Hertz duration), where the discretisation error of the
-quantities below is < 0.1 %.
+dt = t_c / 400 (t_c the undamped Hertz duration): against t_c / 1600 the closed-form
+quantities move by < 0.01 % and the normalised transition ones by < 1e-3 of their axes.
 
 References: closed forms are computed here with the formula beside each assertion. Hertz
 (Johnson 1985, section 11.2) for tests 1-3; rigid-body impulse theory with Coulomb sliding
