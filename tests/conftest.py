@@ -1,7 +1,7 @@
 """Test-session options: slow validation runs are deselected unless asked for.
 
-``python -m pytest -q`` (the README's and CI's command) runs the default suite;
-``python -m pytest -m slow`` or ``--run-slow`` runs the long validation tests too.
+``python -X faulthandler -m pytest -q`` (the README's and CI's command) runs the default
+suite; ``python -m pytest -m slow`` or ``--run-slow`` runs the long validation tests too.
 """
 
 from __future__ import annotations
