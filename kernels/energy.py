@@ -36,7 +36,10 @@ LEDGER_TANGENT_DAMPING = wp.constant(1)  # the tangential dashpot's force (stick
 LEDGER_TANGENT_DAMPING_TORQUE = wp.constant(2)
 LEDGER_TANGENT = wp.constant(3)  # the whole tangential force (spring + dashpot, capped)
 LEDGER_TANGENT_TORQUE = wp.constant(4)
-VECTOR_COLUMNS = 5
+# the normal dashpot's torque: zero on a sphere (the normal passes through its centre), not on
+# a fibre node, whose share of a segment contact acts at the contact surface
+LEDGER_NORMAL_DAMPING_TORQUE = wp.constant(5)
+VECTOR_COLUMNS = 6
 
 # EnergyLoads.scalar columns (n, SCALAR_COLUMNS)
 LEDGER_FRICTION = wp.constant(0)  # energy the Coulomb cap's slip dissipated this step [J]
@@ -70,7 +73,7 @@ NOW_COUNT = 3
 @wp.struct
 class EnergyLoads:
     """Per-body parts of the contact loads of one step, written by the contact kernels built
-    with ``ledger`` and cleared by the kernel that reads them: ``vector`` (n, 5) [N, N m] at
+    with ``ledger`` and cleared by the kernel that reads them: ``vector`` (n, 6) [N, N m] at
     the LEDGER_* vector columns, ``scalar`` (n, 7) [J, W] at the scalar columns. Left empty
     (and never touched) by kernels built without the ledger."""
 

@@ -41,6 +41,7 @@ from __future__ import annotations
 
 from typing import TYPE_CHECKING, Any
 
+import numpy as np
 import warp as wp
 
 if TYPE_CHECKING:
@@ -99,7 +100,9 @@ class EnergyLedger:
         self.feed_in = 0.0
         self.feed_out = 0.0
         self.initial: dict[str, float] | None = None
-        self.fibre: Any = None
+        self.fibre: FibreLedger | None = None
+        if sim.fibres is not None:
+            self.fibre = FibreLedger(sim)
 
     def _energy_loads(self, n: int):
         ke = self._ke
@@ -149,6 +152,8 @@ class EnergyLedger:
         """Level 0, after the set-up force evaluation: the first half kick's work pending, the
         stored energy of the start."""
         self.pending.zero_()
+        if self.fibre is not None:
+            self.fibre.couple_parts(self.loads, 0.0)
         self._launch(1)
         self.initial = self._stored()
         self.sim.results.meta["units"] = dict(UNITS)
@@ -156,6 +161,8 @@ class EnergyLedger:
     def before_kick(self) -> None:
         """The step's share, with the velocities before its second half kick."""
         self.pending.zero_()  # the last step's pending work is in the ledger now
+        if self.fibre is not None:
+            self.fibre.couple_parts(self.outputs[0], self.sim.dt)
         self._launch(0)
 
     # ---- open feeds ------------------------------------------------------------------------
@@ -176,7 +183,9 @@ class EnergyLedger:
             "energy_fibre_elastic": 0.0,
         }
         if self.fibre is not None:
-            out.update(self.fibre.stored())
+            fibre = self.fibre.stored()
+            out["energy_hertz"] += fibre.pop("energy_fibre_wall_hertz")
+            out.update(fibre)
         return out
 
     def values(self) -> dict[str, float]:
@@ -221,17 +230,156 @@ class EnergyLedger:
         return out
 
 
+class FibreLedger:
+    """The fibres' part of the ledger: the advance runs kernels/energy_fibre.py
+    ``fibre_advance_ledger`` (the per-fibre kernel, any device), and after each coupling
+    :meth:`couple_parts` adds the particle-fibre contacts' parts to the particles' and the
+    nodes' rows. Substep and axial_scaled treatments without fibre-fibre contact."""
+
+    def __init__(self, sim: Simulation) -> None:
+        from .errors import SceneError
+        from .kernels import energy as ke
+        from .kernels import energy_fibre as kef
+
+        fs = sim.fibres.system
+        if fs.treatment not in ("substep", "axial_scaled") or fs._contact is not None:
+            raise SceneError(
+                "settings",
+                "energy_ledger",
+                True,
+                "fibres treated as 'substep' or 'axial_scaled' without fibre-fibre contact "
+                f"(this scene: {fs.treatment!r}, fibre_fibre_contact "
+                f"{fs._contact is not None}): the ledger's fibre advance is that one",
+            )
+        self.sim, self.fs, self._kef = sim, fs, kef
+        dev = fs.device
+        nodes = fs.fibre_count * fs.nodes_per_fibre
+        fe = kef.FibreEnergy()
+
+        def rows() -> Any:
+            r = ke.EnergyLoads()
+            r.vector = wp.zeros((nodes, ke.VECTOR_COLUMNS), dtype=wp.vec3, device=dev)
+            r.scalar = wp.zeros((nodes, ke.SCALAR_COLUMNS), dtype=float, device=dev)
+            return r
+
+        fe.external = rows()
+        fe.wall = rows()
+        fe.damping = wp.zeros((nodes, 2), dtype=wp.vec3, device=dev)
+        fe.start_velocity = wp.zeros(nodes, dtype=wp.vec3, device=dev)
+        fe.start_spin = wp.zeros(nodes, dtype=wp.vec3, device=dev)
+        fe.torque = wp.zeros(nodes, dtype=wp.vec3, device=dev)
+        fe.fibre_terms = wp.zeros(
+            (fs.fibre_count, kef.FIBRE_TERM_COUNT), dtype=wp.float64, device=dev
+        )
+        fe.speed_max = wp.zeros(fs.fibre_count, dtype=float, device=dev)
+        self.fe = fe
+        self._potential = wp.zeros(nodes, dtype=wp.float64, device=dev)
+        # the per-fibre advance on every device, with the ledger's struct before ``first``
+        fs.per_node = fs.per_block = fs.per_warp = False
+        fs._kernel = kef.fibre_advance_ledger(fs.tube is not None)
+        fs.ledger_args = [fe]
+        s = sim.scene.settings
+        periodic = sim.screw is not None and sim.screw.periodic
+        self._k_couple = kef.particle_fibre_ledger_kernel(s.tangential_model, periodic, s.precision)
+        npf = fs.nodes_per_fibre
+        clamped = fs.fibre_clamped.numpy()
+        self._free = (np.arange(npf)[None, :] >= clamped[:, None]).reshape(-1)
+
+    def couple_parts(self, particle_rows: Any, history_dt: float) -> None:
+        """The parts of the last coupling's contacts into ``particle_rows`` and the nodes'
+        rows (cleared first: they hold one outer step's loads), with the coupling's inputs."""
+        sim, fs = self.sim, self.fs
+        cp = sim.fibres
+        self.fe.external.vector.zero_()
+        n = sim.model.particle_count
+        if not n:
+            return
+        st, md, cl = sim.state, sim.model, cp.candidates
+        src = 1 - cp.current  # couple() read these and wrote the other set
+        wp.launch(
+            self._k_couple,
+            n,
+            inputs=[
+                md.particle_radius,
+                md.particle_mass,
+                md.particle_material,
+                fs.node_mass,
+                fs.node_radius,
+                fs.segments,
+                cp.fibre_material_index,
+                md.pairs,
+                cl.candidate,
+                cl.candidate_count,
+                cl.capacity,
+                st.particle_position,
+                st.particle_velocity,
+                st.particle_angular_velocity,
+                fs.node_position,
+                fs.node_velocity,
+                fs.node_angular_velocity,
+                cp.slot_segment[src],
+                cp.spring[src],
+                cp.capacity,
+                sim.period,
+                float(history_dt),
+            ],
+            outputs=[particle_rows, self.fe.external],
+            device=fs.device,
+        )
+
+    def stored(self) -> dict[str, float]:
+        """Kinetic energy of the free nodes, the bonds' strain energy and the tube contacts'
+        Hertz potential (added to the particles' ``energy_hertz``) [J]."""
+        fs = self.fs
+        m = fs.node_mass.numpy().astype(np.float64)
+        inertia = fs.node_inertia.numpy().astype(np.float64)
+        v = fs.node_velocity.numpy().astype(np.float64)
+        w = fs.node_angular_velocity.numpy().astype(np.float64)
+        free = self._free
+        kinetic = 0.5 * np.sum((m * np.sum(v * v, 1) + inertia * np.sum(w * w, 1))[free])
+        wall = 0.0
+        if fs.tube is not None:
+            wp.launch(
+                self._kef.fibre_wall_potential,
+                len(free),
+                inputs=[fs._model, fs._state, fs._wall, self._potential],
+                device=fs.device,
+            )
+            wall = float(np.sum(self._potential.numpy()))
+        return {
+            "energy_fibre_kinetic": float(kinetic),
+            "energy_fibre_elastic": fs.elastic_energy(),
+            "energy_fibre_wall_hertz": wall,
+        }
+
+    def terms(self) -> dict[str, float]:
+        """The fibre terms summed over the fibres [J] (float64, in index order)."""
+        kef = self._kef
+        t = self.fe.fibre_terms.numpy().sum(0)
+        return {
+            "gravity": float(t[kef.FIBRE_GRAVITY]),
+            "drive": float(t[kef.FIBRE_DRIVE]),
+            "normal_damping": float(t[kef.FIBRE_NORMAL_DAMPING]),
+            "tangent_damping": float(t[kef.FIBRE_TANGENT_DAMPING]),
+            "friction": float(t[kef.FIBRE_FRICTION]),
+            "tangent_spring": float(t[kef.FIBRE_TANGENT_SPRING]),
+            "fibre_damping": float(t[kef.FIBRE_DAMPING]),
+            "hertz_work": float(t[kef.FIBRE_HERTZ_WORK]),
+            "rounding": float(t[kef.FIBRE_ROUNDING]),
+        }
+
+    def take_speed_peak(self) -> float:
+        """The largest free-node speed over every inner step since the last call [m/s]."""
+        peak = float(self.fe.speed_max.numpy().max()) if self.fs.fibre_count else 0.0
+        self.fe.speed_max.zero_()
+        return peak
+
+
 def attach_energy(sim: Simulation) -> EnergyLedger | None:
     """The ledger of ``sim`` where its scene asks for one (``settings.energy_ledger``), else
     None. On the CPU it runs the simulation on one thread."""
     if not sim.scene.settings.energy_ledger:
         return None
-    if sim.fibres is not None:
-        from .errors import SceneError
-
-        raise SceneError(
-            "settings", "energy_ledger", True, "a scene without fibres for now (fibre part next)"
-        )
     if not wp.get_device(sim.device).is_cuda and sim.threads != 1:
         sim.set_threads(1)
     return EnergyLedger(sim)

@@ -954,6 +954,8 @@ class FibreSystem:
                 int(steps),
                 int(accumulate),
                 self.fibre_root_torque,
+                # the energy ledger's fibre advance takes its struct here (warpscrew/energy.py)
+                *getattr(self, "ledger_args", ()),
             ],
         )
 
