@@ -560,9 +560,9 @@ def test_guard_names_particle_position_time_knob_and_keeps_results(tmp_path, vel
         assert w in m, (w, m)
     assert "particle 7" in m and f"t = {sim.time:.6g} s" in m and "[" in m  # position list
     # the guard fires during the step after the injection, before it completes: the state is
-    # that of step 55 and the frames at steps 10, 20, ..., 50 are kept
+    # that of step 55 and the frames at steps 0, 10, 20, ..., 50 are kept
     assert sim.step_count == 55
-    assert len(sim.results["time"]) == 5
+    assert len(sim.results["time"]) == 1 + 5
     assert rrd.stat().st_size > 0  # the recording up to the failure is on disk
 
 

@@ -36,6 +36,25 @@ def _rss_bytes() -> int:
         return 0
 
 
+def _frames_expected(sim, start: int, warm_end: int, end: int) -> int:
+    """Frames of runs from step ``start`` to ``warm_end`` and on to ``end``: step 0 when
+    start = 0, every_steps multiples (cadence in steps) or n_k = ceil(k T / dt - 1/2) (in
+    time), and both run ends."""
+    pr = sim.probes
+    if pr.by_steps:
+        cadence = set(
+            range((start // pr.every_steps + 1) * pr.every_steps, end + 1, pr.every_steps)
+        )
+    else:
+        k0 = math.floor((start + 0.5) * sim.dt / pr.every_time) + 1
+        cadence = set()
+        while (n := math.ceil(k0 * pr.every_time / sim.dt - 0.5)) <= end:
+            cadence.add(n)
+            k0 += 1
+    ends = {end} | ({warm_end} if warm_end > start else set())
+    return len(cadence | ends | ({0} if start == 0 else set()))
+
+
 @pytest.mark.slow
 def test_soak(tmp_path):
     steps = int(os.environ.get("WARPSCREW_SOAK_STEPS", "1000000"))
@@ -54,6 +73,7 @@ def test_soak(tmp_path):
     else:
         sim = ws.Simulation(scene, device=device)
     start_step = sim.step_count
+    frames_start = len(sim.results.series.get("time", []))
     assert start_step < steps, f"{ckpt} is already at step {start_step} >= {steps}"
     # warm-up (kernel compilation, first allocations) before the memory baseline
     warm = (
@@ -78,9 +98,10 @@ def test_soak(tmp_path):
     assert np.isfinite(sim.positions()).all() and np.isfinite(sim.velocities()).all()
     if sim.fibres is not None:
         assert np.isfinite(sim.fibre_nodes()).all()
-    # one frame per every_steps steps, none lost: floor(steps / every_steps)
+    # none lost: the frames this segment added are t = 0 (a fresh run), the cadence's steps
+    # in (start_step, steps] and the ends of its two runs (warpscrew/probes.py)
     frames = len(sim.results.series.get("time", []))
-    assert frames == steps // sim.probes.every_steps
+    assert frames - frames_start == _frames_expected(sim, start_step, start_step + warm, steps)
     # the Python heap may grow only by the probe series: frames x keys x (24 B float + 8 B
     # list slot), plus 4 MiB for allocator and interpreter noise; device arrays are fixed-size
     keys = len(sim.results.keys())

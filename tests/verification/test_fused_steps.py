@@ -87,7 +87,7 @@ def test_screw_pitch_with_fibres_is_bitwise() -> None:
     _assert_bitwise(fused, apart)
     t1 = np.asarray(fused.results["drive_torque"])
     t2 = np.asarray(apart.results["drive_torque"])
-    assert len(t1) == 4 and np.array_equal(t1, t2)
+    assert len(t1) == 1 + 120 // 25 and np.array_equal(t1, t2)  # t = 0, then every 25 steps
 
 
 def test_run_with_checkpoints_takes_them_at_full_steps(tmp_path) -> None:
