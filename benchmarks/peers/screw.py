@@ -349,9 +349,17 @@ def liggghts_binary() -> str:
 
 
 def write_liggghts_inputs(
-    workdir: Path, positions: np.ndarray, mesh: str, revolutions: int, limit_force: bool = True
+    workdir: Path,
+    positions: np.ndarray,
+    mesh: str,
+    revolutions: int,
+    limit_force: bool = True,
+    map_damping: bool = True,
 ) -> dict:
-    """The include file (``screw_vars.in``), ``screw.data`` and the two STL meshes."""
+    """The include file (``screw_vars.in``), ``screw.data`` and the two STL meshes.
+    ``limit_force=False``: LIGGGHTS' default normal force (the dashpot may pull at the end of a
+    contact); ``map_damping=False``: LIGGGHTS is given e itself (its own beta(e), a weaker
+    dashpot than warpscrew's calibrated one), both to measure what each convention is worth."""
     workdir.mkdir(parents=True, exist_ok=True)
     f = screw_frame()
     dth, nr, ntip = MESHES[mesh]
@@ -360,7 +368,7 @@ def write_liggghts_inputs(
     write_stl(workdir / "flight.stl", flight, "flight")
     write_stl(workdir / "shaft.stl", shaft, "shaft")
     half = 0.5 * TUBE_DIAMETER + 2.0 * RADIUS
-    e_lig = liggghts_restitution()
+    e_lig = liggghts_restitution() if map_damping else RESTITUTION
     # rotation about +axis at the signed omega: LIGGGHTS' rotate takes a period > 0, so the
     # axis carries the sign
     ax = f.axis * (1.0 if f.omega >= 0 else -1.0)
@@ -467,6 +475,7 @@ def run_liggghts(seed: int, mesh: str, revolutions: int, workroot: Path, **opts)
         "seed": seed,
         **info,
         "limit_force": opts.get("limit_force", True),
+        "map_damping": opts.get("map_damping", True),
         "n_spheres": len(pos),
         "dt_s": DT,
         "steps": SETTLE_STEPS + rotation_steps(revolutions),
@@ -556,48 +565,91 @@ def label(rec: dict) -> str:
         tag = f"liggghts mesh={rec['mesh']}"
         if not rec.get("limit_force", True):
             tag += " limitForce=off"
+        if not rec.get("map_damping", True):
+            tag += " e=as-given"
         return tag
     s = rec.get("overrides") or {}
     return "warpscrew" + "".join(f" {k}={v}" for k, v in sorted(s.items()))
 
 
-def table(records: list[dict], measured: tuple[int, ...] = (1, 2)) -> str:
-    """Markdown table: per-revolution and mean torque and flow of every record."""
-    lines = [
-        "| code | seed | rev 1 T [N m] | rev 2 T | rev 3 T | mean T (revs 2-3) | "
-        "rev 1 Q [kg/s] | rev 2 Q | rev 3 Q | mean Q (revs 2-3) | ms/step |",
-        "|---|---|---|---|---|---|---|---|---|---|---|",
-    ]
-    groups: dict[str, list] = {}
+def summarise(records: list[dict], measured: tuple[int, ...] = (1, 2)) -> dict:
+    """Per label: per-seed per-revolution values and their means over the measured
+    revolutions (0-based indices; revolution 1, the start-up, is index 0)."""
+    groups: dict[str, dict] = {}
     for r in records:
         pr = per_revolution(r["series"])
-        mt = float(np.mean([pr["torque"][k] for k in measured]))
-        mq = float(np.mean([pr["flow"][k] for k in measured]))
-        groups.setdefault(label(r), []).append((pr, mt, mq))
-        ms = 1e3 * r["n_spheres"] / r["sphere_steps_per_s"]
-        lines.append(
-            f"| {label(r)} | {r['seed']} | "
-            + " | ".join(f"{v:.4f}" for v in pr["torque"])
-            + f" | {mt:.4f} | "
-            + " | ".join(f"{v:.4f}" for v in pr["flow"])
-            + f" | {mq:.4f} | {ms:.2f} |"
-        )
-    lines.append("")
-    lines.append("| code | runs | mean T [N m] | seed spread T | mean Q [kg/s] | seed spread Q |")
-    lines.append("|---|---|---|---|---|---|")
+        g = groups.setdefault(label(r), {"seeds": [], "torque": [], "flow": [], "ms": []})
+        g["seeds"].append(r["seed"])
+        g["torque"].append(pr["torque"] + [float(np.mean([pr["torque"][k] for k in measured]))])
+        g["flow"].append(pr["flow"] + [float(np.mean([pr["flow"][k] for k in measured]))])
+        g["ms"].append(1e3 * r["n_spheres"] / r["sphere_steps_per_s"])
+    for g in groups.values():
+        for q in ("torque", "flow"):
+            g[q] = np.asarray(g[q])  # (seeds, revolutions + 1): the last column is the mean
+    return groups
+
+
+def spread(values: np.ndarray) -> np.ndarray:
+    """Seed-to-seed spread: the sample standard deviation over seeds / the mean (per column);
+    0 for one seed."""
+    if len(values) < 2:
+        return np.zeros(values.shape[1])
+    return values.std(axis=0, ddof=1) / np.abs(values.mean(axis=0))
+
+
+def table(records: list[dict], measured: tuple[int, ...] = (1, 2)) -> str:
+    """Markdown tables: every run per revolution, each code's seed spread, and the verdict of
+    warpscrew against the LIGGGHTS runs with the medium mesh: |W - L| / L within
+    max(5 %, 2 x the larger seed spread of the two codes), per revolution and for the mean."""
+    groups = summarise(records, measured)
+    nrev = REVOLUTIONS
+    head = " | ".join(f"rev {k + 1}" for k in range(nrev))
+    lines = [
+        f"| code | seed | torque [N m]: {head} | mean | flow [kg/s]: {head} | mean | ms/step |",
+        "|---|---|" + "---|" * (2 * nrev + 3),
+    ]
     for name, g in groups.items():
-        mts = np.array([x[1] for x in g])
-        mqs = np.array([x[2] for x in g])
-        lines.append(
-            f"| {name} | {len(g)} | {mts.mean():.4f} | {_spread(mts):.1%} | "
-            f"{mqs.mean():.4f} | {_spread(mqs):.1%} |"
-        )
+        for i, seed in enumerate(g["seeds"]):
+            lines.append(
+                f"| {name} | {seed} | "
+                + " | ".join(f"{v:.4f}" for v in g["torque"][i])
+                + " | "
+                + " | ".join(f"{v:.4f}" for v in g["flow"][i])
+                + f" | {g['ms'][i]:.2f} |"
+            )
+    cols = [f"rev {k + 1}" for k in measured] + ["mean"]
+    sel = list(measured) + [nrev]
+    lines += [
+        "",
+        f"| code | seeds | quantity | {' | '.join(cols)} |",
+        "|---|---|---|" + "---|" * len(cols),
+    ]
+    for name, g in groups.items():
+        for q, unit in (("torque", "N m"), ("flow", "kg/s")):
+            m = g[q].mean(axis=0)
+            sp = spread(g[q])
+            lines.append(
+                f"| {name} | {len(g['seeds'])} | {q} [{unit}] (spread) | "
+                + " | ".join(f"{m[k]:.4f} ({sp[k]:.1%})" for k in sel)
+                + " |"
+            )
+    ref, cand = "liggghts mesh=medium", "warpscrew"
+    if ref in groups and cand in groups:
+        lines += ["", f"| quantity | {' | '.join(cols)} |", "|---|" + "---|" * len(cols)]
+        ok = True
+        for q in ("torque", "flow"):
+            L, W = groups[ref][q], groups[cand][q]
+            diff = (W.mean(axis=0) - L.mean(axis=0)) / np.abs(L.mean(axis=0))
+            tol = np.maximum(0.05, 2.0 * np.maximum(spread(L), spread(W)))
+            cells = []
+            for k in sel:
+                good = abs(diff[k]) <= tol[k]
+                ok &= bool(good)
+                cells.append(f"{diff[k]:+.1%} (tol {tol[k]:.1%}) {'ok' if good else 'FAIL'}")
+            lines.append(f"| {q}: W vs L | " + " | ".join(cells) + " |")
+        lines.append("")
+        lines.append(f"verdict: {'PASS' if ok else 'FAIL'} (warpscrew against {ref})")
     return "\n".join(lines)
-
-
-def _spread(v: np.ndarray) -> float:
-    """Seed-to-seed spread: (max - min) / mean of the per-seed means (0 for one run)."""
-    return float((v.max() - v.min()) / abs(v.mean())) if len(v) > 1 else 0.0
 
 
 # ---- CLI ---------------------------------------------------------------------------------
@@ -608,6 +660,9 @@ def main(argv: list[str] | None = None) -> int:
     pl.add_argument("--seed", type=int, default=0)
     pl.add_argument("--mesh", choices=sorted(MESHES), default="medium")
     pl.add_argument("--no-limit-force", action="store_true", help="LIGGGHTS' default attraction")
+    pl.add_argument(
+        "--restitution-as-given", action="store_true", help="LIGGGHTS' own beta(e), unmapped"
+    )
     pw = sub.add_parser("warpscrew", help="run warpscrew")
     pw.add_argument("--seed", type=int, default=0)
     pw.add_argument("--device", default="cpu")
@@ -637,6 +692,7 @@ def main(argv: list[str] | None = None) -> int:
             args.revolutions,
             RESULTS_DIR / "work",
             limit_force=not args.no_limit_force,
+            map_damping=not args.restitution_as_given,
         )
     else:
         overrides = dict(kv.split("=", 1) for kv in args.set)
