@@ -61,7 +61,7 @@ def test_two_gpu_runs_are_bitwise_equal() -> None:
     sim, first = _run(scene, 400, device="cuda:0", deterministic=True)
     assert "ordered" in sim.fibres._two_pass_kernels[0].key  # the ordered variant ran
     assert int((first["contact_slots"] >= 0).sum()) > 0  # particles touch the fibres
-    assert len(first["torque_series"]) == 20  # 400 steps / 20 per frame
+    assert len(first["torque_series"]) == 1 + 20  # t = 0, then 400 steps / 20 per frame
     _, second = _run(scene, 400, device="cuda:0", deterministic=True)
     _assert_bitwise(first, second)
 
@@ -74,7 +74,7 @@ def test_deterministic_changes_nothing_on_the_cpu() -> None:
         _, plain = _run(scene, 150, threads=threads)
         _, ordered = _run(scene, 150, threads=threads, deterministic=True)
         assert int((plain["contact_slots"] >= 0).sum()) > 0
-        assert len(plain["torque_series"]) == 6  # 150 steps / 25 per frame
+        assert len(plain["torque_series"]) == 1 + 6  # t = 0, then 150 steps / 25 per frame
         _assert_bitwise(plain, ordered)
 
 
@@ -95,7 +95,7 @@ def test_ordered_contact_kernel_is_the_plain_kernel_on_the_cpu() -> None:
         sim.step(200)
         runs.append(_state(sim))
     assert int((runs[0]["contact_slots"] >= 0).sum()) > 0
-    assert len(runs[0]["torque_series"]) == 10  # 200 steps / 20 per frame
+    assert len(runs[0]["torque_series"]) == 1 + 10  # t = 0, then 200 steps / 20 per frame
     _assert_bitwise(runs[0], runs[1])
 
 
