@@ -9,6 +9,7 @@ over the inner steps; it is accumulated on the host in float64 between probe fra
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from typing import TYPE_CHECKING
 
@@ -155,6 +156,23 @@ class FibreCoupling:
                     f"{fibre_material!r} and the tube material {tube.material!r}",
                 )
             tube_props = _pair_props(pt, a, b)
+        fibre_tube = tube
+        if tube is not None and screw is not None and screw.periodic:
+            # a periodic section is one period of an endless tube: the fibres' tube reaches a
+            # fibre length past both ends, so that a tip bending past an end stays in contact.
+            # Ending it there let such a tip (the fibres rooted within a fibre length of an
+            # end) leave the wall and come back deep inside it, its Hertz force then doing
+            # work never stored: the fibre-node speeds of 20-40 m/s of a soak of the default
+            # screw and an energy residual of 13 % of the input over 0.06 s (issue 29 item 3;
+            # docs/energy.md)
+            reach = max(float(f.length) for f in fibres)
+            axis_unit = np.asarray(tube.axis, dtype=np.float64)
+            axis_unit = axis_unit / np.linalg.norm(axis_unit)
+            fibre_tube = dataclasses.replace(
+                tube,
+                origin=tuple(float(x) for x in np.asarray(tube.origin) - reach * axis_unit),
+                length=float(tube.length) + 2.0 * reach,
+            )
         fibre_props = None
         if scene.settings.fibre_fibre_contact:  # fibre-fibre pair from the interaction table
             a = self.fibre_material_index
@@ -175,7 +193,7 @@ class FibreCoupling:
             settings=scene.settings,
             carrier_origin=origin,
             carrier_axis=axis,
-            tube=tube,
+            tube=fibre_tube,
             tube_contact=tube_props,
             gravity=scene.gravity,
             fibre_contact=fibre_props,

@@ -1,0 +1,159 @@
+"""The energy ledger (settings.energy_ledger, warpscrew/energy.py; docs/energy.md).
+
+Closed forms: the ledger's balance, input = stored change + dissipated (the residual is the
+integration error, below 1 % of the input at a dt where every restitution is within 1 % of
+its target: ``time_step.restitution_tolerance = 0.01``); a sphere sliding on a plane until it
+rolls loses (1/7) m v0^2 to friction (from v0 to the rolling speed 5/7 v0, I = 2/5 m r^2),
+every step's loss >= 0, and no tangential dashpot acts while it slides.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+import pytest
+import warp as wp
+
+import warpscrew as ws
+from warpscrew.energy import DISSIPATED, INPUTS, STORED, ledger_report
+
+wp.config.log_level = 0
+RESTITUTION_WITHIN_1_PERCENT = {"time_step.restitution_tolerance": 0.01}
+
+
+def run(scene, duration: float):
+    sim = ws.Simulation(scene, device="cpu")
+    return sim, sim.run(duration=duration)
+
+
+def assert_balance(results, fraction: float = 0.01, scale: float | None = None):
+    """input - stored change - dissipated = residual, |residual| < fraction * input (or of
+    ``scale`` [J], the energy at stake where the run has no input)."""
+    r = ledger_report(results)
+    stored = sum(r[k] for k in STORED) - sum(results[k][0] for k in STORED)
+    # the series add up: the residual is what input, stored change and losses leave
+    assert r["energy_input"] == pytest.approx(sum(r[k] for k in INPUTS))
+    assert r["energy_stored_change"] == pytest.approx(stored)
+    assert r["energy_dissipated"] == pytest.approx(sum(r[k] for k in DISSIPATED))
+    balance = r["energy_input"] - r["energy_stored_change"] - r["energy_dissipated"]
+    assert r["energy_residual"] == pytest.approx(balance)
+    # the residual below 1 % of the total input (issue 29 item 2)
+    total = r["energy_input"] if scale is None else scale
+    assert abs(r["energy_residual"]) < fraction * total, r
+    return r
+
+
+def test_ledger_is_off_by_default_and_names_its_units():
+    assert ws.Settings().energy_ledger is False
+    scene = ws.load_scene("drop", overrides={"duration": 1e-4})
+    _sim, res = run(scene, 1e-4)
+    assert not [k for k in res.keys() if k.startswith("energy_")]
+    assert "particle_speed_max" in res.keys()
+    on = ws.load_scene("drop", overrides={"settings.energy_ledger": True, "duration": 1e-4})
+    _sim, res = run(on, 1e-4)
+    units = res.meta["units"]
+    for key in (*INPUTS, *STORED, *DISSIPATED, "energy_residual"):
+        assert key in res.keys() and units[key] == "J"
+    assert units["particle_speed_peak"] == "m/s"
+
+
+def test_closed_box_drop_balances():
+    """60 spheres (e = 0.5, mu = 0.5) fall 3-6 cm in a closed box, hit the floor and settle."""
+    bed = ws.load_scene("settling_bed")
+    fill = dataclasses.replace(bed.fills[0], count=60, box_lo=(0.0, 0.0, 0.06))
+    lid = ws.Plane(point=(0.0, 0.0, 0.09), normal=(0.0, 0.0, -1.0), material=fill.material,
+                   name="box_zhi")  # fmt: skip
+    scene = dataclasses.replace(bed, fills=(fill,), planes=(*bed.planes, lid)).with_overrides(
+        {"settings.energy_ledger": True, **RESTITUTION_WITHIN_1_PERCENT}
+    )
+    _sim, res = run(scene, 0.15)
+    r = assert_balance(res)
+    # the work of gravity is m g h of the fall: positive, and most of it dissipated
+    assert r["energy_gravity_work"] > 0.0
+    assert r["energy_normal_damping"] > 0.0 and r["energy_friction"] >= 0.0
+
+
+def test_settling_bed_balances():
+    scene = ws.load_scene(
+        "settling_bed",
+        overrides={"settings.energy_ledger": True, "fills.0.count": 300,
+                   **RESTITUTION_WITHIN_1_PERCENT},
+    )  # fmt: skip
+    _sim, res = run(scene, 0.1)
+    assert_balance(res)
+
+
+def test_sliding_sphere_friction_loss_and_sign_every_step():
+    """A glass sphere (r = 10 mm, mu = 0.3) set on a plane sliding at v0 = 0.3 m/s: friction
+    takes (1/7) m v0^2 until it rolls at 5/7 v0, t_s = 2 v0 / (7 mu g)."""
+    drop = ws.load_scene("drop")
+    r = float(drop.spheres.radius[0])
+    v0, mu, g = 0.3, 0.3, 9.81
+    spheres = dataclasses.replace(
+        drop.spheres,
+        position=np.array([[0.0, 0.0, r]]),
+        velocity=np.array([[v0, 0.0, 0.0]]),
+    )
+    t_slide = 2.0 * v0 / (7.0 * mu * g)
+    scene = dataclasses.replace(drop, spheres=spheres).with_overrides(
+        {"settings.energy_ledger": True, "output.every_steps": 1}
+    )
+    sim, res = run(scene, 1.5 * t_slide)
+    m = float(sim.masses()[0])
+    friction = res["energy_friction"]
+    # (1/7) m v0^2 lost to friction by the time it rolls (the normal bounce of the set-down
+    # stores and damps m g delta_eq ~ 1e-6 of it); 1 %: friction ends at the first rolling step
+    assert friction[-1] == pytest.approx(m * v0**2 / 7.0, rel=0.01)
+    # the rolling speed 5/7 v0
+    assert sim.velocities()[0, 0] == pytest.approx(5.0 / 7.0 * v0, rel=0.01)
+    # every step: the slip's loss is >= 0 (the cap's removed spring is parallel to the
+    # spring), and while it slides no tangential dashpot acts, so its loss does not move
+    assert np.all(np.diff(friction) >= 0.0)
+    sliding = res["time"] < 0.9 * t_slide
+    assert np.all(np.diff(res["energy_tangential_damping"][sliding]) == 0.0)
+    # no input here: the energy at stake is the initial 1/2 m v0^2
+    assert_balance(res, scale=0.5 * m * v0**2)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("count, duration", [(1000, 0.01)])
+def test_default_screw_cpu_balances(count, duration):
+    """The packaged screw (100 fibres, preloaded against the tube) with fewer particles
+    (``fills.0.count``), on the CPU: drive, fibre strain released, friction and damping."""
+    scene = ws.load_scene(
+        "flexible_screw",
+        overrides={"settings.energy_ledger": True, "fills.0.count": count,
+                   **RESTITUTION_WITHIN_1_PERCENT},
+    )  # fmt: skip
+    _sim, res = run(scene, duration)
+    r = assert_balance(res)
+    assert r["energy_drive_work"] > 0.0 and r["energy_fibre_damping"] > 0.0
+
+
+def test_default_screw_short_cpu_run_balances():
+    """The packaged screw with 300 particles for 2 ms on the CPU (the fast variant of the
+    test above)."""
+    scene = ws.load_scene(
+        "flexible_screw",
+        overrides={"settings.energy_ledger": True, "fills.0.count": 300,
+                   **RESTITUTION_WITHIN_1_PERCENT},
+    )  # fmt: skip
+    _sim, res = run(scene, 0.002)
+    assert_balance(res)
+
+
+def test_residual_at_the_scene_dt_is_reported():
+    """At the drop scene's own dt (restitution within its 5 %) the residual is reported and
+    small against the input: 0.28 % (docs/energy.md), of which the float32 velocities'
+    rounding ``energy_rounding`` and the Hertz spring's discrete work ``energy_hertz_work``
+    account for all but rounding."""
+    scene = ws.load_scene("drop", overrides={"settings.energy_ledger": True})
+    _sim, res = run(scene, 0.3)
+    r = ledger_report(res)
+    assert r["residual_fraction"] < 0.01
+    # residual = -(Hertz elastic work + its potential's change) - rounding
+    explained = -(r["energy_hertz_work"] + r["energy_hertz"]) - r["energy_rounding"]
+    assert r["energy_residual"] == pytest.approx(explained, rel=1e-3, abs=1e-9)
+    assert math.isfinite(r["residual_fraction"])
