@@ -633,6 +633,30 @@ def table(records: list[dict], measured: tuple[int, ...] = (1, 2)) -> str:
                 + " | ".join(f"{m[k]:.4f} ({sp[k]:.1%})" for k in sel)
                 + " |"
             )
+    mesh_rows = [
+        r
+        for r in records
+        if r["code"] == "liggghts"
+        and r["seed"] == 0
+        and r.get("limit_force", True)
+        and r.get("map_damping", True)
+    ]
+    if len(mesh_rows) > 1:
+        lines += [
+            "",
+            "| LIGGGHTS mesh (seed 0) | deg / radial / tip | flight triangles | facet error [um] "
+            "| mean torque [N m] | mean flow [kg/s] |",
+            "|---|---|---|---|---|---|",
+        ]
+        for r in sorted(mesh_rows, key=lambda r: -r["mesh_dtheta_deg"]):
+            pr = per_revolution(r["series"])
+            mt = np.mean([pr["torque"][k] for k in measured])
+            mq = np.mean([pr["flow"][k] for k in measured])
+            lines.append(
+                f"| {r['mesh']} | {r['mesh_dtheta_deg']:g} / {r['mesh_radial']} / "
+                f"{r['mesh_tip']} | {r['triangles']} | {1e6 * r['max_facet_error_m']:.0f} | "
+                f"{mt:.4f} | {mq:.4f} |"
+            )
     ref, cand = "liggghts mesh=medium", "warpscrew"
     if ref in groups and cand in groups:
         lines += ["", f"| quantity | {' | '.join(cols)} |", "|---|" + "---|" * len(cols)]
