@@ -47,13 +47,14 @@ def _format_summary(summary: dict[str, Any]) -> str:
     """The run summary as text: one line per key of the ``--json`` summary, with the same
     value and its unit (warpscrew.probes.SUMMARY_UNITS), then the notes, warnings and the
     comparison with the models (the ``comparison`` key) as a table."""
+    from .energy import UNITS as ENERGY_UNITS
     from .probes import SUMMARY_UNITS
 
     lines = []
     for key, value in summary.items():
         if key in ("notes", "warnings", "comparison"):
             continue
-        unit = SUMMARY_UNITS.get(key, "")
+        unit = SUMMARY_UNITS.get(key, ENERGY_UNITS.get(key, ""))
         text = _summary_value(value)
         # a number carries its unit; null has none
         lines.append(f"{key:24s} {text} {unit if value is not None else ''}".rstrip())
@@ -201,6 +202,8 @@ def cmd_run(args: argparse.Namespace) -> int:
             return 0
     else:
         scene = ws.load_scene(args.scene or DEFAULT_SCENE)
+        if args.energy:  # the energy ledger (warpscrew/energy.py)
+            overrides = {**overrides, "settings.energy_ledger": True}
         if overrides:
             scene = scene.with_overrides(overrides)
         # every check that needs no Warp, before Warp is initialised (warpscrew/preflight.py)
@@ -240,6 +243,10 @@ def cmd_run(args: argparse.Namespace) -> int:
         print(f"warpscrew: {stop}", file=sys.stderr)
         return stop.exit_status
     summary = results.summary()
+    if getattr(sim, "energy", None) is not None:  # --energy: the ledger at the end [J]
+        from .energy import ledger_report
+
+        summary.update(ledger_report(results))
     if plan is not None and plan.warnings:
         summary["warnings"] = list(plan.warnings)
     for key, path in (("recording", args.record), ("usd", args.usd)):
@@ -290,6 +297,12 @@ def build_parser() -> argparse.ArgumentParser:
         help="override a scene value, e.g. --set screw.rpm=600 (repeatable)",
     )
     run.add_argument("--json", action="store_true", help="print the summary as JSON")
+    run.add_argument(
+        "--energy",
+        action="store_true",
+        help="account for the run's energy (settings.energy_ledger): the energy_* series "
+        "and, in the summary, the ledger at the end and its residual (docs/energy.md)",
+    )
     run.add_argument("--quiet", action="store_true", help="no progress bar")
     run.add_argument(
         "--checkpoint",

@@ -71,6 +71,7 @@ UNITS: dict[str, str] = {
     **{k: "J" for k in INPUTS + FEED + STORED + DISSIPATED + TOTALS},
     "energy_hertz_work": "J",
     "energy_rounding": "J",
+    "energy_residual_fraction": "",
     **{k: "m/s" for k in SPEEDS},
 }
 
@@ -387,10 +388,10 @@ def attach_energy(sim: Simulation) -> EnergyLedger | None:
 
 def ledger_report(results: Any) -> dict[str, float]:
     """The last frame's ledger of a run's :class:`~warpscrew.probes.Results`, with the
-    residual as a fraction of the total input (``residual_fraction``)."""
+    residual's size as a fraction of the total input (``energy_residual_fraction``)."""
     out = {k: float(results[k][-1]) for k in results.keys() if k in UNITS}
     total = out.get("energy_input", 0.0)
-    out["residual_fraction"] = (
+    out["energy_residual_fraction"] = (
         abs(out.get("energy_residual", 0.0)) / abs(total) if total else float("nan")
     )
     return out

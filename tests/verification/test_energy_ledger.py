@@ -152,8 +152,8 @@ def test_residual_at_the_scene_dt_is_reported():
     scene = ws.load_scene("drop", overrides={"settings.energy_ledger": True})
     _sim, res = run(scene, 0.3)
     r = ledger_report(res)
-    assert r["residual_fraction"] < 0.01
+    assert r["energy_residual_fraction"] < 0.01
     # residual = -(Hertz elastic work + its potential's change) - rounding
     explained = -(r["energy_hertz_work"] + r["energy_hertz"]) - r["energy_rounding"]
     assert r["energy_residual"] == pytest.approx(explained, rel=1e-3, abs=1e-9)
-    assert math.isfinite(r["residual_fraction"])
+    assert math.isfinite(r["energy_residual_fraction"])
