@@ -279,10 +279,13 @@ def screw_fibre_count(scene: Scene) -> tuple[float, float, str, Any]:
     return count, nodes, key, ratios[key][1]
 
 
-def estimate(scene: Scene, duration: float | None = None, dt: float | None = None) -> Estimate:
+def estimate(
+    scene: Scene, duration: float | None = None, dt: float | None = None, probes: bool = True
+) -> Estimate:
     """Counts and bytes the scene asks for (see the module docstring); nothing allocated.
     ``duration`` and ``dt`` [s] size the probe series (default: the scene's duration and
-    ``time_step.dt`` when set; without a dt the frame count uses ``output.every_time``)."""
+    ``time_step.dt`` when set; without a dt the frame count uses ``output.every_time``;
+    ``probes`` False leaves them out, until the step count is known)."""
     from .coarse import coarse_fill
 
     parts: list[Part] = []
@@ -370,7 +373,8 @@ def estimate(scene: Scene, duration: float | None = None, dt: float | None = Non
         who = ("output", "every_time", o.every_time)
     if frames * FRAME_BYTES > 2**30:  # the series grow with the duration: name it when huge
         who = ("run", "duration", duration) if duration > 1e3 else who
-    parts.append(Part("probe series", frames, frames * FRAME_BYTES, *who))
+    if probes:
+        parts.append(Part("probe series", frames, frames * FRAME_BYTES, *who))
     return Estimate(parts, n, fibres, nodes)
 
 

@@ -374,14 +374,30 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
+    import warnings
+
     parser = build_parser()
     args = parser.parse_args(argv)
+    if not args.debug:
+        # numpy's floating-point warnings on hostile values (an overflow in a norm of 1e300s):
+        # the validators test finiteness themselves and say what is wrong in one line
+        warnings.filterwarnings("ignore", category=RuntimeWarning, module=r"numpy(\..*)?$")
     try:
         return int(args.func(args) or 0)
     except WarpscrewError as err:
         if args.debug:
             raise
         print(f"warpscrew: error: {err}", file=sys.stderr)
+        return 2
+    except MemoryError:
+        if args.debug:
+            raise
+        # the budgets (warpscrew/budget.py) should have refused this scene before allocating
+        print(
+            "warpscrew: error: out of memory: an allocation the budget did not foresee "
+            "(--debug shows where; please report it with the scene)",
+            file=sys.stderr,
+        )
         return 2
     except KeyboardInterrupt:
         print("warpscrew: interrupted", file=sys.stderr)

@@ -177,7 +177,7 @@ def plan_run(
         raise SceneError("run", "duration", duration, "a finite number > 0 [s]")
     if scene.time_step.dt is not None:
         budget.check_time_step(scene.time_step.dt)
-    budget.check_memory(scene, device, duration=duration)
+    budget.check_memory(scene, device, duration=duration, probes=False)
     check_overlaps(scene.spheres.position, scene.spheres.radius)
     if strict_mode():  # a refusal before Warp; the warning is the Simulation's (logged once)
         check_fibres(scene, strict=True)
@@ -202,9 +202,10 @@ def plan_run(
             f"{dt:.3g} s (set by {why})",
         )
     budget.check_time_step(dt, why)
-    est = budget.check_memory(scene, device, duration=duration, dt=dt)
+    est = budget.estimate(scene, duration=duration, dt=dt)
     steps, wall = budget.plan_steps(dt, duration, device, est.particles, est.fibre_nodes)
     budget.check_steps(steps, wall, dt, duration, why=why, long_ok=long_ok)
+    est = budget.check_memory(scene, device, duration=duration, dt=dt)  # with the probe series
     warnings = cadence_warnings(scene, dt, duration, checkpoint_every)
     return RunPlan(dt, why, duration, steps, wall, est, device, warnings)
 
@@ -328,10 +329,10 @@ def overlapping_pairs(
 
 
 #: candidate pairs tested at once (bounds the memory of the overlap search: ~100 B each)
-PAIR_CHUNK = 1 << 22
+PAIR_CHUNK = 1 << 20
 #: check_overlaps stops after this many candidate tests once it has found an overlap (it
 #: reports "at least K pairs"); without an overlap found it tests every candidate
-PAIR_WORK_AFTER_FOUND = 1 << 24
+PAIR_WORK_AFTER_FOUND = 1 << 21
 
 
 def overlapping_pairs_bounded(

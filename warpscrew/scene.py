@@ -124,11 +124,16 @@ class Material:
         return self.youngs_modulus / (2.0 * (1.0 + self.poisson_ratio))
 
 
+#: the smallest coefficient of restitution accepted (the lowest row of timestep.py's table)
+RESTITUTION_MIN = 0.005
+
+
 @dataclass(frozen=True)
 class Interaction:
     """Contact properties of a material pair (symmetric).
 
-    ``restitution`` e in (0, 1]; ``friction`` mu_s >= 0 (static = sliding, Coulomb);
+    ``restitution`` e in [0.005, 1] (``RESTITUTION_MIN``); ``friction`` mu_s >= 0 (static =
+    sliding, Coulomb);
     ``rolling_friction`` mu_r >= 0 (EDEM type A, dimensionless: torque = mu_r F_n R*).
     """
 
@@ -144,7 +149,11 @@ class Interaction:
 
     def validate(self) -> None:
         ent = f"interaction {self.material_a!r}/{self.material_b!r}"
-        _in_range(ent, "restitution", self.restitution, 0.0, 1.0, lo_open=True, hi_open=False)
+        # below RESTITUTION_MIN the time-step policy's restitution check (timestep.py) costs
+        # minutes per pair (the measured table starts there): a plastic contact, refused
+        _in_range(
+            ent, "restitution", self.restitution, RESTITUTION_MIN, 1.0, lo_open=False, hi_open=False
+        )
         _non_negative(ent, "friction", self.friction)
         _non_negative(ent, "rolling_friction", self.rolling_friction)
 

@@ -26,11 +26,13 @@ the stage is composed, unless ``allow_external=True``.
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import importlib.resources
 import math
 import os
 import re
+import sys
 from decimal import Decimal, localcontext
 from pathlib import Path
 from typing import Any
@@ -565,9 +567,12 @@ def load_scene(
     path = _resolve_name(path_or_name)
     source = str(path)
     check_file_claims(path, source)  # before usd-core (or pxr's import) sees the file
-    stage = _open_stage(path, allow_external)
     try:
-        scene = _Reader(stage, source).read()
+        # usd-core prints its parser's warnings straight to the process's stderr; what
+        # matters of them comes back as an exception, which becomes the one-line SceneError
+        with _quiet_native_stderr():
+            stage = _open_stage(path, allow_external)
+            scene = _Reader(stage, source).read()
     except SceneError as err:
         raise err.with_source(source) from None
     except Exception as exc:  # noqa: BLE001
@@ -631,6 +636,27 @@ def _layer_arcs(layer: Any) -> list[tuple[str, str]]:
 
 
 # --- safety: bound what a file claims before usd-core reads it ----------------------------
+
+
+@contextlib.contextmanager
+def _quiet_native_stderr() -> Any:
+    """File descriptor 2 sent to /dev/null for the block (C++ diagnostics of usd-core);
+    a no-op where stderr has no descriptor (pytest's capsys)."""
+    try:
+        fd = sys.stderr.fileno()
+    except (AttributeError, ValueError, OSError):
+        yield
+        return
+    sys.stderr.flush()
+    saved = os.dup(fd)
+    try:
+        with open(os.devnull, "wb") as sink:
+            os.dup2(sink.fileno(), fd)
+            yield
+    finally:
+        os.dup2(saved, fd)
+        os.close(saved)
+
 
 #: the largest scene file read [bytes] (its arrays are bounded by its size; see budget.py)
 MAX_FILE_BYTES = 2**30
@@ -781,7 +807,8 @@ _USDA_SCALAR = re.compile(
     re.MULTILINE,
 )
 _BOOL_TEXT = {"0", "1", "true", "false"}
-_INT_TEXT = re.compile(r"[-+]?\d+")
+_INT_TEXT = re.compile(r"[-+]?\d{1,40}")
+_INT_RANGE = {"int": (-(2**31), 2**31 - 1), "int64": (-(2**63), 2**63 - 1), "uint": (0, 2**32 - 1)}
 
 
 def check_usda_text(path: str | os.PathLike[str], source: str | None = None) -> None:
@@ -805,14 +832,17 @@ def check_usda_text(path: str | os.PathLike[str], source: str | None = None) -> 
                 if kind == "bool":
                     ok = value in _BOOL_TEXT  # USD spells them 0/1 or lower-case true/false
                 else:
-                    ok = bool(_INT_TEXT.fullmatch(value))
+                    lo, hi = _INT_RANGE[kind]
+                    ok = bool(_INT_TEXT.fullmatch(value)) and lo <= int(value) <= hi
                 if not ok:
                     line = data[: m.start()].count(b"\n") + 1
                     raise SceneError(
                         f"line {line}",
                         name,
                         value,
-                        "true or false (1 or 0)" if kind == "bool" else f"a whole number ({kind})",
+                        "true or false (1 or 0)"
+                        if kind == "bool"
+                        else f"a whole number in the range of {kind}",
                         source=source,
                     )
 

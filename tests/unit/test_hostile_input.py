@@ -3,7 +3,7 @@ entity, the field, the value and what was expected -- never another exception or
 
 Covers: unreadable / non-USD files, missing attributes, wrong types, NaN and infinite values,
 zero and negative sizes, unknown materials, Poisson ratio outside (-1, 0.5), restitution
-outside (0, 1], fibres above the paper's allowable stress (warning; error in strict mode),
+outside [0.005, 1], fibres above the paper's allowable stress (warning; error in strict mode),
 fibres that cannot reach the wall (warning), initial overlaps, particle counts that cannot fit
 the memory, composition arcs leaving the scene folder, and a hypothesis fuzz of the loader.
 """
@@ -77,7 +77,14 @@ def test_poisson_outside_open_interval(nu, expected):
 
 
 @pytest.mark.parametrize(
-    "e, expected", [(0.0, "(0, 1]"), (-0.1, "(0, 1]"), (1.2, "(0, 1]"), (float("inf"), "finite")]
+    "e, expected",
+    [
+        (0.0, "[0.005, 1]"),
+        (-0.1, "[0.005, 1]"),
+        (1e-300, "[0.005, 1]"),  # its restitution step would take minutes to find
+        (1.2, "[0.005, 1]"),
+        (float("inf"), "finite"),
+    ],
 )
 def test_restitution_outside_half_open_interval(e, expected):
     with pytest.raises(ws.SceneError) as ei:
@@ -322,7 +329,7 @@ def saved(tmp_path: Path) -> Path:
         (
             "custom double warpscrew:restitution = 0.5",
             "custom double warpscrew:restitution = 0",
-            ["restitution", "(0, 1]"],
+            ["restitution", "[0.005, 1]"],
         ),
         (
             "float physics:density = 1000\n            custom double warpscrew:density = 1000\n",

@@ -73,7 +73,7 @@ def test_binary_garbage_and_missing_file_and_suffix(tmp_path):
         (
             "custom double warpscrew:restitution = 0.1",
             "custom double warpscrew:restitution = 1.5",
-            ["restitution", "1.5", "(0, 1]"],
+            ["restitution", "1.5", "[0.005, 1]"],
         ),
         (
             "custom double warpscrew:rollingFriction = 0.01",
