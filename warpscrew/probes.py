@@ -280,9 +280,10 @@ class Probes:
             # and P = T |omega| > 0 is the power the drive delivers
             sense = 1.0 if sim.screw.omega >= 0 else -1.0
             torque = sense * self._drive_torque()
-            values["drive_torque"] = torque
-            values["power"] = torque * abs(omega)
-            values["shaft_angle"] = sim.screw.angle_at(sim.time)
+            # (+ 0.0: a held screw's zeros print as 0.0, not -0.0; no other value changes)
+            values["drive_torque"] = torque + 0.0
+            values["power"] = torque * abs(omega) + 0.0
+            values["shaft_angle"] = sim.screw.angle_at(sim.time) + 0.0
             x = sim.positions()
             axial = (x - self.origin) @ self.axis
             values["mean_axial_velocity"] = float((v @ self.axis).mean()) if len(v) else 0.0
