@@ -167,6 +167,17 @@ class EnergyLedger:
         self._launch(0)
 
     # ---- open feeds ------------------------------------------------------------------------
+    def kinetic_of(self, rows: np.ndarray) -> float:
+        """Kinetic energy (translation and rotation) of the particles in ``rows`` [J]."""
+        if not len(rows):
+            return 0.0
+        sim = self.sim
+        m = sim.model.particle_mass_host[rows]
+        r = sim.model.init.radius[rows]
+        v = sim.state.particle_velocity.numpy()[rows].astype(np.float64)
+        w = sim.state.particle_angular_velocity.numpy()[rows].astype(np.float64)
+        return float(0.5 * np.sum(m * np.sum(v * v, 1) + 0.4 * m * r**2 * np.sum(w * w, 1)))
+
     def feed_transfer(self, inserted: float, removed: float) -> None:
         """Kinetic energy [J] an open feed's events put in and took out (warpscrew/feed.py)."""
         self.feed_in += float(inserted)

@@ -531,7 +531,12 @@ class OpenFeed:
                 f"more than it was given room for: raise screw.feed_capacity (0: automatic) or "
                 f"lower screw.feed_rate"
             )
+        ledger = getattr(sim, "energy", None)  # settings.energy_ledger: what the event moves
+        out = ledger.kinetic_of(np.flatnonzero(remove)) if ledger is not None else 0.0
         self._apply(keep, np.flatnonzero(remove), new_x, new_r, new_m)
+        if ledger is not None:
+            n_now = md.particle_count
+            ledger.feed_transfer(ledger.kinetic_of(np.arange(n_now - len(new_r), n_now)), out)
 
     def _insert(
         self, x: np.ndarray, r: np.ndarray, s: np.ndarray

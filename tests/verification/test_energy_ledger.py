@@ -34,7 +34,8 @@ def assert_balance(results, fraction: float = 0.01, scale: float | None = None):
     r = ledger_report(results)
     stored = sum(r[k] for k in STORED) - sum(results[k][0] for k in STORED)
     # the series add up: the residual is what input, stored change and losses leave
-    assert r["energy_input"] == pytest.approx(sum(r[k] for k in INPUTS))
+    feed = r.get("energy_feed_in", 0.0) - r.get("energy_feed_out", 0.0)  # open feeds only
+    assert r["energy_input"] == pytest.approx(sum(r[k] for k in INPUTS) + feed)
     assert r["energy_stored_change"] == pytest.approx(stored)
     assert r["energy_dissipated"] == pytest.approx(sum(r[k] for k in DISSIPATED))
     balance = r["energy_input"] - r["energy_stored_change"] - r["energy_dissipated"]
@@ -115,6 +116,37 @@ def test_sliding_sphere_friction_loss_and_sign_every_step():
     assert np.all(np.diff(res["energy_tangential_damping"][sliding]) == 0.0)
     # no input here: the energy at stake is the initial 1/2 m v0^2
     assert_balance(res, scale=0.5 * m * v0**2)
+
+
+def open_feed_scene():
+    """A rigid-flight screw (a helicoid: a moving wall) with an open feed: glass beads fed at
+    0.02 kg/s at the inlet, removed past the outlet (tests/unit/test_feed.py's scene)."""
+    b = ws.SceneBuilder(gravity=(0.0, 0.0, -9.81), name="ledger_feed")
+    b.add_material("glass", youngs_modulus=1e7, poisson_ratio=0.3, density=2500.0)
+    b.add_material("steel", youngs_modulus=2e8, poisson_ratio=0.3, density=7800.0)
+    b.add_material("pvc", youngs_modulus=3e6, poisson_ratio=0.35, density=1400.0)
+    for m in ("glass", "steel", "pvc"):
+        b.set_interaction("glass", m, restitution=0.5, friction=0.3, rolling_friction=0.01)
+    b.add_screw(
+        tube_diameter=0.03, shaft_diameter=0.01, length=0.04, pitch=0.03, blade="rigid",
+        shaft_material="steel", fibre_material="steel", inclination_deg=0.0, rpm=600.0,
+        feed="open", feed_rate=0.02, feed_material="glass", feed_radius=0.0015,
+        feed_interval=0.002, feed_seed=5,
+    )  # fmt: skip
+    b.add_fill(count=30, radius=0.0015, material="glass", region="screw", seed=2)
+    b.set_output(every_time=0.002)
+    return b.build()
+
+
+def test_open_feed_and_moving_flight_balance():
+    """The drive's work through the rotating flight, and the kinetic energy the removed
+    particles carry out (``energy_feed_out``), close the balance."""
+    scene = open_feed_scene().with_overrides(
+        {"settings.energy_ledger": True, **RESTITUTION_WITHIN_1_PERCENT}
+    )
+    _sim, res = run(scene, 0.06)
+    r = assert_balance(res)
+    assert r["energy_drive_work"] > 0.0 and r["energy_feed_out"] > 0.0
 
 
 @pytest.mark.slow
