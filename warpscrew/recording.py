@@ -345,6 +345,11 @@ class RerunRecorder:
     def _add_probe_key(self, key: str) -> str:
         path = f"{ENTITY_PROBES}/{self._rr.escape_entity_path_part(str(key))}"
         self._probe_keys.append(str(key))
+        from .energy import UNITS  # the energy ledger's series carry their unit in the name
+
+        if UNITS.get(str(key)):
+            series = self._rr.SeriesLines(names=f"{key} [{UNITS[str(key)]}]")
+            self._rec.log(path, series, static=True)
         return path
 
     def _blueprint(self) -> Any:
