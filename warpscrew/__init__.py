@@ -30,7 +30,19 @@ from .scene import (
     Tube,
 )
 
-__version__ = "0.1.0"
+
+def _version() -> str:
+    """The installed distribution's version: pyproject.toml's ``version``, the one place it is
+    written."""
+    from importlib.metadata import PackageNotFoundError, version
+
+    try:
+        return version("warpscrew")
+    except PackageNotFoundError:  # pragma: no cover - a source tree that was never installed
+        return "0+unknown"
+
+
+__version__ = _version()
 
 __all__ = [
     "CapacityError",

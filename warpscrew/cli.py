@@ -266,6 +266,12 @@ def build_parser() -> argparse.ArgumentParser:
         description="DEM of screw conveyors with flexible fibre blades, on NVIDIA Warp.",
     )
     parser.add_argument("--debug", action="store_true", help="show tracebacks of user errors")
+    parser.add_argument(
+        "--version",
+        action="version",
+        version=_version_text(),
+        help="print warpscrew's, Warp's and Python's versions and exit",
+    )
     sub = parser.add_subparsers(dest="command", required=True)
 
     run = sub.add_parser("run", help="run a scene (the packaged default when SCENE is omitted)")
@@ -370,7 +376,16 @@ def build_parser() -> argparse.ArgumentParser:
     from .sweep import add_sweep_parser
 
     add_sweep_parser(sub)  # noqa: E702, I001
+    from .cli_info import add_info_parsers
+
+    add_info_parsers(sub)  # scenes, keys, compile
     return parser
+
+
+def _version_text() -> str:
+    from .cli_info import version_text
+
+    return version_text()
 
 
 def main(argv: list[str] | None = None) -> int:

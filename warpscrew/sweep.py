@@ -475,6 +475,14 @@ _UNITS = {
     "rigid_clearance": "m",
     "blade_thickness": "m",
     "radius_spread": "m",
+    "feed_radius_spread": "m",
+    "feed_rate": "kg/s",
+    "feed_interval": "s",
+    "origin": "m",
+    "point": "m",
+    "root": "m",
+    "box_lo": "m",
+    "box_hi": "m",
 }
 
 
@@ -923,7 +931,13 @@ def add_sweep_parser(sub: Any) -> None:
         default=1,
         help="runs per point; repeat k adds k to every fills.N.seed",
     )
-    p.add_argument("--executor", choices=("local", "ray"), default="local")
+    p.add_argument(
+        "--executor",
+        choices=("local", "ray"),
+        default="local",
+        help="local: a process pool on this host (default); ray: a Ray cluster "
+        "(--address; pip install 'warpscrew[ray]')",
+    )
     p.add_argument("--address", default=None, help="Ray address: auto | ray://host:10001")
     p.add_argument(
         "--devices",

@@ -784,7 +784,9 @@ def add_tradeoff_parser(subparsers: Any) -> None:
     p.add_argument("--duration", type=float, default=0.02, help="simulated seconds per run")
     p.add_argument("--out", default="tradeoff_out", help="folder for CSV/Parquet/PNG")
     p.add_argument("--repeat", type=int, default=3, help="reference runs with other fill seeds")
-    p.add_argument("--device", default="cpu")
+    p.add_argument(
+        "--device", default="cpu", help="cpu | cuda | cuda:N: where every run steps (default cpu)"
+    )
     p.add_argument(
         "--set",
         action="append",
