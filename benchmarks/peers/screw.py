@@ -337,7 +337,16 @@ def mesh_error(tris: np.ndarray, f: Frame | None = None) -> dict:
     rho = np.linalg.norm(rel - np.outer(rel @ f.axis, f.axis), axis=1)
     keep = rho > f.r_shaft + RADIUS * 0.5  # where spheres can touch it
     d = np.abs(helicoid_surface_distance(pts[keep], f))
-    return {"triangles": int(len(tris)), "max_facet_error_m": float(d.max())}
+    # the vertices are placed on the analytic surface: a check of the writer (~1e-12 m)
+    v = tris.reshape(-1, 3)
+    rv = v - f.origin
+    v = v[np.linalg.norm(rv - np.outer(rv @ f.axis, f.axis), axis=1) > f.r_shaft]
+    dv = np.abs(helicoid_surface_distance(v, f))
+    return {
+        "triangles": int(len(tris)),
+        "max_facet_error_m": float(d.max()),
+        "max_vertex_error_m": float(dv.max()),
+    }
 
 
 # ---- LIGGGHTS --------------------------------------------------------------------------------
