@@ -11,6 +11,7 @@ the memory, composition arcs leaving the scene folder, and a hypothesis fuzz of 
 from __future__ import annotations
 
 import logging
+import math
 import os
 import re
 import signal
@@ -618,3 +619,306 @@ def test_contact_list_hard_limit():
         ws.Simulation(b.build())
     m = str(ei.value)
     assert f"hard limit {MAX_CAPACITY}" in m and "settings.neighbour_skin" in m
+
+
+# ---- issue 30: output paths, budgets, bounded time, strict numbers ---------------------------
+def _cli_refusal(capsys, argv) -> str:
+    """``warpscrew`` in-process: exit 2 and exactly one ``warpscrew: error:`` line."""
+    from warpscrew.cli import main
+
+    rc = main(argv)
+    err = capsys.readouterr().err
+    lines = [ln for ln in err.splitlines() if ln.strip()]
+    assert rc == 2 and len(lines) == 1 and lines[0].startswith("warpscrew: error: "), err
+    return lines[0]
+
+
+@pytest.mark.parametrize(
+    "name, stem",
+    [
+        ("/some/other/dir/x", "some_other_dir_x"),
+        ("../../etc/passwd", "etc_passwd"),
+        ("..", "scene"),
+        ("C:\\Users\\x", "C_Users_x"),
+        ("a\x01b\nc", "a_b_c"),
+        ("-rf", "rf"),
+        ("ok_name-1.2", "ok_name-1.2"),
+        ("x" * 300, "x" * 64),
+    ],
+)
+def test_safe_stem_cannot_leave_the_folder(name, stem):
+    from warpscrew.paths import derived_path, safe_stem
+
+    assert safe_stem(name) == stem
+    p = derived_path(name, ".ckpt", "/out")
+    assert p == f"/out/{stem}.ckpt" and os.path.dirname(p) == "/out"
+
+
+def test_default_checkpoint_is_in_the_working_folder_whatever_the_name():
+    """A scene named /some/other/dir/x: the default checkpoint is some_other_dir_x.ckpt in
+    the working folder (or in --output-dir), never /some/other/dir/x.ckpt."""
+    import argparse
+
+    from warpscrew.cli import default_checkpoint
+
+    args = argparse.Namespace(checkpoint=None, resume=None, output_dir=None)
+    assert default_checkpoint(args, "/some/other/dir/x") == "some_other_dir_x.ckpt"
+    args.output_dir = "runs"
+    assert default_checkpoint(args, "../../x") == os.path.join("runs", "x.ckpt")
+
+
+@pytest.mark.parametrize(
+    "args, words",
+    [
+        (["--duration", "nan"], ["--duration", "'nan'", "finite"]),
+        (["--duration", "inf"], ["--duration", "'inf'"]),
+        (["--duration", "-1"], ["--duration", "'-1'", "> 0"]),
+        (["--duration", "0"], ["--duration", "'0'"]),
+        (["--checkpoint-every", "nan"], ["--checkpoint-every"]),
+        (["--threads", "0"], ["--threads", "'0'"]),
+        (["--max-memory", "lots"], ["--max-memory", "'lots'"]),
+        (["--record", "."], ["--record", "is a folder"]),
+        (["--record", "missing/sub/out.rrd"], ["--record", "'missing/sub' does not exist"]),
+        (["--usd", "out.txt"], ["--usd", ".usdc"]),
+        (["--output-dir", "nowhere"], ["--output-dir", "does not exist"]),
+    ],
+)
+def test_cli_numbers_and_paths_refused_before_any_work(capsys, tmp_path, monkeypatch, args, words):
+    from warpscrew import usd_io
+
+    monkeypatch.chdir(tmp_path)
+
+    def no_load(*a, **k):
+        raise AssertionError("the scene was read before the command line was checked")
+
+    monkeypatch.setattr(usd_io, "load_scene", no_load)
+    line = _cli_refusal(capsys, ["run", "drop", "--quiet", *args])
+    for w in words:
+        assert w in line, (w, line)
+    assert list(tmp_path.iterdir()) == []  # nothing written
+
+
+def test_fill_lattice_refused_before_it_is_generated(monkeypatch):
+    """A 2 km box of 1 mm spheres: (2000 / 2.1e-3)^3 = 8.6e17 lattice points, refused from
+    that count (budget.check_lattice) before numpy is asked for them."""
+    from warpscrew import budget, fill
+    from warpscrew.preflight import plan_run
+
+    def no_lattice(*a, **k):
+        raise AssertionError("the lattice was generated")
+
+    monkeypatch.setattr(fill, "lattice_points", no_lattice)
+    monkeypatch.setattr(budget, "MAX_MEMORY", 2**30)
+    b = builder()
+    b.add_fill(count=10, radius=0.001, material="m", box_lo=(0, 0, 0), box_hi=(2000.0,) * 3)
+    with pytest.raises(ws.SceneError) as ei:
+        plan_run(b.build())
+    m = _msg(ei)
+    assert "fill 0: box_hi = (2000.0, 2000.0, 2000.0)" in m and "fill lattice" in m
+    # the count the budget used is lattice_count's: floor(span / spacing) + 1 per axis
+    span = 2000 - 2 * 1.05e-3
+    n = (math.floor(span / 2.1e-3) + 1) ** 3
+    assert budget.lattice_count([1.05e-3] * 3, [2000 - 1.05e-3] * 3, 2.1e-3) == pytest.approx(
+        n, rel=1e-12
+    )
+
+
+def test_km_screw_refused_naming_screw_length(monkeypatch):
+    """--set screw.length=1000 on the packaged screw: its fill region's lattice (and fibres)
+    exceed a 4 GiB budget; the error names screw: length = 1000."""
+    from warpscrew import budget
+    from warpscrew.preflight import plan_run
+
+    monkeypatch.setattr(budget, "MAX_MEMORY", 4 * 2**30)
+    scene = load_scene("flexible_screw").with_overrides({"screw.length": "1000"})
+    with pytest.raises(ws.SceneError) as ei:
+        plan_run(scene)
+    assert "screw: length = 1000.0" in _msg(ei) and "memory budget" in _msg(ei)
+
+
+def test_time_step_floor_and_step_limits(monkeypatch):
+    """dt = 1e-300 is refused (DT_MIN = 1e-12 s); a 1e300 s run is refused even with
+    --allow-long (1e300 / dt > HARD_MAX_STEPS); 1e3 s of the drop (dt 2.586e-6 s: 3.9e8
+    steps at 2e-5 + 1.2e-6 s a step = 2.3 h, below a day) runs, 1e5 s (3.9e10 steps) needs
+    --allow-long."""
+    from warpscrew import budget
+    from warpscrew.preflight import plan_run
+
+    drop = load_scene("drop")
+    with pytest.raises(ws.SceneError) as ei:
+        plan_run(drop.with_overrides({"time_step.dt": "1e-300"}))
+    assert "time_step: dt = 1e-300" in _msg(ei) and "1e-12" in _msg(ei)
+    with pytest.raises(ws.SceneError) as ei:
+        plan_run(drop, duration=1e300, long_ok=True)
+    assert "run: duration = 1e+300" in _msg(ei)
+    plan = plan_run(drop, duration=1e3, long_ok=False)
+    assert plan.steps == pytest.approx(1e3 / plan.dt)
+    # the assumed rate: floor + per particle (one particle, no fibres)
+    floor, per_particle, _ = budget.STEP_COST["cpu"]
+    assert plan.wall == pytest.approx(plan.steps * (floor + per_particle))
+    with pytest.raises(ws.SceneError) as ei:
+        plan_run(drop, duration=1e5, long_ok=False)
+    assert "--allow-long" in _msg(ei)
+    assert plan_run(drop, duration=1e5, long_ok=True).steps > budget.MAX_STEPS / 100
+
+
+def test_cadence_longer_than_the_run_warns():
+    from warpscrew.preflight import plan_run
+
+    scene = load_scene("drop").with_overrides({"output.every_time": "10"})
+    plan = plan_run(scene)
+    assert any("output.every_time = 10 s is longer than the run" in w for w in plan.warnings)
+    plan = plan_run(load_scene("drop"), checkpoint_every=5.0)
+    assert any("--checkpoint-every" in w for w in plan.warnings)
+
+
+def test_coincident_spheres_bounded_memory():
+    """20,000 coincident spheres: 2e8 overlapping pairs. The check stops after
+    PAIR_WORK_AFTER_FOUND candidate tests once it has found one, names the worst pair
+    (an overlap of 2 r = 200 % of r) and says 'at least'; its peak memory stays far below the
+    N^2 / 2 x 8 B = 1.6 GB an array of all pairs would take."""
+    import tracemalloc
+
+    n, r = 20000, 0.001
+    x = np.full((n, 3), 0.005)
+    rad = np.full(n, r)
+    tracemalloc.start()
+    try:
+        with pytest.raises(ws.SceneError) as ei:
+            preflight.check_overlaps(x, rad)
+        peak = tracemalloc.get_traced_memory()[1]
+    finally:
+        tracemalloc.stop()
+    m = _msg(ei)
+    assert "200.0% of 0.001 m" in m and "(at least" in m
+    assert peak < 400 * 2**20, peak
+
+
+def _crate(tmp_path: Path) -> bytes:
+    p = tmp_path / "drop.usdc"
+    load_scene("drop").save(str(p))
+    return p.read_bytes()
+
+
+def test_crate_claims_beyond_the_file_refused(tmp_path):
+    """A crate whose TOKENS section claims 2^30 tokens in ~2 KiB (usd-core alone spends
+    minutes on it) and one whose TOC offset lies past its end: refused from the header."""
+    import struct
+    import time
+
+    data = bytearray(_crate(tmp_path))
+    (toc,) = struct.unpack_from("<q", data, 16)
+    (count,) = struct.unpack_from("<Q", data, toc)
+    for k in range(count):
+        name, start, _size = struct.unpack_from("<16sqq", data, toc + 8 + 32 * k)
+        if name.rstrip(b"\0") == b"TOKENS":
+            struct.pack_into("<Q", data, start, 2**30)
+    bomb = tmp_path / "bomb.usdc"
+    bomb.write_bytes(bytes(data))
+    t = time.perf_counter()
+    with pytest.raises(ws.SceneError) as ei:
+        load_scene(bomb)
+    assert time.perf_counter() - t < 5.0
+    assert "crate section TOKENS: numTokens = 1073741824" in _msg(ei) and str(bomb) in _msg(ei)
+    data = bytearray(_crate(tmp_path))
+    struct.pack_into("<q", data, 16, len(data) + 100)
+    far = tmp_path / "far.usdc"
+    far.write_bytes(bytes(data))
+    with pytest.raises(ws.SceneError) as ei:
+        load_scene(far)
+    assert "tocOffset" in _msg(ei)
+    assert load_scene(tmp_path / "drop.usdc").name == "drop"  # the untouched crate loads
+
+
+@pytest.mark.parametrize(
+    "old, new, words",
+    [
+        (
+            "bool warpscrew:settings:cudaGraphs = 1",
+            "bool warpscrew:settings:cudaGraphs = nan",
+            ["cudaGraphs = 'nan'", "true or false"],
+        ),
+        (
+            "bool warpscrew:settings:fibreFibreContact = 0",
+            "bool warpscrew:settings:fibreFibreContact = 1e300",
+            ["fibreFibreContact = '1e300'"],
+        ),
+        ("bool warpscrew:timeStep:force = 0", "bool warpscrew:timeStep:force = 2", ["force = '2'"]),
+        (
+            "int warpscrew:output:speedBins = 30",
+            "int warpscrew:output:speedBins = 2.5",
+            ["speedBins = '2.5'", "whole number"],
+        ),
+    ],
+)
+def test_lenient_usd_scalars_refused(tmp_path, old, new, words):
+    """usd-core reads bool = nan, 1e300 or 2 as true and int = 2.5 as 2: refused from the text."""
+    import importlib.resources
+
+    text = importlib.resources.files("warpscrew.scenes").joinpath("drop.usda").read_text()
+    assert old in text
+    p = tmp_path / "lenient.usda"
+    p.write_text(text.replace(old, new, 1))
+    with pytest.raises(ws.SceneError) as ei:
+        load_scene(p)
+    for w in words:
+        assert w in _msg(ei), (w, _msg(ei))
+
+
+def test_refusal_does_not_import_warp(tmp_path):
+    """A refused scene costs no Warp start-up: after `warpscrew run` refuses dt = 1e-300 on the
+    packaged screw (loading, validation, budgets), `warp` is not in sys.modules."""
+    import subprocess
+    import sys
+
+    code = (
+        "import sys\nfrom warpscrew.cli import main\n"
+        "rc = main(['run', 'flexible_screw', '--quiet', '--set', 'time_step.dt=1e-300'])\n"
+        "print(rc, 'warp' in sys.modules)\n"
+    )
+    out = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, timeout=120, cwd=tmp_path
+    )
+    assert out.stdout.split() == ["2", "False"], (out.stdout, out.stderr)
+    assert out.stderr.count("warpscrew: error:") == 1 and "time_step: dt = 1e-300" in out.stderr
+
+
+def test_scene_named_as_a_path_checkpoints_in_the_working_folder(tmp_path):
+    """A real run (stepping) of a scene named ../escape/x with --checkpoint-every: the
+    checkpoint is escape_x.ckpt in the working folder; nothing appears beside it."""
+    import subprocess
+    import sys
+
+    b = builder()
+    b.add_fill(count=4, radius=0.0015, material="m", box_lo=(0, 0, 0), box_hi=(0.01, 0.01, 0.03))
+    scene = b.build()
+    scene = ws.Scene(
+        **{**{f: getattr(scene, f) for f in scene.__dataclass_fields__}, "name": "../escape/x"}
+    )
+    work = tmp_path / "work" / "deep"
+    work.mkdir(parents=True)
+    path = tmp_path / "named.usda"
+    scene.save(str(path))
+    out = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "warpscrew.cli",
+            "run",
+            str(path),
+            "--quiet",
+            "--duration",
+            "0.002",
+            "--checkpoint-every",
+            "0.001",
+        ],
+        capture_output=True,
+        text=True,
+        timeout=600,
+        cwd=work,
+    )
+    assert out.returncode == 0, out.stderr
+    assert sorted(p.name for p in work.iterdir()) == ["escape_x.ckpt"]
+    assert sorted(p.name for p in (tmp_path / "work").iterdir()) == ["deep"]
+    assert not (tmp_path / "escape").exists()
+    assert "plan " in out.stdout and "steps of" in out.stdout  # stated before stepping
