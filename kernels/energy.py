@@ -289,6 +289,7 @@ def particle_energy(
     gravity: wp.vec3,
     dt: float,
     full_step: int,
+    count_second: int,
     # outputs
     energy: EnergyLoads,
     ledger: wp.array(dtype=wp.float64),
@@ -298,7 +299,8 @@ def particle_energy(
 ):
     """One particle's share of the ledger at level m (see the module docstring); launched just
     before the second half kick with v_(m-1/2) (``full_step`` = 0), or once at the start with
-    the full-step v_0 (``full_step`` = 1: no second half kick, nothing before level 0).
+    the full-step v_0 (``full_step`` = 1: no second half kick, nothing before level 0);
+    ``count_second`` = 0 leaves the second half kick's work out (the ledger starts at v_m).
 
     ledger (TERM_COUNT,) += the work of both half kicks [J]; pending (TERM_COUNT,) += that of
     the first half kick of the next step (so ledger - pending is the ledger at v_m); now
@@ -329,7 +331,7 @@ def particle_energy(
     spin_a = 0.5 * (w_a + w_a + spin_kick)
     mid_b = 0.5 * (v_m + v_b)
     spin_b = 0.5 * (w_m + pre_b)
-    second = float(1 - full_step)
+    second = float(count_second * (1 - full_step))
     for half in range(2):
         mid = mid_b
         spin = spin_b

@@ -101,6 +101,7 @@ class EnergyLedger:
         self.feed_in = 0.0
         self.feed_out = 0.0
         self.initial: dict[str, float] | None = None
+        self._level = 0  # the step count of the last level taken
         self.fibre: FibreLedger | None = None
         if sim.fibres is not None:
             self.fibre = FibreLedger(sim)
@@ -123,7 +124,7 @@ class EnergyLedger:
         return [self.loads]
 
     # ---- per step ---------------------------------------------------------------------------
-    def _launch(self, full_step: int) -> None:
+    def _launch(self, full_step: int, count_second: int = 1) -> None:
         sim = self.sim
         st, md = sim.state, sim.model
         n = md.particle_count
@@ -144,6 +145,7 @@ class EnergyLedger:
                 wp.vec3(*sim.scene.gravity),
                 sim.dt,
                 full_step,
+                count_second,
             ],
             outputs=[self.outputs[0], self.ledger, self.pending, self.now, self.speed_max],
             device=self.device,
@@ -157,6 +159,7 @@ class EnergyLedger:
             self.fibre.couple_parts(self.loads, 0.0)
         self._launch(1)
         self.initial = self._stored()
+        self._level = self.sim.step_count
         self.sim.results.meta["units"] = dict(UNITS)
 
     def before_kick(self) -> None:
@@ -164,7 +167,17 @@ class EnergyLedger:
         self.pending.zero_()  # the last step's pending work is in the ledger now
         if self.fibre is not None:
             self.fibre.couple_parts(self.outputs[0], self.sim.dt)
-        self._launch(0)
+        level = self.sim.step_count
+        if level != self._level + 1:  # a loaded checkpoint: the ledger starts again here
+            self.ledger.zero_()
+            self.feed_in = self.feed_out = 0.0
+            if self.fibre is not None:
+                self.fibre.fe.fibre_terms.zero_()
+            self._launch(0, count_second=0)
+            self.initial = self._stored()
+        else:
+            self._launch(0)
+        self._level = level
 
     # ---- open feeds ------------------------------------------------------------------------
     def kinetic_of(self, rows: np.ndarray) -> float:

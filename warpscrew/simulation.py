@@ -2183,6 +2183,8 @@ class Simulation:
 
         old = getattr(self, "launcher", None)
         self.threads = resolve_threads(self.device, threads)
+        if getattr(self, "energy", None) is not None:  # the ledger's sums run on one thread
+            self.threads = 1
         if old is None or old.threads != self.threads:
             if old is not None:
                 old.close()
