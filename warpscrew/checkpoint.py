@@ -326,11 +326,32 @@ def _json_default(x: Any) -> Any:
     return repr(x)
 
 
+def _check_claimed_size(p: str) -> None:
+    """The arrays' uncompressed sizes, as the zip directory claims them, against the memory
+    budget (warpscrew/budget.py), before any is read: a zip bomb is refused, not unpacked."""
+    import zipfile
+
+    from .budget import _fmt_bytes, budget_bytes
+
+    try:
+        with zipfile.ZipFile(p) as zf:
+            claimed = sum(max(i.file_size, 0) for i in zf.infolist())
+    except (zipfile.BadZipFile, OSError, ValueError):
+        return  # np.load says what is wrong with it
+    limit, where = budget_bytes("cpu")
+    if limit is not None and claimed > limit:
+        raise CheckpointError(
+            f"checkpoint {p}: arrays = {_fmt_bytes(claimed)} uncompressed; expected a "
+            f"checkpoint within the memory budget of {_fmt_bytes(limit)} ({where})"
+        )
+
+
 def read(path: str | os.PathLike[str]) -> tuple[dict[str, Any], dict[str, np.ndarray]]:
     """The header and arrays of a checkpoint; :class:`CheckpointError` if it is not one."""
     p = os.fspath(path)
     if not Path(p).is_file():
         raise CheckpointError(f"checkpoint {p}: no such file")
+    _check_claimed_size(p)
     try:
         with np.load(p, allow_pickle=False) as z:
             arrays = {k: z[k] for k in z.files}

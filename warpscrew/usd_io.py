@@ -660,6 +660,9 @@ def _quiet_native_stderr() -> Any:
 
 #: the largest scene file read [bytes] (its arrays are bounded by its size; see budget.py)
 MAX_FILE_BYTES = 2**30
+#: usd-core's parsed layer and the reader's arrays, as a multiple of the file's size (an
+#: upper estimate: text numbers become doubles in Sdf and again in numpy)
+LAYER_EXPANSION = 8
 #: the most sections a crate's table of contents may list (usd-core writes 6)
 CRATE_MAX_SECTIONS = 64
 #: LZ4's largest expansion (a run of one byte; 255:1) and the integer coding's (2 bits an
@@ -859,6 +862,19 @@ def check_file_claims(path: str | os.PathLike[str], source: str | None = None) -
         raise SceneError("layer", "file", path, f"a readable file ({exc})", source=source) from None
     if size > MAX_FILE_BYTES:
         raise SceneError("layer", "file size", size, f"at most {MAX_FILE_BYTES} B", source=source)
+    from .budget import _fmt_bytes, budget_bytes
+
+    limit, where = budget_bytes("cpu")
+    if limit is not None and size * LAYER_EXPANSION > limit:
+        raise SceneError(
+            "layer",
+            "file size",
+            size,
+            f"a file whose parsed layer (~{LAYER_EXPANSION} x its size, "
+            f"{_fmt_bytes(size * LAYER_EXPANSION)}) fits the memory budget of "
+            f"{_fmt_bytes(limit)} ({where})",
+            source=source,
+        )
     try:
         with open(path, "rb") as fh:
             magic = fh.read(8)
