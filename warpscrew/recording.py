@@ -24,7 +24,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from .errors import SceneError
+from .errors import SceneError, WarpscrewError
 
 if TYPE_CHECKING:
     from .scene import Output, Scene
@@ -32,6 +32,7 @@ if TYPE_CHECKING:
 __all__ = [
     "Cadence",
     "RerunRecorder",
+    "RecordingError",
     "speed_colors",
     "pack_rgba",
     "wall_dicts",
@@ -269,6 +270,116 @@ _HELICOID_COLOR = 0xC8B478FF
 _FIBRE_COLOR = 0xF0E6C8FF
 
 
+class RecordingError(WarpscrewError):
+    """A recording that cannot be written (full disk, file-size limit, read-only folder).
+    Its message is one line: the file, the reason, and how many frames the file holds."""
+
+
+#: the longest wait [s] for Rerun to hand a flushed frame to the relay (a stalled disk)
+FLUSH_TIMEOUT = 120.0
+
+
+class _FileRelay:
+    """The bytes of Rerun's file sink, written to ``path`` by this process's own code.
+
+    Rerun's file sink writes from a thread of its own; when a write fails (a full disk, the
+    file-size limit) that thread stops and every later flush -- the recording's close, the
+    interpreter's exit -- can wait for it forever (rerun-sdk 0.47). So the sink writes into a
+    pipe (a FIFO, POSIX) and a thread here copies the pipe to the file: a failed write is
+    kept as an error for the caller to raise, and the pipe is drained on (bytes discarded), so
+    Rerun never blocks. The file's bytes are exactly those Rerun's sink would have written.
+    :meth:`drain` returns once every byte Rerun has handed over is in the file."""
+
+    def __init__(self, path: str) -> None:
+        import tempfile
+        import threading
+
+        self.path = path
+        self.error: OSError | None = None
+        self._file = open(path, "wb", buffering=0)  # noqa: SIM115 - closed by close()
+        try:
+            self._dir = tempfile.mkdtemp(prefix="warpscrew-rrd-")
+            self.fifo = os.path.join(self._dir, "sink.rrd")
+            os.mkfifo(self.fifo)
+            # the read end first (non-blocking open), so the sink's open does not wait
+            self._fd = os.open(self.fifo, os.O_RDONLY | os.O_NONBLOCK)
+        except BaseException:
+            self._file.close()
+            raise
+        self._lock = threading.Condition()
+        self._thread = threading.Thread(target=self._pump, name="warpscrew-rrd", daemon=True)
+        self._thread.start()
+
+    def sink_opened(self) -> None:
+        """The sink holds the pipe's write end: its name is no longer needed."""
+        try:
+            os.unlink(self.fifo)
+            os.rmdir(self._dir)
+        except OSError:
+            pass
+
+    def _pump(self) -> None:
+        import select
+
+        while True:
+            select.select([self._fd], [], [])
+            with self._lock:
+                try:
+                    data = os.read(self._fd, 1 << 20)
+                except BlockingIOError:
+                    continue
+                if not data:  # the sink closed its end (and no writer opened yet: later)
+                    if self._closing:
+                        self._lock.notify_all()
+                        return
+                    self._lock.wait(0.01)
+                    continue
+                if self.error is None:
+                    try:
+                        view = memoryview(data)
+                        while view:  # a write can be short (the disk fills mid-way)
+                            view = view[self._file.write(view) :]
+                    except OSError as err:  # kept for drain(); the pipe is drained on
+                        self.error = err
+                self._lock.notify_all()
+
+    _closing = False
+
+    def _pending(self) -> int:
+        import array
+        import fcntl
+        import termios
+
+        buf = array.array("i", [0])
+        fcntl.ioctl(self._fd, termios.FIONREAD, buf)
+        return buf[0]
+
+    def drain(self) -> None:
+        """Wait until the pipe is empty: every byte handed over is written (or failed)."""
+        with self._lock:
+            while self._pending() > 0:
+                self._lock.wait(1.0)
+
+    def close(self) -> None:
+        """After the sink closed its end: copy the rest, stop the thread, close the file."""
+        with self._lock:
+            self._closing = True
+            self._lock.notify_all()
+        self._thread.join(FLUSH_TIMEOUT)
+        os.close(self._fd)
+        try:
+            self._file.close()
+        except OSError as err:
+            self.error = self.error or err
+
+
+def _reason(err: BaseException) -> str:
+    """The OS's words for a failed write (``No space left on device``), else the error's."""
+    if isinstance(err, OSError) and err.strerror:
+        return err.strerror
+    return str(err).splitlines()[0] if str(err) else type(err).__name__
+
+
 def _closer(recorder: RerunRecorder) -> Any:
     """A per-recorder exit hook (``atexit.unregister`` removes by equality, so each
     recorder needs its own function), holding only a weak reference."""
@@ -330,16 +441,34 @@ class RerunRecorder:
         self._closed = False
         self._probe_keys: list[str] = []
         self._rotating: dict[str, tuple[np.ndarray, np.ndarray]] = {}  # path -> origin, axis
+        self._failed: str | None = None  # the reason, once a write failed
+        self._flushed = 0  # frames known to be in the file
+        self._closed = True  # until the sink is open (close() then has nothing to do)
         self._rec = rr.RecordingStream(
             application_id, recording_id=recording_id, make_default=False, make_thread_default=False
         )
         for key in probes:
             self._add_probe_key(key)
-        self._rec.save(self.path, default_blueprint=self._blueprint())
-        self._rec.send_recording_name(scene.name)
-        self._rec.log(ENTITY_WORLD, rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
+        # the sink writes through a relay where the OS has pipes (_FileRelay: a failed write
+        # is this process's error to report, never a stalled Rerun thread)
+        self._relay: _FileRelay | None = None
+        try:
+            if hasattr(os, "mkfifo"):
+                self._relay = _FileRelay(self.path)
+            target = self._relay.fifo if self._relay is not None else self.path
+            self._rec.save(target, default_blueprint=self._blueprint())
+        except (OSError, RuntimeError) as err:  # a missing or read-only folder, ...
+            if self._relay is not None:
+                self._relay.close()
+            raise RecordingError(f"recording {self.path}: cannot write ({_reason(err)})") from None
+        if self._relay is not None:
+            self._relay.sink_opened()
+        self._closed = False
         self._atexit = _closer(self)
         atexit.register(self._atexit)
+        self._rec.send_recording_name(scene.name)
+        self._rec.log(ENTITY_WORLD, rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
+        self._flush()  # the file's header: a full disk is found here, before any step
 
     # -- blueprint ------------------------------------------------------------------------
     def _add_probe_key(self, key: str) -> str:
@@ -458,7 +587,7 @@ class RerunRecorder:
                 )
             else:
                 raise SceneError(ent, "kind", kind, "one of 'plane', 'tube', 'shaft', 'helicoid'")
-        self._rec.flush()
+        self._flush()
 
     def _log_rotation(self, path: str, angle: float) -> None:
         # Temporal, never static: static data would shadow the per-frame rotations.
@@ -548,23 +677,53 @@ class RerunRecorder:
 
         self.frames += 1
         if self.frames % self.flush_every == 0:
-            rec.flush()
+            self._flush()
+
+    def _flush(self) -> None:
+        """Everything logged so far into the file; :class:`RecordingError` (one line) when the
+        file cannot take it. The frames flushed before stay in the file, readable (its last,
+        partly written message is ignored by Rerun's readers)."""
+        if self._failed is not None:
+            raise RecordingError(self._failed)
+        frames = self.frames
+        try:
+            self._rec.flush(timeout_sec=FLUSH_TIMEOUT)
+            if self._relay is not None:
+                self._relay.drain()
+                if self._relay.error is not None:
+                    raise self._relay.error
+        except (OSError, RuntimeError) as err:
+            self._failed = (
+                f"recording {self.path}: cannot write ({_reason(err)}); it holds the "
+                f"{self._flushed} frames flushed before"
+            )
+            raise RecordingError(self._failed) from None
+        self._flushed = frames
 
     def flush(self) -> None:
-        """Block until everything logged so far is written to the file."""
-        if not self._closed:
-            self._rec.flush()
+        """Block until everything logged so far is written to the file (nothing once a write
+        failed: the error was raised then)."""
+        if not self._closed and self._failed is None:
+            self._flush()
 
     def close(self) -> None:
-        """Flush and finish the file (writes its footer). Idempotent."""
+        """Flush and finish the file (writes its footer). Idempotent; after a failed write
+        it only lets the sink go (the error was raised at the failure)."""
         if self._closed:
             return
         self._closed = True
         atexit.unregister(self._atexit)
         try:
-            self._rec.flush()
+            if self._failed is None:
+                self._flush()
         finally:
-            self._rec.disconnect()
+            self._rec.disconnect()  # the footer, into the relay (or the file)
+            if self._relay is not None:
+                self._relay.close()
+                if self._relay.error is not None and self._failed is None:
+                    reason = _reason(self._relay.error)
+                    self._failed = f"recording {self.path}: cannot write ({reason})"
+                    raise RecordingError(self._failed)
 
     def __enter__(self) -> RerunRecorder:
         return self
