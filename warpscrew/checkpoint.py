@@ -611,5 +611,7 @@ def load(
     res.meta["device"] = sim.device
     res.speed_bin_edges = arrays.get("results/speed_bin_edges")
     res.speed_histogram = arrays.get("results/speed_histogram")
+    if getattr(sim, "energy", None) is not None:  # the ledger starts again at the loaded state
+        sim.energy.start()
     sim.synchronize()
     return sim

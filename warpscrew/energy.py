@@ -153,9 +153,13 @@ class EnergyLedger:
 
     def start(self) -> None:
         """Level 0, after the set-up force evaluation: the first half kick's work pending, the
-        stored energy of the start."""
+        stored energy of the start. Also the start again of a loaded checkpoint's ledger, at its
+        full step (a frame sampled before its first step)."""
+        self.ledger.zero_()
         self.pending.zero_()
+        self.feed_in = self.feed_out = 0.0
         if self.fibre is not None:
+            self.fibre.fe.fibre_terms.zero_()
             self.fibre.couple_parts(self.loads, 0.0)
         self._launch(1)
         self.initial = self._stored()
@@ -217,6 +221,8 @@ class EnergyLedger:
         """The ledger at the current (full) step [J], and the peak speeds since the last call
         [m/s]."""
         ke = self._ke
+        if self.sim.step_count != self._level:  # a loaded checkpoint, not yet stepped
+            self.start()
         terms = self.ledger.numpy() - self.pending.numpy()
         fibre = self.fibre.terms() if self.fibre is not None else {}
         out: dict[str, float] = {

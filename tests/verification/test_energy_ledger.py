@@ -28,11 +28,12 @@ def run(scene, duration: float):
     return sim, sim.run(duration=duration)
 
 
-def assert_balance(results, fraction: float = 0.01, scale: float | None = None):
+def assert_balance(results, fraction: float = 0.01, scale: float | None = None, start: int = 0):
     """input - stored change - dissipated = residual, |residual| < fraction * input (or of
-    ``scale`` [J], the energy at stake where the run has no input)."""
+    ``scale`` [J], the energy at stake where the run has no input); ``start``: the frame the
+    ledger starts at."""
     r = ledger_report(results)
-    stored = sum(r[k] for k in STORED) - sum(results[k][0] for k in STORED)
+    stored = sum(r[k] for k in STORED) - sum(results[k][start] for k in STORED)
     # the series add up: the residual is what input, stored change and losses leave
     feed = r.get("energy_feed_in", 0.0) - r.get("energy_feed_out", 0.0)  # open feeds only
     assert r["energy_input"] == pytest.approx(sum(r[k] for k in INPUTS) + feed)
@@ -60,20 +61,58 @@ def test_ledger_is_off_by_default_and_names_its_units():
     assert units["particle_speed_peak"] == "m/s"
 
 
-def test_closed_box_drop_balances():
-    """60 spheres (e = 0.5, mu = 0.5) fall 3-6 cm in a closed box, hit the floor and settle."""
+def test_ledger_setting_round_trips_through_usd(tmp_path):
+    """settings.energy_ledger is written to USD (warpscrew:settings:energyLedger) only when
+    on, and read back as it was written."""
+    scene = ws.load_scene("drop")
+    off, on = tmp_path / "off.usda", tmp_path / "on.usda"
+    scene.save(str(off))
+    scene.with_overrides({"settings.energy_ledger": True}).save(str(on))
+    assert "energyLedger" not in off.read_text()
+    assert ws.load_scene(str(off)).settings.energy_ledger is False
+    assert ws.load_scene(str(on)).settings.energy_ledger is True
+    with pytest.raises(ws.SceneError):
+        scene.with_overrides({"settings.energy_ledger": "maybe"})
+
+
+def closed_box():
+    """60 spheres (e = 0.5, mu = 0.5) in the top third of the settling bed's box, closed by a
+    lid: they fall 3-6 cm, hit the floor and settle."""
     bed = ws.load_scene("settling_bed")
     fill = dataclasses.replace(bed.fills[0], count=60, box_lo=(0.0, 0.0, 0.06))
     lid = ws.Plane(point=(0.0, 0.0, 0.09), normal=(0.0, 0.0, -1.0), material=fill.material,
                    name="box_zhi")  # fmt: skip
-    scene = dataclasses.replace(bed, fills=(fill,), planes=(*bed.planes, lid)).with_overrides(
+    return dataclasses.replace(bed, fills=(fill,), planes=(*bed.planes, lid)).with_overrides(
         {"settings.energy_ledger": True, **RESTITUTION_WITHIN_1_PERCENT}
     )
+
+
+def test_closed_box_drop_balances():
+    scene = closed_box()
     _sim, res = run(scene, 0.15)
     r = assert_balance(res)
     # the work of gravity is m g h of the fall: positive, and most of it dissipated
     assert r["energy_gravity_work"] > 0.0
     assert r["energy_normal_damping"] > 0.0 and r["energy_friction"] >= 0.0
+
+
+def test_resumed_run_ledger_starts_at_the_resume(tmp_path):
+    """A checkpoint mid-fall, resumed: the resumed run's ledger starts at its first step and
+    balances over the rest of the fall and the impacts."""
+    sim = ws.Simulation(closed_box(), device="cpu")
+    sim.run(duration=0.06)
+    path = str(tmp_path / "box.ckpt")
+    sim.save_checkpoint(path)
+    resumed = ws.Simulation.resume(path)
+    res = resumed.run(duration=0.09)
+    # the results go on from the checkpoint's frames (the last one at the resume, of the
+    # first run's ledger); the ledger starts again at the resume: one frame later its input
+    # is that frame's work alone
+    start = int(np.flatnonzero(res["time"] >= 0.06 - 0.5 * resumed.dt)[0])
+    assert 0.0 < res["energy_input"][start + 1] < res["energy_input"][start]
+    r = assert_balance(res, start=start)
+    # the work of gravity after the resume only: the rest of the fall, m g (h - 1/2 g t^2)
+    assert 0.0 < r["energy_gravity_work"] < ledger_report(sim.results)["energy_input"] * 2
 
 
 def test_settling_bed_balances():
