@@ -64,11 +64,29 @@ def _describe(path: str) -> str:
     return path if path else "''"
 
 
-def check_output_dir(option: str, path: str | os.PathLike[str]) -> str:
-    """``path`` is an existing, writable folder (``--output-dir``); returns it as a string."""
+def check_output_dir(option: str, path: str | os.PathLike[str], *, may_create: bool = False) -> str:
+    """``path`` is an existing, writable folder (``--output-dir``); with ``may_create`` (the
+    sweep's ``--out``) it may also be a new folder in an existing, writable one. Returns it
+    as a string."""
     text = os.fspath(path)
     if not isinstance(text, str) or not text or "\0" in text:
         raise SceneError(option, None, text, message=f"{option} = {text!r}; expected a folder")
+    if may_create and not os.path.exists(text):
+        parent = os.path.dirname(os.path.normpath(text)) or "."
+        if not os.path.isdir(parent):
+            raise SceneError(
+                option,
+                None,
+                text,
+                message=f"{option} = {text!r}: {parent!r} "
+                + ("is a file" if os.path.exists(parent) else "does not exist")
+                + " (only the last folder is created)",
+            )
+        if not os.access(parent, os.W_OK | os.X_OK):
+            raise SceneError(
+                option, None, text, message=f"{option} = {text!r}: {parent!r} is not writable"
+            )
+        return text
     if not os.path.isdir(text):
         what = "is a file" if os.path.exists(text) else "does not exist"
         raise SceneError(

@@ -962,8 +962,10 @@ def add_sweep_parser(sub: Any) -> None:
 
 def cmd_sweep(args: Any) -> int:
     from .cli import parse_overrides
+    from .paths import check_output_dir
     from .usd_io import load_scene
 
+    check_output_dir("--out", args.out, may_create=True)  # before any work
     grid = parse_grid(args.grid)
     scene = load_scene(args.scene)
     fixed = parse_overrides(args.set)
