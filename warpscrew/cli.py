@@ -52,8 +52,8 @@ def _format_summary(summary: dict[str, Any]) -> str:
 
     lines = []
     for key, value in summary.items():
-        if key in ("notes", "warnings", "comparison"):
-            continue
+        if key in ("notes", "warnings", "comparison", "units"):
+            continue  # units: each line carries its own
         unit = SUMMARY_UNITS.get(key, ENERGY_UNITS.get(key, ""))
         text = _summary_value(value)
         # a number carries its unit; null has none
@@ -87,6 +87,63 @@ def _add_comparison(summary: dict[str, Any], scene: Any) -> None:
         summary["comparison"] = compare(summary, scene)
     except (ImportError, AttributeError, WarpscrewError) as err:
         summary.setdefault("notes", []).append(f"no comparison with the models: {err}")
+
+
+def _add_start_up_note(summary: dict[str, Any], scene: Any) -> None:
+    """A note when the averaging window starts within the screw's first revolution at full
+    speed (t < start_time + ramp_time + 60/|rpm|): the fill and the fibres are still
+    settling into conveying, and the means are of a start-up, not of steady conveying."""
+    d = scene.screw
+    start = summary.get("averaged_from")
+    if d is None or start is None or d.rpm == 0.0:
+        return
+    steady = d.start_time + d.ramp_time + 60.0 / abs(d.rpm)
+    if start < steady:
+        end = summary["averaged_to"]
+        window = f"at t = {start:.4g} s" if end == start else f"over t = {start:.4g}-{end:.4g} s"
+        summary.setdefault("notes", []).append(
+            f"start-up: the means are {window}, within the first revolution at full speed "
+            f"(until t = {steady:.4g} s at {d.rpm:g} rpm): the flow is still developing, so "
+            f"the means and the comparison below are of a start-up; run several revolutions "
+            f"for steady conveying"
+        )
+
+
+def _add_provenance(
+    summary: dict[str, Any], scene: Any, overrides: dict[str, Any], *, resumed: str | None
+) -> None:
+    """What the numbers are of: the --set overrides, the scene's content hash, the versions
+    (warpscrew, Warp, numpy, Python), a resumed run's checkpoint, and the unit of every key
+    (``units``; SI, "" for names, counts and ratios)."""
+    import importlib.metadata as md
+    import platform
+
+    import numpy as np
+
+    from . import __version__
+    from .energy import UNITS as ENERGY_UNITS
+    from .probes import SUMMARY_UNITS
+
+    summary["overrides"] = {k: str(v) for k, v in overrides.items()}
+    summary["scene_hash"] = scene.content_hash()
+    if resumed:
+        summary["resumed_from"] = resumed
+    try:
+        warp_version = md.version("warp-lang")
+    except md.PackageNotFoundError:  # pragma: no cover - a dependency
+        warp_version = None
+    summary["versions"] = {
+        "warpscrew": __version__,
+        "warp": warp_version,
+        "numpy": np.__version__,
+        "python": platform.python_version(),
+    }
+    units = {}
+    for key in summary:
+        unit = SUMMARY_UNITS.get(key, ENERGY_UNITS.get(key, ""))
+        if unit:
+            units[key] = unit
+    summary["units"] = units
 
 
 def _number(option: str, text: str | None, *, integer: bool = False, positive: bool = True) -> Any:
@@ -146,6 +203,15 @@ def default_checkpoint(args: argparse.Namespace, scene_name: str) -> str:
     return args.checkpoint or args.resume or derived_path(scene_name, ".ckpt", args.output_dir)
 
 
+def _start_warp(device: str) -> None:
+    """Warp initialised without its start-up chatter, kernel compiles announced
+    (warpscrew/cli_console.py)."""
+    from .cli_console import announce_compiles, init_warp
+
+    init_warp(device)
+    announce_compiles()
+
+
 def cmd_run(args: argparse.Namespace) -> int:
     check_run_arguments(args)
     if getattr(args, "strict", False):
@@ -179,6 +245,7 @@ def cmd_run(args: argparse.Namespace) -> int:
             check_memory(given, args.device)
         if args.check:
             print(f"check: {args.resume}: a resume is checked by loading it; nothing stepped")
+        _start_warp(args.device)
         sim = ws.Simulation.resume(
             args.resume,
             device=args.device,
@@ -215,6 +282,7 @@ def cmd_run(args: argparse.Namespace) -> int:
             for line in plan.warnings:
                 print(f"warning        {line}")
             return 0
+        _start_warp(args.device)
         sim = ws.Simulation(
             scene, device=args.device, threads=args.threads, deterministic=args.deterministic
         )
@@ -249,10 +317,17 @@ def cmd_run(args: argparse.Namespace) -> int:
         summary.update(ledger_report(results))
     if plan is not None and plan.warnings:
         summary["warnings"] = list(plan.warnings)
+    from .preflight import design_note
+
+    note = design_note(scene)  # the paper's own default design breaks Eq. 5: a note, not noise
+    if note is not None:
+        summary.setdefault("notes", []).append(note)
     for key, path in (("recording", args.record), ("usd", args.usd)):
         if path:
             summary[key] = path
+    _add_start_up_note(summary, scene)
     _add_comparison(summary, scene)
+    _add_provenance(summary, scene, overrides, resumed=args.resume)
     if args.json:
         print(json.dumps(summary, indent=2, default=float))
     else:
@@ -266,6 +341,26 @@ def build_parser() -> argparse.ArgumentParser:
         description="DEM of screw conveyors with flexible fibre blades, on NVIDIA Warp.",
     )
     parser.add_argument("--debug", action="store_true", help="show tracebacks of user errors")
+    parser.add_argument(
+        "-v",
+        "--verbose",
+        action="count",
+        default=0,
+        help="more messages (log level DEBUG; design-rule notes on the console too)",
+    )
+    parser.add_argument(
+        "-q",
+        dest="log_quiet",
+        action="store_true",
+        help="fewer messages: warnings and errors only (log level WARNING)",
+    )
+    parser.add_argument(
+        "--log-level",
+        default=None,
+        type=str.lower,
+        choices=("debug", "info", "warning", "error"),
+        help="the level of the messages on stderr (default info; -v debug, -q warning)",
+    )
     parser.add_argument(
         "--version",
         action="version",
@@ -391,14 +486,18 @@ def _version_text() -> str:
 def main(argv: list[str] | None = None) -> int:
     import warnings
 
+    from .cli_console import configure_logging, level_from_args, warnings_to_log
+
     parser = build_parser()
     args = parser.parse_args(argv)
+    configure_logging(level_from_args(args))
     if not args.debug:
         # numpy's floating-point warnings on hostile values (an overflow in a norm of 1e300s):
         # the validators test finiteness themselves and say what is wrong in one line
         warnings.filterwarnings("ignore", category=RuntimeWarning, module=r"numpy(\..*)?$")
     try:
-        return int(args.func(args) or 0)
+        with warnings_to_log():
+            return int(args.func(args) or 0)
     except WarpscrewError as err:
         if args.debug:
             raise

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import functools
 import math
+import types
 from dataclasses import dataclass
 
 import numpy as np
@@ -99,7 +100,88 @@ def calibrated_damping_ratio(restitution: float) -> float:
 
     This makes the simulated coefficient of restitution equal the requested one for every
     speed and stiffness, which EDEM's linear-spring beta does not (it under-damps Hertz).
+    The bisection integrates the impact about 35 times in Python (0.3-1 s per restitution),
+    so its results are kept on disk as well (:func:`_damping_cache`, keyed by the code of the
+    integration): a later process reads the same float back instead of integrating again.
     """
+    if restitution >= 1.0:
+        return 0.0
+    cache = _damping_cache()
+    key = repr(float(restitution))
+    if key in cache.values:
+        return cache.values[key]
+    zeta = _bisect_damping_ratio(restitution)
+    cache.store(key, zeta)
+    return zeta
+
+
+class _DiskCache:
+    """A JSON map of repr(restitution) -> zeta in the cache folder (``WARPSCREW_CACHE_DIR``,
+    else ``$XDG_CACHE_HOME/warpscrew``, else ``~/.cache/warpscrew``); the file name carries a
+    hash of the integration's code, so a change to it starts a new file. Unreadable or
+    unwritable caches are ignored (the value is then computed)."""
+
+    def __init__(self) -> None:
+        import hashlib
+        import json
+        import os
+
+        def code_bytes(code: types.CodeType) -> bytes:  # nested code objects too (accel)
+            out = code.co_code
+            for c in code.co_consts:
+                out += code_bytes(c) if isinstance(c, types.CodeType) else repr(c).encode()
+            return out
+
+        tag = hashlib.sha256(
+            code_bytes(hertz_damped_restitution.__code__)
+            + code_bytes(_bisect_damping_ratio.__code__)
+        ).hexdigest()[:16]
+        base = os.environ.get("WARPSCREW_CACHE_DIR") or os.path.join(
+            os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache"),
+            "warpscrew",
+        )
+        self.path = os.path.join(base, f"damping_ratio_{tag}.json")
+        self.values: dict[str, float] = {}
+        try:
+            with open(self.path) as f:
+                data = json.load(f)
+            self.values = {
+                str(k): float(v) for k, v in data.items() if isinstance(v, float) and v >= 0.0
+            }
+        except (OSError, ValueError, AttributeError):
+            self.values = {}
+
+    def store(self, key: str, value: float) -> None:
+        import json
+        import os
+        import tempfile
+
+        self.values[key] = value
+        try:  # merge what other processes stored meanwhile
+            with open(self.path) as f:
+                stored = json.load(f)
+            for k, v in stored.items():
+                if isinstance(v, float) and v >= 0.0:
+                    self.values.setdefault(str(k), v)
+        except (OSError, ValueError, AttributeError):
+            pass
+        try:
+            os.makedirs(os.path.dirname(self.path), exist_ok=True)
+            fd, tmp = tempfile.mkstemp(dir=os.path.dirname(self.path), suffix=".tmp")
+            with os.fdopen(fd, "w") as f:
+                json.dump(self.values, f)  # floats by repr: read back bitwise
+            os.replace(tmp, self.path)  # atomic: concurrent processes see a whole file
+        except OSError:
+            pass
+
+
+@functools.lru_cache(maxsize=1)
+def _damping_cache() -> _DiskCache:
+    return _DiskCache()
+
+
+def _bisect_damping_ratio(restitution: float) -> float:
+    """:func:`calibrated_damping_ratio`'s bisection, uncached."""
     if restitution >= 1.0:
         return 0.0
     lo, hi = 0.0, 0.5

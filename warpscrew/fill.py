@@ -65,7 +65,51 @@ def expand_fill(
 
     ``accept(points, rmax) -> bool mask`` removes candidates (e.g. outside the screw annulus or
     on the blade); ``region`` overrides the box for ``region="screw"``.
+
+    A run generates each fill twice (the Warp-free pre-run checks, then the model): the last
+    few results are kept in this process, keyed by everything a fill depends on (the fill, the
+    scene's gravity, screw, walls, fibres, materials and settings: the accept mask and region
+    come from them), and returned as copies.
     """
+    key = (
+        fill,
+        index,
+        accept is not None,
+        None if region is None else tuple(np.asarray(region, dtype=float).ravel().tolist()),
+        scene.gravity,
+        scene.screw,
+        scene.materials,
+        scene.interactions,
+        scene.tubes,
+        scene.shafts,
+        scene.fibres,
+        scene.settings,
+    )
+    try:
+        hit = _FILL_CACHE.get(key)
+    except TypeError:  # an unhashable value (a list where a tuple is expected): no cache
+        hit, key = None, None
+    if hit is not None:
+        return hit[0].copy(), hit[1].copy()
+    pts, radii = _expand_fill(fill, index, scene, accept, region)
+    if key is not None:
+        if len(_FILL_CACHE) >= 4:
+            _FILL_CACHE.pop(next(iter(_FILL_CACHE)))
+        _FILL_CACHE[key] = (pts.copy(), radii.copy())
+    return pts, radii
+
+
+_FILL_CACHE: dict[tuple, tuple[np.ndarray, np.ndarray]] = {}
+
+
+def _expand_fill(
+    fill: ParticleFill,
+    index: int,
+    scene: Scene,
+    accept: Callable[[np.ndarray, float], np.ndarray] | None,
+    region: tuple[np.ndarray, np.ndarray] | None,
+) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`expand_fill`, uncached."""
     rng = np.random.default_rng(fill.seed)
     radii = draw_radii(fill, rng)
     rmax = max_radius(fill)

@@ -578,4 +578,19 @@ def check_fibres(scene: Scene, *, strict: bool | None = None) -> None:
         "the fibres would yield (set WARPSCREW_STRICT=1 to refuse such designs)",
         s.fibre_length,
         what,
+        extra={"design_rule": True},  # the CLI puts design_note() in the summary instead
+    )
+
+
+def design_note(scene: Scene) -> str | None:
+    """The fibre stress rule (Eq. 5) as one line for a run's summary, or None when the design
+    keeps it (``check_fibres`` logs the long form)."""
+    s = scene.screw
+    sigma = fibre_root_stress(scene)
+    if s is None or sigma is None or sigma <= ALLOWABLE_STRESS:
+        return None
+    return (
+        f"design rule: fibre root stress {sigma / 1e6:.3g} MPa > [sigma] = "
+        f"{ALLOWABLE_STRESS / 1e6:g} MPa (paper Eq. 5): real fibres of this length would "
+        f"yield (--strict refuses)"
     )

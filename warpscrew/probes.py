@@ -54,6 +54,13 @@ SUMMARY_SERIES = (
     "inlet_mass_flow",
     "outlet_mass_flow",
 )
+#: the summary key of a series' steady-part mean where it is not ``mean_<series>``: one key
+#: per quantity (``mean_torque`` is the public contract's name for the drive torque)
+SUMMARY_NAMES = {
+    "drive_torque": "mean_torque",
+    "mass_flow": "mass_flow",
+    "mean_axial_velocity": "mean_axial_speed",
+}
 #: frames after the start-up a mean needs, and a standard deviation
 MIN_FRAMES_MEAN = 1
 MIN_FRAMES_STD = 2
@@ -68,10 +75,7 @@ SUMMARY_UNITS: dict[str, str] = {
     "start_up": "s",
     "steps": "",
     "wall_time": "s",
-    "mean_drive_torque": "N m",
     "mean_power": "W",
-    "mean_mass_flow": "kg/s",
-    "mean_mean_axial_velocity": "m/s",
     "mean_mean_speed": "m/s",
     "mean_kinetic_energy": "J",
     "mean_contact_count": "",
@@ -83,6 +87,8 @@ SUMMARY_UNITS: dict[str, str] = {
     "mean_axial_speed": "m/s",
     "mass_flow": "kg/s",
     "simulated_time": "s",
+    "averaged_from": "s",
+    "averaged_to": "s",
     "frames": "",
     "frames_averaged": "",
     "status": "",
@@ -142,9 +148,9 @@ class Results:
         for key in SUMMARY_SERIES:
             if key in self.series:
                 vals = self[key][steady]
-                out[f"mean_{key}"] = float(np.mean(vals)) if count >= MIN_FRAMES_MEAN else None
+                name = SUMMARY_NAMES.get(key, f"mean_{key}")
+                out[name] = float(np.mean(vals)) if count >= MIN_FRAMES_MEAN else None
         if "drive_torque" in self.series:
-            out["mean_torque"] = out["mean_drive_torque"]
             if count >= MIN_FRAMES_STD:
                 out["torque_std"] = float(np.std(self["drive_torque"][steady]))
             else:
@@ -154,11 +160,10 @@ class Results:
                         f"too few frames after the start-up for torque_std: {_frames(count)}, "
                         f"need {MIN_FRAMES_STD}"
                     )
-        if "mean_axial_velocity" in self.series:
-            out["mean_axial_speed"] = out["mean_mean_axial_velocity"]
-        if "mass_flow" in self.series:
-            out["mass_flow"] = out["mean_mass_flow"]
         out["simulated_time"] = float(t[-1]) if n else 0.0
+        # the averaging window: the first and last frame the means are over [s]
+        out["averaged_from"] = float(t[steady][0]) if count else None
+        out["averaged_to"] = float(t[steady][-1]) if count else None
         out["frames"] = n
         out["frames_averaged"] = count
         out["status"] = "ok" if not notes else "too few frames"

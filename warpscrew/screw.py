@@ -253,11 +253,26 @@ class ScrewGeometry:
         ab2 = np.einsum("ij,ij->i", ab, ab)
         out = np.ones(len(pts), dtype=bool)
         idx = np.flatnonzero(mask)
+        seg_lo = np.minimum(a, b)
+        seg_hi = np.maximum(a, b)
+        # a segment whose bounding box lies farther than the clearance from a chunk's box is
+        # farther than it from every point of the chunk (the lattice comes in layers, so a
+        # chunk is a thin slab and meets few fibres); the margin keeps rounding out of it, and
+        # the kept segments' distances are the same expressions: the same mask
+        reach = clearance * (1.0 + 1e-6) + 1e-12
         for start in range(0, len(idx), 2048):
             sel = idx[start : start + 2048]
-            p = pts[sel][:, None, :]
-            t = np.clip(np.einsum("pij,ij->pi", p - a[None], ab) / ab2[None], 0.0, 1.0)
-            closest = a[None] + t[..., None] * ab[None]
+            chunk = pts[sel]
+            near = np.all(
+                (seg_lo <= chunk.max(axis=0) + reach) & (seg_hi >= chunk.min(axis=0) - reach),
+                axis=1,
+            )
+            if not near.any():
+                continue
+            sa, sab, sab2 = a[near], ab[near], ab2[near]
+            p = chunk[:, None, :]
+            t = np.clip(np.einsum("pij,ij->pi", p - sa[None], sab) / sab2[None], 0.0, 1.0)
+            closest = sa[None] + t[..., None] * sab[None]
             dist = np.linalg.norm(p - closest, axis=2).min(axis=1)
             out[sel] = dist > clearance
         return out

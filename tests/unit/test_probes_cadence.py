@@ -214,13 +214,16 @@ def test_cli_short_run_exits_0_and_text_agrees_with_json(tmp_path, capsys) -> No
     text = _text_summary(out)
     from warpscrew.probes import SUMMARY_UNITS
 
-    shown = {k for k in data if k not in ("notes", "warnings", "comparison")}
+    # units: each text line carries its key's unit instead
+    shown = {k for k in data if k not in ("notes", "warnings", "comparison", "units")}
     assert set(text) == shown  # the same keys
     for key in shown:
         if key == "wall_time":
             continue  # the two runs' wall clocks
         value, unit = data[key], SUMMARY_UNITS.get(key, "")
-        if value is None:
+        if isinstance(value, dict):  # overrides, versions: the same JSON
+            assert json.loads(text[key]) == value, key
+        elif value is None:
             assert text[key] == "null", key
         elif isinstance(value, str):
             assert text[key] == value, key
