@@ -17,6 +17,7 @@ coordinate enters float32.
 import functools
 
 import warp as wp
+from warpscrew.kernels.cohesion import jkr_holds, jkr_law
 from warpscrew.kernels.contact_law import hertz_coulomb, hertz_mindlin
 from warpscrew.kernels.drive import drive_speed
 from warpscrew.kernels.energy import (
@@ -41,7 +42,8 @@ from warpscrew.kernels.precision import position_vector
 @wp.struct
 class PairParams:
     """Material-pair tables, flattened (M * M): E* [Pa], G* [Pa], damping ratio zeta [-],
-    friction mu [-], rolling friction mu_r [-]."""
+    friction mu [-], rolling friction mu_r [-], JKR work of adhesion gamma [J/m^2] (read only by
+    kernels built with ``cohesion``: kernels/cohesion.py)."""
 
     youngs: wp.array(dtype=float)
     shear: wp.array(dtype=float)
@@ -49,6 +51,7 @@ class PairParams:
     friction: wp.array(dtype=float)
     rolling: wp.array(dtype=float)
     material_count: int
+    cohesion: wp.array(dtype=float)
 
 
 @wp.struct
@@ -194,6 +197,7 @@ def make_particle_wall_loads(
     helicoid: bool = False,
     precision: str = "float32",
     ledger: bool = False,
+    cohesion: bool = False,
 ):
     """The sphere-wall loads of one sphere, as a ``wp.func`` for one physics variant (cached):
     ``particle_wall_loads(i, ...) -> (force [N], torque [N m], rolling budget [N m], contact
@@ -203,9 +207,12 @@ def make_particle_wall_loads(
     warpscrew/kernels/particle_pairs.py; the arguments are those of the wall kernel.
     ``ledger``: each contact's parts also go to ``energy`` (kernels/energy.py), a moving
     wall's power too; without it ``energy`` is never read (callers pass ``EnergyLoads()``).
+    ``cohesion``: JKR (kernels/cohesion.py; ``pairs.cohesion``), a contact held below zero
+    overlap down to delta_c; not with ``ledger`` (warpscrew/energy.py refuses it).
     """
     position_vec = position_vector(precision)
     pair_law = hertz_mindlin if tangential == "mindlin" else hertz_coulomb
+    cohesive_law = jkr_law(tangential)
     terms_of = contact_terms(tangential)
 
     @wp.func(module="unique")
@@ -248,24 +255,37 @@ def make_particle_wall_loads(
                 slot = i * walls.slot_count + w
                 n = walls.plane_normal[w]
                 overlap = plane_overlap(xi, walls.plane_point[w], n, ri)
-                if overlap > 0.0:
+                touching = overlap > 0.0
+                if wp.static(cohesion):
+                    q = mat_i * pairs.material_count + walls.plane_material[w]
+                    touching = jkr_holds(
+                        overlap, wall_spring[slot], ri, pairs.youngs[q], pairs.cohesion[q],
+                    )  # fmt: skip
+                if touching:
                     arm = ri - overlap
                     v_rel = vi + wp.cross(wi, -arm * n)
                     p = mat_i * pairs.material_count + walls.plane_material[w]
                     spring_old = wall_spring[slot]
-                    cf = pair_law(
-                        overlap,
-                        n,
-                        v_rel,
-                        spring_old,
-                        ri,
-                        mi,
-                        pairs.youngs[p],
-                        pairs.shear[p],
-                        pairs.damping[p],
-                        pairs.friction[p],
-                        dt,
-                    )
+                    if wp.static(cohesion):
+                        cf = cohesive_law(
+                            overlap, n, v_rel, spring_old, ri, mi, pairs.youngs[p],
+                            pairs.shear[p], pairs.damping[p], pairs.friction[p], dt,
+                            pairs.cohesion[p],
+                        )  # fmt: skip
+                    else:
+                        cf = pair_law(
+                            overlap,
+                            n,
+                            v_rel,
+                            spring_old,
+                            ri,
+                            mi,
+                            pairs.youngs[p],
+                            pairs.shear[p],
+                            pairs.damping[p],
+                            pairs.friction[p],
+                            dt,
+                        )
                     wall_spring[slot] = cf.spring
                     force += cf.force
                     torque += wp.cross(-arm * n, cf.force)
@@ -289,25 +309,38 @@ def make_particle_wall_loads(
                 )
                 inside = rho < walls.tube_radius[w]  # a centre beyond the wall has escaped
                 within = s >= 0.0 and s <= walls.tube_length[w]
-                if overlap > 0.0 and inside and within and rho > 0.0:
+                touching = overlap > 0.0
+                if wp.static(cohesion):
+                    q = mat_i * pairs.material_count + walls.tube_material[w]
+                    touching = jkr_holds(
+                        overlap, wall_spring[slot], ri, pairs.youngs[q], pairs.cohesion[q],
+                    )  # fmt: skip
+                if touching and inside and within and rho > 0.0:
                     n = -radial / rho  # from the wall towards the axis
                     arm = ri - overlap
                     v_rel = vi + wp.cross(wi, -arm * n)
                     p = mat_i * pairs.material_count + walls.tube_material[w]
                     spring_old = wall_spring[slot]
-                    cf = pair_law(
-                        overlap,
-                        n,
-                        v_rel,
-                        spring_old,
-                        ri,
-                        mi,
-                        pairs.youngs[p],
-                        pairs.shear[p],
-                        pairs.damping[p],
-                        pairs.friction[p],
-                        dt,
-                    )
+                    if wp.static(cohesion):
+                        cf = cohesive_law(
+                            overlap, n, v_rel, spring_old, ri, mi, pairs.youngs[p],
+                            pairs.shear[p], pairs.damping[p], pairs.friction[p], dt,
+                            pairs.cohesion[p],
+                        )  # fmt: skip
+                    else:
+                        cf = pair_law(
+                            overlap,
+                            n,
+                            v_rel,
+                            spring_old,
+                            ri,
+                            mi,
+                            pairs.youngs[p],
+                            pairs.shear[p],
+                            pairs.damping[p],
+                            pairs.friction[p],
+                            dt,
+                        )
                     wall_spring[slot] = cf.spring
                     force += cf.force
                     torque += wp.cross(-arm * n, cf.force)
@@ -333,7 +366,13 @@ def make_particle_wall_loads(
                 a = walls.shaft_axis[w]
                 origin = walls.shaft_origin[w]
                 s, radial, rho, overlap = shaft_geometry(xi, origin, a, walls.shaft_radius[w], ri)
-                if overlap > 0.0 and s >= 0.0 and s <= walls.shaft_length[w] and rho > 0.0:
+                touching = overlap > 0.0
+                if wp.static(cohesion):
+                    q = mat_i * pairs.material_count + walls.shaft_material[w]
+                    touching = jkr_holds(
+                        overlap, wall_spring[slot], ri, pairs.youngs[q], pairs.cohesion[q],
+                    )  # fmt: skip
+                if touching and s >= 0.0 and s <= walls.shaft_length[w] and rho > 0.0:
                     n = radial / rho  # from the shaft surface outwards
                     arm = ri - overlap
                     lever = axis_lever(xi, origin, radial, arm * n)  # contact point - o
@@ -342,19 +381,26 @@ def make_particle_wall_loads(
                     v_rel = vi + wp.cross(wi, -arm * n) - v_wall
                     p = mat_i * pairs.material_count + walls.shaft_material[w]
                     spring_old = wall_spring[slot]
-                    cf = pair_law(
-                        overlap,
-                        n,
-                        v_rel,
-                        spring_old,
-                        ri,
-                        mi,
-                        pairs.youngs[p],
-                        pairs.shear[p],
-                        pairs.damping[p],
-                        pairs.friction[p],
-                        dt,
-                    )
+                    if wp.static(cohesion):
+                        cf = cohesive_law(
+                            overlap, n, v_rel, spring_old, ri, mi, pairs.youngs[p],
+                            pairs.shear[p], pairs.damping[p], pairs.friction[p], dt,
+                            pairs.cohesion[p],
+                        )  # fmt: skip
+                    else:
+                        cf = pair_law(
+                            overlap,
+                            n,
+                            v_rel,
+                            spring_old,
+                            ri,
+                            mi,
+                            pairs.youngs[p],
+                            pairs.shear[p],
+                            pairs.damping[p],
+                            pairs.friction[p],
+                            dt,
+                        )
                     wall_spring[slot] = cf.spring
                     force += cf.force
                     torque += wp.cross(-arm * n, cf.force)
@@ -381,26 +427,38 @@ def make_particle_wall_loads(
             rel, shift = helicoid_local(hel, xi)  # xi - origin (- whole periods, float64)
             hp = helicoid_closest_rel(hel, rel, shift, t)
             overlap = ri + hel.half_thickness - hp.distance
-            if overlap > 0.0 and hp.inside != 0:
+            touching = overlap > 0.0
+            if wp.static(cohesion):
+                q = mat_i * pairs.material_count + hel.material
+                touching = jkr_holds(
+                    overlap, wall_spring[slot], ri, pairs.youngs[q], pairs.cohesion[q],
+                )  # fmt: skip
+            if touching and hp.inside != 0:
                 n = hp.normal  # from the flight towards the centre
                 arm = ri - overlap
                 lever = helicoid_lever(hel, xi, rel, arm * n)  # contact point - origin
                 v_rel = vi + wp.cross(wi, -arm * n) - helicoid_velocity_rel(hel, lever, t)
                 p = mat_i * pairs.material_count + hel.material
                 spring_old = wall_spring[slot]
-                cf = pair_law(
-                    overlap,
-                    n,
-                    v_rel,
-                    spring_old,
-                    ri,
-                    mi,
-                    pairs.youngs[p],
-                    pairs.shear[p],
-                    pairs.damping[p],
-                    pairs.friction[p],
-                    dt,
-                )
+                if wp.static(cohesion):
+                    cf = cohesive_law(
+                        overlap, n, v_rel, spring_old, ri, mi, pairs.youngs[p], pairs.shear[p],
+                        pairs.damping[p], pairs.friction[p], dt, pairs.cohesion[p],
+                    )  # fmt: skip
+                else:
+                    cf = pair_law(
+                        overlap,
+                        n,
+                        v_rel,
+                        spring_old,
+                        ri,
+                        mi,
+                        pairs.youngs[p],
+                        pairs.shear[p],
+                        pairs.damping[p],
+                        pairs.friction[p],
+                        dt,
+                    )
                 wall_spring[slot] = cf.spring
                 force += cf.force
                 torque += wp.cross(-arm * n, cf.force)
@@ -494,6 +552,7 @@ def make_particle_force_kernel(
     precision: str = "float32",
     near_only: bool = False,
     ledger: bool = False,
+    cohesion: bool = False,
 ):
     """Build the force kernel for one physics variant.
 
@@ -507,7 +566,8 @@ def make_particle_force_kernel(
     ``near_only``: spheres whose ``wall_near`` flag is 0 (:func:`make_wall_near_kernel`) get
     zero sums without a wall test, bitwise what the full test gives them (no overlap, springs
     already zero); without it ``wall_near`` is not read. ``ledger``: the energy ledger's
-    variant (:func:`make_wall_ledger_kernel`).
+    variant (:func:`make_wall_ledger_kernel`). ``cohesion``: JKR contacts (kernels/cohesion.py;
+    the near-wall reach must then include the separation |delta_c|), not with the ledger.
     """
     if ledger:
         return make_wall_ledger_kernel(
@@ -515,7 +575,7 @@ def make_particle_force_kernel(
         )
     position_vec = position_vector(precision)
     wall_loads = make_particle_wall_loads(
-        tangential, rolling, planes, tubes, shafts, helicoid, precision
+        tangential, rolling, planes, tubes, shafts, helicoid, precision, cohesion=cohesion
     )
 
     @wp.kernel(module="unique")

@@ -24,6 +24,7 @@ spheres, bitwise the two launches). The pair loop itself is a ``wp.func``
 import functools
 
 import warp as wp
+from warpscrew.kernels.cohesion import jkr_holds, jkr_law
 from warpscrew.kernels.contact_law import hertz_coulomb, hertz_mindlin
 from warpscrew.kernels.energy import (
     EnergyLoads,
@@ -44,6 +45,7 @@ def make_pair_loads(
     precision: str = "float32",
     uniform: bool = False,
     ledger: bool = False,
+    cohesion: bool = False,
 ):
     """The pair loads of one sphere as a ``wp.func`` (cached): ``particle_pair_loads(i, ...)
     -> (force [N], torque [N m], rolling budget [N m], contact count)`` of sphere i from its
@@ -57,9 +59,12 @@ def make_pair_loads(
     one-material scene), so j's are not gathered (the same values: bitwise the general code on
     such a scene); ``ledger``: each contact's parts also go to ``energy`` (kernels/energy.py;
     the reaction to j on a half list, the scalars halved on a full list, where both spheres
-    see the pair), which is never read without it (callers pass ``EnergyLoads()``)."""
+    see the pair), which is never read without it (callers pass ``EnergyLoads()``);
+    ``cohesion``: JKR (kernels/cohesion.py, ``pairs.cohesion``), a pair held below zero overlap
+    down to delta_c (the list's skin must include |delta_c|), not with ``ledger``."""
     position_vec = position_vector(precision)
     pair_law = hertz_mindlin if tangential == "mindlin" else hertz_coulomb
+    cohesive_law = jkr_law(tangential)
     terms_of = contact_terms(tangential)
     pair_weight = 1.0 if half else 0.5
 
@@ -110,7 +115,14 @@ def make_pair_loads(
             overlap, dist, d = separation(
                 xi - particle_position[j] - image_shift(code - 3 * j - 1, period), ri + rj
             )
-            if overlap > 0.0 and dist > 0.0:
+            touching = overlap > 0.0
+            if wp.static(cohesion):
+                q = mat_i * pairs.material_count + particle_material[j]
+                touching = jkr_holds(
+                    overlap, neighbour_spring[slot], ri * rj / (ri + rj), pairs.youngs[q],
+                    pairs.cohesion[q],
+                )  # fmt: skip
+            if touching and dist > 0.0:
                 n = d / dist
                 arm_i = ri - 0.5 * overlap
                 arm_j = rj - 0.5 * overlap
@@ -124,19 +136,26 @@ def make_pair_loads(
                     p = mat_i * pairs.material_count + particle_material[j]
                     mj = particle_mass[j]
                 spring_old = neighbour_spring[slot]
-                cf = pair_law(
-                    overlap,
-                    n,
-                    v_rel,
-                    spring_old,
-                    ri * rj / (ri + rj),
-                    mi * mj / (mi + mj),
-                    pairs.youngs[p],
-                    pairs.shear[p],
-                    pairs.damping[p],
-                    pairs.friction[p],
-                    dt,
-                )
+                if wp.static(cohesion):
+                    cf = cohesive_law(
+                        overlap, n, v_rel, spring_old, ri * rj / (ri + rj), mi * mj / (mi + mj),
+                        pairs.youngs[p], pairs.shear[p], pairs.damping[p], pairs.friction[p], dt,
+                        pairs.cohesion[p],
+                    )  # fmt: skip
+                else:
+                    cf = pair_law(
+                        overlap,
+                        n,
+                        v_rel,
+                        spring_old,
+                        ri * rj / (ri + rj),
+                        mi * mj / (mi + mj),
+                        pairs.youngs[p],
+                        pairs.shear[p],
+                        pairs.damping[p],
+                        pairs.friction[p],
+                        dt,
+                    )
                 neighbour_spring[slot] = cf.spring
                 force += cf.force
                 torque += wp.cross(-arm_i * n, cf.force)
@@ -174,6 +193,7 @@ def make_pair_kernel(
     cuda_max_registers: int | None = None,
     uniform: bool = False,
     ledger: bool = False,
+    cohesion: bool = False,
 ):
     """The pair kernel for one physics variant (the arguments as :func:`make_pair_loads`): it
     adds the pair loads to the force arrays the wall kernel assigned. ``cuda_max_registers``
@@ -184,7 +204,7 @@ def make_pair_kernel(
     if ledger:
         return make_pair_ledger_kernel(tangential, rolling, half, precision, uniform)
     position_vec = position_vector(precision)
-    pair_loads = make_pair_loads(tangential, rolling, half, precision, uniform)
+    pair_loads = make_pair_loads(tangential, rolling, half, precision, uniform, cohesion=cohesion)
 
     @wp.kernel(module="unique", cuda_max_registers=cuda_max_registers)
     def particle_pairs(
@@ -259,6 +279,7 @@ def make_wall_pair_kernel(
     precision: str = "float32",
     uniform: bool = False,
     cuda_max_registers: int | None = None,
+    cohesion: bool = False,
 ):
     """The wall kernel and the full-list pair kernel fused: one thread per sphere assigns
     wall loads + pair loads, summed in the order of the two kernels (walls, then the pairs'
@@ -269,9 +290,9 @@ def make_wall_pair_kernel(
     ``cuda_max_registers`` as in :func:`make_pair_kernel`."""
     position_vec = position_vector(precision)
     wall_loads = make_particle_wall_loads(
-        tangential, rolling, planes, tubes, shafts, helicoid, precision
+        tangential, rolling, planes, tubes, shafts, helicoid, precision, cohesion=cohesion
     )
-    pair_loads = make_pair_loads(tangential, rolling, False, precision, uniform)
+    pair_loads = make_pair_loads(tangential, rolling, False, precision, uniform, cohesion=cohesion)
 
     @wp.kernel(module="unique", cuda_max_registers=cuda_max_registers)
     def particle_walls_and_pairs(

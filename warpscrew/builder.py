@@ -9,6 +9,7 @@ import numpy as np
 
 from .errors import SceneError
 from .scene import (
+    Bonding,
     Fibre,
     Interaction,
     Material,
@@ -46,6 +47,7 @@ class SceneBuilder:
         self.duration = 0.1
         self._materials: dict[str, Material] = {}
         self._interactions: dict[tuple[str, str], Interaction] = {}
+        self._bondings: dict[tuple[str, str], Bonding] = {}
         # spheres added one by one wait in these lists; add_spheres and build move them into
         # _blocks of arrays (in order), so millions of spheres from arrays never loop in Python
         self._pos: list[Vec3] = []
@@ -81,10 +83,35 @@ class SceneBuilder:
         restitution: float,
         friction: float,
         rolling_friction: float = 0.0,
+        cohesion_energy: float = 0.0,
     ) -> SceneBuilder:
-        """Contact properties of a material pair (symmetric)."""
-        it = Interaction(material_a, material_b, restitution, friction, rolling_friction)
+        """Contact properties of a material pair (symmetric); ``cohesion_energy`` [J/m^2] is
+        the JKR work of adhesion (docs/cohesion.md)."""
+        it = Interaction(
+            material_a, material_b, restitution, friction, rolling_friction, cohesion_energy
+        )
         self._interactions[it.key] = it
+        return self
+
+    def set_bonding(
+        self,
+        material_a: str,
+        material_b: str,
+        *,
+        normal_stiffness_per_area: float,
+        shear_stiffness_per_area: float,
+        normal_strength: float,
+        shear_strength: float,
+        radius_ratio: float = 1.0,
+        formation_time: float = 0.0,
+    ) -> SceneBuilder:
+        """Parallel bonds between spheres of a material pair (scene.Bonding: stiffnesses
+        [N/m^3], strengths [Pa], bond radius ratio [-], formation time [s])."""
+        bd = Bonding(
+            material_a, material_b, normal_stiffness_per_area, shear_stiffness_per_area,
+            normal_strength, shear_strength, radius_ratio, formation_time,
+        )  # fmt: skip
+        self._bondings[bd.key] = bd
         return self
 
     # particles --------------------------------------------------------------------------
@@ -301,6 +328,7 @@ class SceneBuilder:
             gravity=self.gravity,  # type: ignore[arg-type]
             materials=tuple(self._materials.values()),
             interactions=tuple(self._interactions.values()),
+            bondings=tuple(self._bondings.values()),
             spheres=spheres,
             planes=tuple(self._planes),
             tubes=tuple(self._tubes),

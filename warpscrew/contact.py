@@ -248,7 +248,8 @@ class PairTable:
     """Material-pair properties, (M, M) float arrays indexed by material index.
 
     youngs E* [Pa], shear G* [Pa], damping zeta [-], friction mu [-], rolling mu_r [-],
-    restitution e [-] (the requested value; zeta reproduces it).
+    restitution e [-] (the requested value; zeta reproduces it), cohesion gamma [J/m^2] (the
+    JKR work of adhesion, kernels/cohesion.py).
     """
 
     youngs: np.ndarray
@@ -258,6 +259,7 @@ class PairTable:
     rolling: np.ndarray
     restitution: np.ndarray
     defined: np.ndarray
+    cohesion: np.ndarray
 
     @staticmethod
     def from_scene(scene: Scene, particle_materials: set[str]) -> PairTable:
@@ -272,6 +274,7 @@ class PairTable:
         rolling = np.zeros(shape)
         restitution = np.ones(shape)
         defined = np.zeros(shape, dtype=bool)
+        cohesion = np.zeros(shape)
         for a in range(m):
             for b in range(m):
                 ma, mb = mats[a], mats[b]
@@ -289,4 +292,14 @@ class PairTable:
                 damping[a, b] = calibrated_damping_ratio(float(it.restitution))
                 friction[a, b] = it.friction
                 rolling[a, b] = it.rolling_friction
-        return PairTable(youngs, shear, damping, friction, rolling, restitution, defined)
+                cohesion[a, b] = it.cohesion_energy
+        return PairTable(youngs, shear, damping, friction, rolling, restitution, defined, cohesion)
+
+    def separation_reach(self, radius: float) -> float:
+        """The largest JKR separation |delta_c| = 3/4 (pi^2 gamma^2 R / E*^2)^(1/3) [m] over the
+        cohesive pairs for an effective radius ``radius`` [m] (0 without cohesion)."""
+        g = self.cohesion[self.cohesion > 0.0]
+        if not g.size:
+            return 0.0
+        e = self.youngs[self.cohesion > 0.0]
+        return float((0.75 * np.cbrt((math.pi * g / e) ** 2 * radius)).max())

@@ -142,6 +142,7 @@ class Model:
             pairs.damping = wp.array(pt.damping.ravel().astype(np.float32), dtype=float)
             pairs.friction = wp.array(pt.friction.ravel().astype(np.float32), dtype=float)
             pairs.rolling = wp.array(pt.rolling.ravel().astype(np.float32), dtype=float)
+            pairs.cohesion = wp.array(pt.cohesion.ravel().astype(np.float32), dtype=float)
             pairs.material_count = m
             self.pairs = pairs
 

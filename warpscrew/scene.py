@@ -134,7 +134,9 @@ class Interaction:
 
     ``restitution`` e in [0.005, 1] (``RESTITUTION_MIN``); ``friction`` mu_s >= 0 (static =
     sliding, Coulomb);
-    ``rolling_friction`` mu_r >= 0 (EDEM type A, dimensionless: torque = mu_r F_n R*).
+    ``rolling_friction`` mu_r >= 0 (EDEM type A, dimensionless: torque = mu_r F_n R*);
+    ``cohesion_energy`` gamma >= 0 [J/m^2], the JKR work of adhesion (pull-off force
+    3/2 pi gamma R*; 0: no cohesion, the Hertz-Mindlin kernels; docs/cohesion.md).
     """
 
     material_a: str
@@ -142,6 +144,7 @@ class Interaction:
     restitution: float
     friction: float
     rolling_friction: float = 0.0
+    cohesion_energy: float = 0.0
 
     @property
     def key(self) -> tuple[str, str]:
@@ -156,6 +159,41 @@ class Interaction:
         )
         _non_negative(ent, "friction", self.friction)
         _non_negative(ent, "rolling_friction", self.rolling_friction)
+        _non_negative(ent, "cohesion_energy", self.cohesion_energy)
+
+
+@dataclass(frozen=True)
+class Bonding:
+    """Parallel bonds (Potyondy & Cundall 2004; EDEM "Hertz-Mindlin with bonding") between
+    spheres of a material pair, formed once at ``formation_time`` [s] where the spheres'
+    contact radii max(1, radius_ratio) r touch (|d| <= max(1, radius_ratio)(r_i + r_j)).
+
+    ``normal_stiffness_per_area`` k_n, ``shear_stiffness_per_area`` k_s [N/m^3];
+    ``normal_strength`` sigma_c, ``shear_strength`` tau_c [Pa]; ``radius_ratio`` lambda > 0
+    (bond radius r_b = lambda min(r_i, r_j)); warpscrew/bonds.py, docs/cohesion.md.
+    """
+
+    material_a: str
+    material_b: str
+    normal_stiffness_per_area: float
+    shear_stiffness_per_area: float
+    normal_strength: float
+    shear_strength: float
+    radius_ratio: float = 1.0
+    formation_time: float = 0.0
+
+    @property
+    def key(self) -> tuple[str, str]:
+        return tuple(sorted((self.material_a, self.material_b)))  # type: ignore[return-value]
+
+    def validate(self) -> None:
+        ent = f"bonding {self.material_a!r}/{self.material_b!r}"
+        _positive(ent, "normal_stiffness_per_area", self.normal_stiffness_per_area)
+        _positive(ent, "shear_stiffness_per_area", self.shear_stiffness_per_area)
+        _positive(ent, "normal_strength", self.normal_strength)
+        _positive(ent, "shear_strength", self.shear_strength)
+        _positive(ent, "radius_ratio", self.radius_ratio)
+        _non_negative(ent, "formation_time", self.formation_time)
 
 
 @dataclass(frozen=True)
@@ -713,6 +751,7 @@ class Scene:
     gravity: Vec3 = (0.0, 0.0, -9.81)
     materials: tuple[Material, ...] = ()
     interactions: tuple[Interaction, ...] = ()
+    bondings: tuple[Bonding, ...] = ()
     spheres: Spheres = field(default_factory=Spheres.empty)
     planes: tuple[Plane, ...] = ()
     tubes: tuple[Tube, ...] = ()
@@ -819,6 +858,25 @@ class Scene:
                     message="interaction defined twice",
                 )
             seen.add(it.key)
+        bonded = set()
+        for bd in self.bondings:
+            for mname in (bd.material_a, bd.material_b):
+                if mname not in names:
+                    raise SceneError(
+                        f"bonding {bd.material_a!r}/{bd.material_b!r}",
+                        "material",
+                        mname,
+                        "a defined material (" + ", ".join(names) + ")",
+                    )
+            bd.validate()
+            if bd.key in bonded:
+                raise SceneError(
+                    f"bonding {bd.material_a!r}/{bd.material_b!r}",
+                    None,
+                    None,
+                    message="bonding defined twice",
+                )
+            bonded.add(bd.key)
         self.spheres.validate()
 
         def known(entity: str, mname: str) -> None:
@@ -1004,6 +1062,14 @@ def _apply_override(scene: Scene, key: str, value: Any) -> Scene:
                 its[i] = _replace_field(it, f"interaction {parts[1]!r}", parts[2], value)
                 return dataclasses.replace(scene, interactions=tuple(its))
         raise SceneError("override", key, parts[1], "a defined pair 'a/b' of materials")
+    if head == "bonding" and len(parts) == 3:
+        pair = tuple(sorted(parts[1].split("/")))
+        bds = list(scene.bondings)
+        for i, bd in enumerate(bds):
+            if bd.key == pair:
+                bds[i] = _replace_field(bd, f"bonding {parts[1]!r}", parts[2], value)
+                return dataclasses.replace(scene, bondings=tuple(bds))
+        raise SceneError("override", key, parts[1], "a bonded pair 'a/b' of materials")
     if head in ("planes", "tubes", "shafts", "fills", "fibres") and len(parts) == 3:
         coll = list(getattr(scene, head))
         for i, item in enumerate(coll):

@@ -144,6 +144,12 @@ class Simulation:
             self.set_threads(self.threads)
         self.dt = self._combined_dt()
         self.state = State(self.model, scene.settings.contacts_per_particle)
+        # JKR cohesion (a compile-time flag of the contact kernels) and parallel bonds (None
+        # without bondings): warpscrew/bonds.py, refused where unsupported
+        from .bonds import attach_bonds, cohesion_on
+
+        self.cohesion = cohesion_on(self)
+        self.bonds = attach_bonds(self)
         from .energy import attach_energy  # settings.energy_ledger; None: compiled out
 
         self.energy = attach_energy(self)
@@ -303,7 +309,7 @@ class Simulation:
         walls = bool(ws.planes or ws.tubes or ws.shafts)
         near_skip = near_skip and walls and ws.helicoid is None and self.model.particle_count > 0
         self._k_force = make_particle_force_kernel(
-            *variant, near_only=near_skip, ledger=self._ledger_on()
+            *variant, near_only=near_skip, ledger=self._ledger_on(), cohesion=self.cohesion
         )
         self._wall_near = None
         self._k_wall_near = None
@@ -339,7 +345,7 @@ class Simulation:
         wp.launch(
             self._k_wall_near,
             n,
-            inputs=[md.particle_radius, md.walls, st.position_at_build, self.skin],
+            inputs=[md.particle_radius, md.walls, st.position_at_build, self.list_reach],
             outputs=[st.wall_spring, self._wall_near],
             device=self.device,
         )
@@ -363,7 +369,8 @@ class Simulation:
         choice = self.scene.settings.particle_sort
         if choice == "auto":
             big = self.model.particle_count >= SORT_MIN_PARTICLES
-            return "cells" if big and self.feed is None else "off"
+            # bonds hold particle indices: no sort renumbers them (warpscrew/bonds.py)
+            return "cells" if big and self.feed is None and not self.scene.bondings else "off"
         if choice != "off" and self.feed is not None:
             raise SceneError(
                 "settings",
@@ -450,9 +457,12 @@ class Simulation:
             precision=s.precision,
             uniform=self.model.uniform_particles,
             ledger=self._ledger_on(),
+            cohesion=self.cohesion,
         )
-        # the energy ledger runs the gather pass (kernels/particle_pairs.py ledger variant)
-        self.batched_pairs = self._resolve_pair_pass(cuda) and not self._ledger_on()
+        # the energy ledger and JKR cohesion run the gather pass (kernels/particle_pairs.py)
+        self.batched_pairs = (
+            self._resolve_pair_pass(cuda) and not self._ledger_on() and not self.cohesion
+        )
         if self.batched_pairs:
             from .kernels.pair_batched import make_batched_pair_kernel
 
@@ -516,6 +526,10 @@ class Simulation:
             )
         rmax = self.model.particle_radius_max
         self.skin = s.neighbour_skin * rmax
+        # the list's (and near-wall flags') reach: the skin plus the largest JKR separation
+        # |delta_c| (R* <= r_max), so a held pair stays listed while the rebuild rule keeps
+        # its half-skin; the skin alone without cohesion
+        self.list_reach = self.skin + self.model.pair_table.separation_reach(rmax)
         # hash-grid cell = GRID_CELL_FACTOR x the largest query radius: on the CPU a query
         # then visits 2^3 cells instead of 3^3 (fewer, fuller cells: rebuild 33-36 -> 23-27 ms
         # on the 10k bed, benchmarks/README.md); the GPU keeps one query radius (unmeasured)
@@ -916,8 +930,8 @@ class Simulation:
                     md.particle_radius,
                     self._grid.id,
                     st.particle_position,
-                    self.model.particle_radius_max + self.skin,
-                    self.skin,
+                    self.model.particle_radius_max + self.list_reach,
+                    self.list_reach,
                     cap,
                     self._slot_stride(cap),
                     self.period,
@@ -1149,6 +1163,7 @@ class Simulation:
             *self._wall_variant(),
             uniform=self.model.uniform_particles,
             cuda_max_registers=cuda_max_registers,
+            cohesion=self.cohesion,
         )
 
     @property
@@ -1198,6 +1213,8 @@ class Simulation:
             self.launcher.launch(
                 self._k_wall_pairs, n, inputs=inputs, outputs=outputs, block_dim=self.pair_block_dim
             )
+            if self.bonds is not None:
+                self.bonds.add_loads(self, dt)
             return
 
         def walls() -> None:
@@ -1233,6 +1250,8 @@ class Simulation:
             self._launch_pairs(dt, walls)
         else:
             walls()
+        if n and self.bonds is not None:  # the parallel bonds, added last (warpscrew/bonds.py)
+            self.bonds.add_loads(self, dt)
 
     def _resolve_pair_pass(self, cuda: bool) -> bool:
         """Whether the sphere pairs run batched (``settings.pair_pass``,
@@ -2052,6 +2071,8 @@ class Simulation:
         if n > 0 and self.step_count == 0:
             self.probes.initial_frame()  # the t = 0 frame, before the first step
         for k in range(n):
+            if self.bonds is not None:
+                self.bonds.form_if_due(self)  # at formation_time (host; clears step graphs)
             self._defer_kick = (
                 self.fuse_kicks
                 and k < n - 1
@@ -2236,6 +2257,10 @@ class Simulation:
             0.5 * np.sum(m * np.sum(v * v, axis=1))
             + 0.5 * np.sum(0.4 * m * r**2 * np.sum(w * w, axis=1))
         )
+
+    def bond_count(self) -> int:
+        """The number of intact parallel bonds (0 without bondings or before formation)."""
+        return 0 if self.bonds is None else self.bonds.count()
 
     def contact_count(self) -> int:
         """Touching contacts summed over particles: a particle-particle pair counts twice
