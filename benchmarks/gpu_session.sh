@@ -9,6 +9,8 @@
 # profile (the default screw's step on the GPU, kernel by kernel), bedprofile (the same for the
 # 1M dense bed; LAYOUTS="particle_major slot_major" for both lists), pairtune (the pair kernel's register cap and
 # block size on the settled 1M bed: benchmarks/gpu_pair_tuning.py),
+# deterministic (Simulation(deterministic=True): two runs compared, the cost interleaved,
+# `warpscrew run --deterministic` timed, the GPU test: benchmarks/gpu_deterministic.py),
 # second (one simulated second of the default screw through `warpscrew run`, wall time;
 # SECOND_SETS, SECOND_TAG, SECOND_DURATION), rebuildcheck (rebuild steps as whole graphs against
 # head and tail graphs: benchmarks/gpu_rebuild_check.py), stability (default screw at 0.2 and 0.15 T_R), nbNN (notebook NN at the paper's size, run as
@@ -88,6 +90,24 @@ run_stage() {
         ncu --import "$OUT/ncu_$k.ncu-rep" --page source --csv > "$OUT/ncu_${k}_source.csv" 2>&1
         echo "ncu $kern:"; grep -E "Duration|Registers Per|Achieved Occupancy|Warp Cycles Per Issued|Executed Ipc A" "$OUT/ncu_${k}_details.txt" | head -8
       done ;;
+    deterministic)
+      # Simulation(deterministic=True): repeatability and cost in one process
+      # (benchmarks/gpu_deterministic.py; DET_ARGS), then `warpscrew run --duration
+      # DET_DURATION` without and with --deterministic, alternating, and the GPU test
+      python3 -m benchmarks.gpu_deterministic --device cuda:0 ${DET_ARGS:-} --out "$OUT/det.json" \
+        2>&1 | grep -v WARNING | tee "$OUT/det.log"
+      for flag in "" --deterministic; do  # compile both variants into the cache first
+        python3 -m warpscrew.cli run --device cuda:0 --duration 0.01 --quiet $flag > /dev/null 2>&1
+      done
+      for round in 1 2 3; do for flag in "" --deterministic; do
+        t0=$(date +%s.%N)
+        python3 -m warpscrew.cli run --device cuda:0 --duration "${DET_DURATION:-0.2}" --quiet --json \
+          $flag > "$OUT/detcli.json" 2> "$OUT/detcli.err"
+        rc=$?; t1=$(date +%s.%N)
+        python3 -c "import json,sys; d=json.load(open(sys.argv[1])); print('run ${flag:-(default)} round $round: rc $rc, process %.2f s, wall_time %.3f s, torque %.6f N m' % (float(sys.argv[3])-float(sys.argv[2]), d.get('wall_time',0), d.get('mean_torque',float('nan'))))" \
+          "$OUT/detcli.json" "$t0" "$t1" 2>&1 | tee -a "$OUT/detcli.txt" || tail -3 "$OUT/detcli.err"
+      done; done
+      python3 -m pytest -q -p no:cacheprovider tests/verification/test_deterministic.py 2>&1 | tail -5 ;;
     rebuildcheck)
       python3 -m benchmarks.gpu_rebuild_check --device cuda:0 --steps "${REBUILD_STEPS:-3000}" \
         --out "$OUT/rebuildcheck.json" 2>&1 | tee "$OUT/rebuildcheck.log" ;;
