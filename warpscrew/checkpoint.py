@@ -26,7 +26,7 @@ Resuming builds the Model from the embedded scene (deterministic), then overwrit
 array with the saved bits, so a CPU run continues bitwise identically. The neighbour list is
 restored, not rebuilt: a rebuild would re-order the contacts and change float sums.
 
-Files are written atomically: to ``PATH.tmp``, fsync, then ``os.replace``.
+Files are written atomically: to ``PATH.tmp``, fsync, ``os.replace``, then the folder fsynced.
 """
 
 from __future__ import annotations
@@ -93,7 +93,10 @@ def atomic_write(
     path: str | os.PathLike[str], write: typing.Callable[[typing.BinaryIO], None]
 ) -> None:
     """Call ``write(f)`` on ``PATH.tmp`` opened for binary writing, fsync, then rename over
-    ``path``: a reader sees the old file or the new one, never half of one."""
+    ``path`` and fsync the folder: a reader sees the old file or the new one, never half of
+    one, whatever point the process is killed at (tests/unit/test_faults.py kills it in the
+    middle of the data and between the fsync and the rename). A failed write (a full disk, the
+    file-size limit, a read-only folder) removes ``PATH.tmp`` and leaves ``path`` as it was."""
     path = os.fspath(path)
     tmp = path + ".tmp"
     try:
@@ -102,12 +105,28 @@ def atomic_write(
             f.flush()
             os.fsync(f.fileno())
         os.replace(tmp, path)
+        _fsync_folder(path)
     except BaseException:
         try:
             os.unlink(tmp)
         except OSError:
             pass
         raise
+
+
+def _fsync_folder(path: str) -> None:
+    """Make a rename in ``path``'s folder durable (POSIX; where a folder cannot be opened or
+    synced, as on Windows, the rename stands as the OS keeps it)."""
+    try:
+        fd = os.open(os.path.dirname(os.path.abspath(path)), os.O_RDONLY)
+    except OSError:
+        return
+    try:
+        os.fsync(fd)
+    except OSError:
+        pass
+    finally:
+        os.close(fd)
 
 
 def write_results_table(results: Any, path: str | os.PathLike[str]) -> None:
