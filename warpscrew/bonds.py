@@ -253,8 +253,8 @@ class BondSet:
             out[f"bond_{name}"] = getattr(self, name).numpy()
         return out
 
-    def load_arrays(self, arrays: dict[str, np.ndarray]) -> None:
-        """Restore :meth:`state_arrays` (the same device arrays refilled or reallocated)."""
+    def load_arrays(self, sim: Simulation, arrays: dict[str, np.ndarray]) -> None:
+        """Restore :meth:`state_arrays` (reallocated: the step graphs are dropped)."""
         self._allocate(
             np.asarray(arrays["bond_pair"]), np.asarray(arrays["bond_radius"]),
             np.asarray(arrays["bond_law"]),
@@ -262,6 +262,9 @@ class BondSet:
         for name in self.STATE:
             getattr(self, name).assign(np.asarray(arrays[f"bond_{name}"]))
         self.formed = bool(int(np.asarray(arrays["bond_formed"])[0]))
+        if hasattr(sim, "_step_graphs"):
+            sim._step_graphs.clear()
+            sim._step_graphs_seen.clear()
 
 
 def _close_pairs(x: np.ndarray, r: np.ndarray, scale: float, period: np.ndarray) -> np.ndarray:

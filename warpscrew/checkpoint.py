@@ -323,6 +323,9 @@ def save(sim: Simulation, path: str | os.PathLike[str]) -> None:
         arrays["results/speed_histogram"] = np.asarray(res.speed_histogram)
     if getattr(sim, "feed", None) is not None:  # open feed: active count, counters, rngs
         sim.feed.save_state(header, arrays)
+    if getattr(sim, "bonds", None) is not None:  # the bond list and its state (bonds.py)
+        for name, a in sim.bonds.state_arrays().items():
+            arrays[f"bonds/{name}"] = a
     blob = json.dumps(header, default=_json_default).encode()
     arrays["header"] = np.frombuffer(blob, dtype=np.uint8)
 
@@ -569,6 +572,9 @@ def load(
             f"(corrupt file)"
         )
     sim._set_particle_order(None if order is None else np.asarray(order, dtype=np.int32))
+    if sim.bonds is not None:  # the bond list as saved (formed or not, broken bonds kept)
+        names = [f"bond_{k}" for k in ("formed", "pair", "radius", "law", *sim.bonds.STATE)]
+        sim.bonds.load_arrays(sim, {k: _entry(arrays, f"bonds/{k}", p) for k in names})
     sort_meta = header.get("particle_sort")  # absent in checkpoints of earlier versions
     last = -1 if sort_meta is None else int(sort_meta["last_sort_step"])
     sim._last_sort_step = None if last < 0 else last

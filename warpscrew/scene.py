@@ -956,6 +956,13 @@ class Scene:
         for key in EXECUTION_SETTINGS:
             settings.pop(key, None)
         content["settings"] = settings
+        # fields that a scene without cohesion or bonds leaves at their defaults are left out,
+        # so such a scene keeps the hash it had before they existed (sweep rows, checkpoints)
+        if not content.get("bondings"):
+            content.pop("bondings", None)
+        for it in content.get("interactions", []):
+            if isinstance(it, dict) and it.get("cohesion_energy") == 0.0:
+                it.pop("cohesion_energy")
         blob = json.dumps(content, sort_keys=True, separators=(",", ":"), default=repr)
         return hashlib.sha256(blob.encode()).hexdigest()
 

@@ -1,0 +1,226 @@
+"""Parallel bonds (kernels/bonds.py, warpscrew/bonds.py) against closed forms (issue 34, item 1).
+
+A bond of radius r_b = lambda min(r_i, r_j) has A = pi r_b^2, I = pi r_b^4 / 4, J = pi r_b^4 / 2;
+axial stiffness k_n A, shear k_s A, bending k_n I, twisting k_s J (Potyondy & Cundall 2004).
+It breaks when sigma = -F_n / A + |M_b| r_b / I > sigma_c or tau = |F_s| / A + |M_t| r_b / J
+> tau_c. Strengths are met to within one step's load increment: the breaking tests set dt so
+that an increment is below 0.2 % of the strength.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+import warpscrew as ws
+
+RADIUS = 1.0e-3  # [m]
+DENSITY = 1500.0  # [kg/m^3]
+KN = 1.0e10  # normal stiffness per area [N/m^3]
+KS = 5.0e9  # shear stiffness per area [N/m^3]
+LAMBDA = 1.2  # bond radius ratio
+R_B = LAMBDA * RADIUS
+AREA = math.pi * R_B**2
+INERTIA = 0.25 * math.pi * R_B**4
+POLAR = 0.5 * math.pi * R_B**4
+MASS = DENSITY * 4.0 / 3.0 * math.pi * RADIUS**3
+M_STAR = 0.5 * MASS
+STRONG = 1.0e12  # [Pa] a strength never reached
+
+
+def bonded_pair(
+    *,
+    gap: float,
+    velocity=(0.0, 0.0, 0.0),
+    spin=(0.0, 0.0, 0.0),
+    normal_strength: float = STRONG,
+    shear_strength: float = STRONG,
+    dt: float | None = None,
+    precision: str = "float64",
+) -> ws.Simulation:
+    """Sphere 0 at the origin, sphere 1 above it at 2 R + gap, moving with -velocity/+velocity
+    and spinning -spin/+spin; no gravity, no walls."""
+    b = ws.SceneBuilder(gravity=(0.0, 0.0, 0.0))
+    b.add_material("s", youngs_modulus=1e8, poisson_ratio=0.3, density=DENSITY)
+    b.set_interaction("s", "s", restitution=0.5, friction=0.5)
+    b.set_bonding(
+        "s", "s", normal_stiffness_per_area=KN, shear_stiffness_per_area=KS,
+        normal_strength=normal_strength, shear_strength=shear_strength, radius_ratio=LAMBDA,
+    )  # fmt: skip
+    v, w = np.asarray(velocity), np.asarray(spin)
+    b.add_sphere(
+        position=(0, 0, 0), radius=RADIUS, material="s", velocity=tuple(-v),
+        angular_velocity=tuple(-w),
+    )  # fmt: skip
+    b.add_sphere(
+        position=(0, 0, 2 * RADIUS + gap), radius=RADIUS, material="s", velocity=tuple(v),
+        angular_velocity=tuple(w),
+    )  # fmt: skip
+    if dt is not None:
+        b.set_time_step(dt=dt)
+    b.set_settings(precision=precision)
+    return ws.Simulation(b.build(), device="cpu")
+
+
+def test_bond_forms_within_the_contact_radius_and_sets_the_time_step():
+    # contact radii lambda r touch: |d| <= lambda (r_i + r_j)
+    assert bonded_pair(gap=0.39 * RADIUS).bond_count() == 1
+    assert bonded_pair(gap=0.41 * RADIUS).bond_count() == 0
+    sim = bonded_pair(gap=0.1 * RADIUS)
+    # the automatic dt includes the bond: omega dt <= 0.3 for the axial mode at least
+    assert sim.dt * math.sqrt(KN * AREA / M_STAR) <= 0.3
+
+
+def test_two_bonded_spheres_not_touching_oscillate_at_the_bond_frequency():
+    # omega^2 = k_n A / m* (surfaces 0.1 R apart: no Hertz contact)
+    sim = bonded_pair(gap=0.1 * RADIUS, velocity=(0.0, 0.0, 1e-3))
+    gaps, overlap_max = [], -1.0
+    for _ in range(2000):
+        sim.step(1)
+        x = sim.positions()
+        gaps.append(x[1, 2] - x[0, 2])
+        overlap_max = max(overlap_max, 2 * RADIUS - gaps[-1])
+    assert overlap_max < 0.0 and sim.contact_count() == 0
+    g = np.asarray(gaps) - 2.1 * RADIUS  # the rest length is the formation distance
+    t = sim.dt * np.arange(1, len(g) + 1)
+    k = np.where(np.sign(g[:-1]) != np.sign(g[1:]))[0]
+    crossings = t[k] - g[k] * (t[k + 1] - t[k]) / (g[k + 1] - g[k])  # linear interpolation
+    period = 2.0 * (crossings[-1] - crossings[0]) / (len(crossings) - 1)
+    omega = math.sqrt(KN * AREA / M_STAR)
+    assert abs(2.0 * math.pi / period / omega - 1.0) < 1e-2
+
+
+def stress_history(sim: ws.Simulation, steps: int):
+    """Per step: (intact, F_n, |F_s|, M_t, |M_b|, axial extension) of bond 0."""
+    bd = sim.bonds
+    out = []
+    for _ in range(steps):
+        sim.step(1)
+        x = sim.positions()
+        out.append(
+            (
+                int(bd.intact.numpy()[0]),
+                float(bd.normal_force.numpy()[0]),
+                float(np.linalg.norm(bd.shear.numpy()[0])),
+                float(bd.twist.numpy()[0]),
+                float(np.linalg.norm(bd.bend.numpy()[0])),
+                float(x[1, 2] - x[0, 2]),
+            )
+        )
+        if not out[-1][0]:
+            break
+    return np.asarray(out)
+
+
+def fine_dt() -> float:
+    """dt for breaking tests: the largest load increment, the fastest mode's, omega dt
+    below 2e-3 of the strength's load at the speeds used (about 1.5 x the breaking speed)."""
+    return 1e-3 / math.sqrt(KN * AREA / M_STAR)
+
+
+def test_axial_stiffness_and_tensile_breaking_force():
+    sigma_c = 1.0e5
+    f_break = sigma_c * AREA  # closed form: the bond breaks at F_n = -sigma_c A
+    # enough kinetic energy to stretch it to F_break: m* v_rel^2 > F_break^2 / (k_n A)
+    v = 0.75 * f_break / math.sqrt(KN * AREA * M_STAR)
+    sim = bonded_pair(gap=0.0, velocity=(0.0, 0.0, v), normal_strength=sigma_c, dt=fine_dt())
+    h = stress_history(sim, 20000)
+    intact = h[h[:, 0] == 1]
+    # F_n = -k_n A (|d| - |d|_0) while intact (no Hertz force: the spheres part)
+    stretch = intact[:, 5] - 2.0 * RADIUS
+    assert np.allclose(intact[:, 1], -KN * AREA * stretch, rtol=1e-4, atol=1e-6 * f_break)
+    assert h[-1, 0] == 0 and sim.bond_count() == 0
+    assert abs(-intact[-1, 1] / f_break - 1.0) < 1e-2  # the last intact step's force
+
+
+def test_shear_breaking_force():
+    tau_c = 1.0e5
+    f_break = tau_c * AREA  # closed form: |F_s| = tau_c A (no twist: M_t = 0)
+    # twice the axial test's speed: the shear force spins the spheres, which takes part of the
+    # kinetic energy (at 0.75 x the pair reaches 0.8 tau_c A and swings back)
+    v = 1.5 * f_break / math.sqrt(KS * AREA * M_STAR)
+    sim = bonded_pair(gap=0.0, velocity=(v, 0.0, 0.0), shear_strength=tau_c, dt=fine_dt())
+    h = stress_history(sim, 20000)
+    intact = h[h[:, 0] == 1]
+    assert h[-1, 0] == 0
+    assert np.all(intact[:, 3] == 0.0)
+    assert abs(intact[-1, 2] / f_break - 1.0) < 1e-2
+
+
+def test_bending_breaking_moment():
+    sigma_c = 1.0e5
+    m_break = sigma_c * INERTIA / R_B  # closed form: |M_b| r_b / I = sigma_c
+    # opposite spins about x: no contact-point slip, pure bending; energy: I_p* w_rel^2 >
+    # M_break^2 / (k_n I), I_p* = 0.4 m R^2 / 2
+    ip = 0.2 * MASS * RADIUS**2
+    w = 0.75 * m_break / math.sqrt(KN * INERTIA * ip)
+    sim = bonded_pair(gap=0.0, spin=(w, 0.0, 0.0), normal_strength=sigma_c, dt=fine_dt())
+    h = stress_history(sim, 20000)
+    intact = h[h[:, 0] == 1]
+    assert h[-1, 0] == 0
+    assert np.max(intact[:, 2]) < 1e-6 * sigma_c * AREA  # no shear
+    assert abs(intact[-1, 4] / m_break - 1.0) < 1e-2
+
+
+def test_twisting_breaking_moment():
+    tau_c = 1.0e5
+    m_break = tau_c * POLAR / R_B  # closed form: |M_t| r_b / J = tau_c
+    ip = 0.2 * MASS * RADIUS**2
+    w = 0.75 * m_break / math.sqrt(KS * POLAR * ip)
+    sim = bonded_pair(gap=0.0, spin=(0.0, 0.0, w), shear_strength=tau_c, dt=fine_dt())
+    h = stress_history(sim, 20000)
+    intact = h[h[:, 0] == 1]
+    assert h[-1, 0] == 0
+    assert abs(abs(intact[-1, 3]) / m_break - 1.0) < 1e-2
+
+
+def test_bonds_survive_a_checkpoint_round_trip(tmp_path):
+    # a stretching bonded pair, saved mid-swing: resumed, it continues bitwise
+    sigma_c = 1.0e5
+    f_break = sigma_c * AREA
+    v = 0.75 * f_break / math.sqrt(KN * AREA * M_STAR)
+    sim = bonded_pair(gap=0.0, velocity=(0.0, 0.0, 0.3 * v), normal_strength=sigma_c)
+    sim.step(50)
+    path = str(tmp_path / "bonds.npz")
+    sim.save_checkpoint(path)
+    back = ws.Simulation.resume(path)
+    assert back.bond_count() == sim.bond_count() == 1
+    for name in ("normal_force", "shear", "twist", "bend", "intact", "pair"):
+        assert np.array_equal(getattr(back.bonds, name).numpy(), getattr(sim.bonds, name).numpy())
+    sim.step(200)
+    back.step(200)
+    assert np.array_equal(back.positions(), sim.positions())
+    assert np.array_equal(back.bonds.normal_force.numpy(), sim.bonds.normal_force.numpy())
+
+
+def test_bonds_form_at_the_formation_time():
+    b = ws.SceneBuilder(gravity=(0.0, 0.0, 0.0))
+    b.add_material("s", youngs_modulus=1e8, poisson_ratio=0.3, density=DENSITY)
+    b.set_interaction("s", "s", restitution=0.5, friction=0.5)
+    b.set_bonding(
+        "s", "s", normal_stiffness_per_area=KN, shear_stiffness_per_area=KS,
+        normal_strength=STRONG, shear_strength=STRONG, formation_time=1e-4,
+    )  # fmt: skip
+    b.add_sphere(position=(0, 0, 0), radius=RADIUS, material="s")
+    b.add_sphere(position=(0, 0, 2 * RADIUS), radius=RADIUS, material="s")
+    sim = ws.Simulation(b.build(), device="cpu")
+    assert sim.bond_count() == 0
+    while sim.time < 1e-4 - 0.5 * sim.dt:
+        sim.step(1)
+    assert sim.bond_count() == 0
+    sim.step(1)
+    assert sim.bond_count() == 1
+
+
+def test_bad_bonding_values_are_refused():
+    b = ws.SceneBuilder()
+    b.add_material("s", youngs_modulus=1e8, poisson_ratio=0.3, density=DENSITY)
+    b.set_interaction("s", "s", restitution=0.5, friction=0.5)
+    b.set_bonding(
+        "s", "s", normal_stiffness_per_area=-1.0, shear_stiffness_per_area=KS,
+        normal_strength=1.0, shear_strength=1.0,
+    )  # fmt: skip
+    with pytest.raises(ws.SceneError, match="normal_stiffness_per_area"):
+        b.build()
