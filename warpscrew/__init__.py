@@ -42,8 +42,6 @@ def _version() -> str:
         return "0+unknown"
 
 
-__version__ = _version()
-
 __all__ = [
     "CapacityError",
     "CheckpointError",
@@ -78,6 +76,9 @@ def load_scene(path_or_name: str, **kwargs: Any) -> Scene:
 
 def __getattr__(name: str) -> Any:
     # Simulation imports Warp; keep `import warpscrew` light for scene work and the CLI.
+    if name == "__version__":  # read from the package metadata once asked (0.1 s)
+        value = globals()["__version__"] = _version()
+        return value
     if name == "Simulation":
         from .simulation import Simulation
 

@@ -335,7 +335,42 @@ def cmd_run(args: argparse.Namespace) -> int:
     return 0
 
 
-def build_parser() -> argparse.ArgumentParser:
+class _VersionAction(argparse.Action):
+    """``--version``: the versions are looked up only when asked for."""
+
+    def __init__(self, option_strings: list[str], dest: str, **kwargs: Any) -> None:
+        super().__init__(option_strings, dest, nargs=0, default=argparse.SUPPRESS, **kwargs)
+
+    def __call__(self, parser: argparse.ArgumentParser, *args: Any, **kwargs: Any) -> None:
+        from .cli_info import version_text
+
+        print(version_text())
+        parser.exit()
+
+
+#: the subcommands defined in this module (their parsers need no other module's import)
+_OWN_COMMANDS = ("run", "scenes", "keys", "compile")
+
+
+def _command_of(argv: list[str]) -> str | None:
+    """The subcommand in ``argv`` (the first word that is not an option or --log-level's
+    value), or None."""
+    skip = False
+    for word in argv:
+        if skip:
+            skip = False
+        elif word == "--log-level":
+            skip = True
+        elif not word.startswith("-"):
+            return word
+    return None
+
+
+def build_parser(argv: list[str] | None = None) -> argparse.ArgumentParser:
+    """The command-line parser. With ``argv`` of one of this module's own subcommands
+    (``run``, ``scenes``, ``keys``, ``compile``), the other subcommands' parsers are left out:
+    building them imports their modules (the analytic model, the sweep, the trade-off study),
+    a tenth of a second of a short run's start-up."""
     parser = argparse.ArgumentParser(
         prog="warpscrew",
         description="DEM of screw conveyors with flexible fibre blades, on NVIDIA Warp.",
@@ -363,8 +398,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     parser.add_argument(
         "--version",
-        action="version",
-        version=_version_text(),
+        action=_VersionAction,
         help="print warpscrew's, Warp's and Python's versions and exit",
     )
     sub = parser.add_subparsers(dest="command", required=True)
@@ -459,6 +493,11 @@ def build_parser() -> argparse.ArgumentParser:
     )
     run.set_defaults(func=cmd_run)
 
+    from .cli_info import add_info_parsers
+
+    add_info_parsers(sub)  # scenes, keys, compile
+    if argv is not None and _command_of(argv) in _OWN_COMMANDS:
+        return parser
     try:
         from .analytic.cli import add_model_parser
     except ImportError:  # pragma: no cover - the analytic package ships with warpscrew
@@ -471,16 +510,7 @@ def build_parser() -> argparse.ArgumentParser:
     from .sweep import add_sweep_parser
 
     add_sweep_parser(sub)  # noqa: E702, I001
-    from .cli_info import add_info_parsers
-
-    add_info_parsers(sub)  # scenes, keys, compile
     return parser
-
-
-def _version_text() -> str:
-    from .cli_info import version_text
-
-    return version_text()
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -488,7 +518,9 @@ def main(argv: list[str] | None = None) -> int:
 
     from .cli_console import configure_logging, level_from_args, warnings_to_log
 
-    parser = build_parser()
+    if argv is None:
+        argv = sys.argv[1:]
+    parser = build_parser(argv)
     args = parser.parse_args(argv)
     configure_logging(level_from_args(args))
     if not args.debug:

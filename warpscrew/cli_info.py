@@ -234,7 +234,10 @@ def cmd_compile(args: argparse.Namespace) -> int:
     if overrides:
         scene = scene.with_overrides(overrides)
     start = time.perf_counter()
+    from .cli import _start_warp
     from .simulation import Simulation
+
+    _start_warp(args.device)  # quiet start-up, each compiled module announced
 
     sim = Simulation(scene, device=args.device, deterministic=args.deterministic)
     sim.run(duration=sim.dt, progress=False)
