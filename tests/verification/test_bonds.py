@@ -224,3 +224,85 @@ def test_bad_bonding_values_are_refused():
     )  # fmt: skip
     with pytest.raises(ws.SceneError, match="normal_stiffness_per_area"):
         b.build()
+
+
+def cantilever_deflection(loads, x, c, kb, ks):
+    """Tip deflection of a chain of rigid spheres joined by springs in series (closed form):
+    loads P_i [N] at the sphere centres x_i [m], joints (bonds) at the contact points c_k [m]
+    from the clamp side, rotational stiffness kb = k_n I [N m], shear stiffness ks = k_s A
+    [N/m]. Joint k carries V_k = sum_{i >= k} P_i and M_k = sum_{i >= k} P_i (x_i - c_k); its
+    rotation M_k / kb turns everything beyond it about c_k and its slip V_k / ks moves it:
+        w_tip = sum_k M_k (x_tip - c_k) / kb + sum_k V_k / ks."""
+    loads, x, c = map(np.asarray, (loads, x, c))
+    w = 0.0
+    for k in range(len(c)):
+        v_k = loads[k:].sum()
+        m_k = (loads[k:] * (x[k:] - c[k])).sum()
+        w += m_k * (x[-1] - c[k]) / kb + v_k / ks
+    return w
+
+
+def test_bonded_cantilever_deflects_as_a_discrete_beam():
+    # Two cantilevers of N bonded spheres (radius R, the tip sphere 4 x heavier) either side of
+    # a heavy anchor sphere (radius 2 R) resting on a floor: by symmetry the anchor neither
+    # turns nor moves sideways, so each beam is clamped at its first bond. Under gravity the
+    # undamped beam swings about its static shape; the tip's mean deflection over whole periods
+    # is the static one, compared with the springs-in-series closed form (within 2 %), and
+    # that, for a tip load, with the equivalent continuous beam (below)
+    n = 6
+    rho_anchor, rho_tip = 1.0e3 * DENSITY, 4.0 * DENSITY
+    b = ws.SceneBuilder(gravity=(0.0, 0.0, -1.0))  # g set below, once the closed form is known
+    mats = {"s": DENSITY, "tip": rho_tip, "anchor": rho_anchor}
+    for name, rho in mats.items():
+        b.add_material(name, youngs_modulus=1e8, poisson_ratio=0.3, density=rho)
+    b.add_material("floor", youngs_modulus=1e9, poisson_ratio=0.3, density=DENSITY)
+    names = [*mats, "floor"]
+    for i, a in enumerate(names):
+        for c_ in names[i:]:
+            b.set_interaction(a, c_, restitution=0.5, friction=0.5)
+    for a, c_ in (("s", "s"), ("s", "tip"), ("s", "anchor")):
+        b.set_bonding(
+            a, c_, normal_stiffness_per_area=KN, shear_stiffness_per_area=KS,
+            normal_strength=STRONG, shear_strength=STRONG, radius_ratio=LAMBDA,
+        )  # fmt: skip
+    m, m_tip = MASS, 4.0 * MASS
+    x = np.array([3.0 * RADIUS + 2.0 * RADIUS * k for k in range(n)])  # centres from the anchor
+    c = np.array([2.0 * RADIUS + 2.0 * RADIUS * k for k in range(n)])  # joints
+    per_g = np.array([m] * (n - 1) + [m_tip])
+    kb, ks = KN * INERTIA, KS * AREA
+    g = 0.02 * RADIUS / cantilever_deflection(per_g, x, c, kb, ks)  # tip deflection 0.02 R
+    expected = cantilever_deflection(per_g * g, x, c, kb, ks)
+    # the anchor seated at its Hertz overlap under the whole weight (no initial bounce)
+    m_anchor = rho_anchor * 4.0 / 3.0 * math.pi * (2.0 * RADIUS) ** 3
+    weight = g * (m_anchor + 2.0 * per_g.sum())
+    e_star = 1.0 / ((1 - 0.09) / 1e8 + (1 - 0.09) / 1e9)
+    seat = (weight / (4.0 / 3.0 * e_star * math.sqrt(2.0 * RADIUS))) ** (2.0 / 3.0)
+    z = 2.0 * RADIUS - seat
+    b.add_sphere(position=(0, 0, z), radius=2.0 * RADIUS, material="anchor")
+    for side in (-1.0, 1.0):
+        for k in range(n):
+            b.add_sphere(
+                position=(side * x[k], 0, z), radius=RADIUS, material="tip" if k == n - 1 else "s"
+            )
+    b.add_plane(point=(0, 0, 0), normal=(0, 0, 1), material="floor")
+    b.set_settings(precision="float64")
+    sc = b.build().with_overrides({"gravity": (0.0, 0.0, -g)})
+    sim = ws.Simulation(sc, device="cpu")
+    assert sim.bond_count() == 2 * n
+    omega = math.sqrt(3.0 * kb * 2.0 * RADIUS / (x[-1] - c[0]) ** 3 / (m_tip + 0.24 * n * m))
+    steps = int(12 * 2.0 * math.pi / omega / sim.dt)
+    tip = np.empty(steps)
+    for s in range(steps):
+        sim.step(1)
+        p = sim.positions()
+        tip[s] = p[0, 2] - 0.5 * (p[n, 2] + p[2 * n, 2])  # below the anchor's centre
+    peaks = [s for s in range(1, steps - 1) if tip[s] >= tip[s - 1] and tip[s] > tip[s + 1]]
+    mean = tip[peaks[0] : peaks[-1]].mean()  # whole periods of the first mode
+    assert abs(mean / expected - 1.0) < 2e-2
+    # the equivalent continuous beam of a tip load: each bond owns one spacing 2 R, so the
+    # beam is L = 2 R N long (clamped half a spacing inside the anchor), E I = k_n I 2 R,
+    # G A = k_s A 2 R: w = P L^3 / (3 E I) + P L / (G A) (Timoshenko), within 1 % at N = 6
+    # (the chain's joints sit at the bond spacing's ends: -0.68 % at N = 6, -0.25 % at 10)
+    length, ei, ga = 2.0 * RADIUS * n, kb * 2.0 * RADIUS, ks * 2.0 * RADIUS
+    unit = cantilever_deflection([0.0] * (n - 1) + [1.0], x, c, kb, ks)
+    assert abs(unit / (length**3 / (3.0 * ei) + length / ga) - 1.0) < 1e-2
