@@ -15,7 +15,8 @@ sum(m v.a) / L, the exact mean flux through any cross-section; otherwise = ``mas
 ``fibre_node_speed_max`` [m/s]: the largest speed at the frame. The energy ledger
 (``settings.energy_ledger``, warpscrew/energy.py) adds the ``energy_*`` series [J] and the
 peak speeds over every step since the previous frame, ``particle_speed_peak`` and
-``fibre_node_speed_peak`` [m/s]; ``Results.meta["units"]`` gives the unit of each.
+``fibre_node_speed_peak`` [m/s]; a scene with ``bondings`` adds ``bond_count`` [-] (intact
+parallel bonds, warpscrew/bonds.py); ``Results.meta["units"]`` gives the unit of each.
 
 Cadence (:meth:`Probes.frame_due`, a function of the step number alone, so a resumed run keeps
 it): a frame at t = 0 (the initial state, taken before the first step), then frame k at the
@@ -279,6 +280,8 @@ class Probes:
             values["fibre_node_speed_max"] = float(np.sqrt((nodes_v * nodes_v).sum(1).max()))
         if getattr(sim, "energy", None) is not None:  # settings.energy_ledger
             values.update(sim.energy.values())
+        if getattr(sim, "bonds", None) is not None:  # intact parallel bonds
+            values["bond_count"] = float(sim.bond_count())
         if sim.screw is not None:
             omega = sim.screw.omega_at(sim.time)
             # report the torque in the sense of rotation, so that a resisting load is positive

@@ -306,3 +306,13 @@ def test_bonded_cantilever_deflects_as_a_discrete_beam():
     length, ei, ga = 2.0 * RADIUS * n, kb * 2.0 * RADIUS, ks * 2.0 * RADIUS
     unit = cantilever_deflection([0.0] * (n - 1) + [1.0], x, c, kb, ks)
     assert abs(unit / (length**3 / (3.0 * ei) + length / ga) - 1.0) < 1e-2
+
+
+def test_bond_count_is_a_probe():
+    # a pulled pair breaks: the series holds 1 at t = 0 and 0 at the end
+    sigma_c = 1.0e5
+    v = 0.75 * sigma_c * AREA / math.sqrt(KN * AREA * M_STAR)
+    sim = bonded_pair(gap=0.0, velocity=(0.0, 0.0, v), normal_strength=sigma_c)
+    sim.run(duration=2e-4)
+    counts = sim.results.series["bond_count"]
+    assert counts[0] == 1.0 and counts[-1] == 0.0 == sim.bond_count()
