@@ -55,6 +55,35 @@ SUMMARY_SERIES = (
     "inlet_mass_flow",
     "outlet_mass_flow",
 )
+#: the unit of every probe series (:class:`Results`; "" for counts and ratios); the energy
+#: ledger's series are in warpscrew.energy.UNITS, which ``Results.units`` merges
+SERIES_UNITS: dict[str, str] = {
+    "time": "s",
+    "kinetic_energy": "J",
+    "contact_count": "",
+    "drive_torque": "N m",
+    "power": "W",
+    "mass_flow": "kg/s",
+    "mass_flow_plane": "kg/s",
+    "mean_axial_velocity": "m/s",
+    "mean_speed": "m/s",
+    "fill_level": "",
+    "shaft_angle": "rad",
+    "feed_inserted_mass": "kg",
+    "feed_removed_mass": "kg",
+    "feed_system_mass": "kg",
+    "feed_inserted_count": "",
+    "feed_removed_count": "",
+    "particle_count": "",
+    "inlet_mass_flow": "kg/s",
+    "outlet_mass_flow": "kg/s",
+    "particle_speed_max": "m/s",
+    "fibre_node_speed_max": "m/s",
+    "particle_speed_peak": "m/s",
+    "fibre_node_speed_peak": "m/s",
+    "bond_count": "",
+}
+
 #: the summary key of a series' steady-part mean where it is not ``mean_<series>``: one key
 #: per quantity (``mean_torque`` is the public contract's name for the drive torque)
 SUMMARY_NAMES = {
@@ -116,6 +145,50 @@ class Results:
 
     def keys(self) -> list[str]:
         return list(self.series)
+
+    @property
+    def units(self) -> dict[str, str]:
+        """The unit of each series held (:data:`SERIES_UNITS`, the energy ledger's, and
+        ``meta["units"]``); "" for counts and ratios."""
+        from .energy import UNITS as ENERGY_UNITS
+
+        known = {**SERIES_UNITS, **ENERGY_UNITS, **self.meta.get("units", {})}
+        return {k: known.get(k, "") for k in self.series}
+
+    def to_arrow(self) -> Any:
+        """The series as a ``pyarrow.Table`` (one float64 column per series, one row per
+        frame), each field's unit in its metadata (``unit``) and all of them, with the run's
+        metadata (scene, device, dt, ...), as JSON in the schema metadata
+        (``warpscrew.units``, ``warpscrew.meta``). Needs pyarrow (``warpscrew[ray]`` or
+        ``pip install pyarrow``)."""
+        import json
+
+        import pyarrow as pa
+
+        units = self.units
+        fields = [
+            pa.field(k, pa.float64(), metadata={"unit": units[k]} if units[k] else None)
+            for k in self.series
+        ]
+        schema = pa.schema(
+            fields,
+            metadata={
+                "warpscrew.units": json.dumps(units),
+                "warpscrew.meta": json.dumps(self.meta, default=str),
+            },
+        )
+        return pa.Table.from_arrays([pa.array(self[k]) for k in self.series], schema=schema)
+
+    def to_pandas(self) -> Any:
+        """The series as a ``pandas.DataFrame`` (a column per series, a row per frame), the
+        units in ``df.attrs["units"]`` and the run's metadata in ``df.attrs["meta"]``. Needs
+        pandas (``pip install 'warpscrew[pandas]'``)."""
+        import pandas as pd
+
+        df = pd.DataFrame({k: self[k] for k in self.series})
+        df.attrs["units"] = self.units
+        df.attrs["meta"] = dict(self.meta)
+        return df
 
     def append(self, values: dict[str, float]) -> None:
         for k, v in values.items():

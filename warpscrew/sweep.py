@@ -361,9 +361,44 @@ def _write_parquet(path: str, rows: Sequence[dict[str, Any]], cols: Sequence[str
         import pyarrow.parquet as pq
     except ImportError:
         return False
-    table = pa.table({c: _arrow_column([row.get(c) for row in rows]) for c in cols})
+    arrays = [_arrow_column([row.get(c) for row in rows]) for c in cols]
+    units = {c: column_unit(c) for c in cols}
+    fields = [
+        pa.field(c, a.type, metadata={"unit": units[c]} if units[c] else None)
+        for c, a in zip(cols, arrays)
+    ]
+    # the units also as one JSON map in the schema (readers that drop field metadata keep it)
+    schema = pa.schema(fields, metadata={"warpscrew.units": json.dumps(units)})
+    table = pa.Table.from_arrays(arrays, schema=schema)
     _atomic_write(path, lambda tmp: pq.write_table(table, tmp))
     return True
+
+
+#: the columns in seconds that are not summary keys (Unix times for started_at/finished_at)
+_SECONDS_COLUMNS = ("duration", "wall_time", "task_time", "started_at", "finished_at")
+
+
+def column_unit(column: str) -> str:
+    """The unit of a results or summary column: a summary key's
+    (:data:`warpscrew.probes.SUMMARY_UNITS`, also for its ``_mean`` and ``_std`` over
+    repeats), a swept key's (:func:`parameter_unit`), ``s`` for the times; "" for names,
+    counts and ratios."""
+    from .probes import SUMMARY_UNITS
+
+    for suffix in ("_mean", "_std"):
+        if column.endswith(suffix) and column[: -len(suffix)] in (
+            *SUMMARY_UNITS,
+            *_SECONDS_COLUMNS,
+        ):
+            column = column[: -len(suffix)]
+    if column in _SECONDS_COLUMNS:
+        return "s"
+    if column in SUMMARY_UNITS:
+        return SUMMARY_UNITS[column]
+    if "." in column:
+        unit = parameter_unit(column)
+        return "" if unit == "-" else unit
+    return ""
 
 
 class ResultStore:
