@@ -122,6 +122,8 @@ def _entities(scene: Any) -> Iterator[tuple[str, Any]]:
         yield f"materials.{m.name}.", m
     for it in scene.interactions:
         yield f"interactions.{it.material_a}/{it.material_b}.", it
+    for bd in scene.bondings:
+        yield f"bonding.{bd.material_a}/{bd.material_b}.", bd
     for head in ("planes", "tubes", "shafts", "fills", "fibres"):
         for i, item in enumerate(getattr(scene, head)):
             yield f"{head}.{getattr(item, 'name', i)}.", item

@@ -41,6 +41,7 @@ import numpy as np
 
 from .errors import SceneError
 from .scene import (
+    Bonding,
     Fibre,
     Interaction,
     Material,
@@ -66,6 +67,8 @@ _LEN = (1, 0)  # m, m/s, m/s^2: only the length unit differs between stages
 _DENSITY = (-3, 1)  # kg/m^3
 _STRESS = (-1, 1)  # Pa = kg/(m s^2)
 _MASS_RATE = (0, 1)  # kg/s
+_SURFACE_ENERGY = (0, 1)  # J/m^2 = kg/s^2
+_STIFFNESS_PER_AREA = (-2, 1)  # N/m^3 = kg/(m^2 s^2)
 
 # (dataclass field, attribute name without namespace, USD type, dimension). USD types:
 # "double", "double?" (optional: absent = None), "int", "bool", "token", "token?" (optional),
@@ -80,6 +83,18 @@ _INTERACTION_FIELDS: tuple[_FieldSpec, ...] = (
     ("restitution", "restitution", "double", _ONE),
     ("friction", "friction", "double", _ONE),
     ("rolling_friction", "rollingFriction", "double", _ONE),
+)
+# written only where non-zero, so scenes without cohesion keep their files
+_INTERACTION_COHESION: tuple[_FieldSpec, ...] = (
+    ("cohesion_energy", "cohesionEnergy", "double", _SURFACE_ENERGY),
+)
+_BONDING_FIELDS: tuple[_FieldSpec, ...] = (
+    ("normal_stiffness_per_area", "normalStiffnessPerArea", "double", _STIFFNESS_PER_AREA),
+    ("shear_stiffness_per_area", "shearStiffnessPerArea", "double", _STIFFNESS_PER_AREA),
+    ("normal_strength", "normalStrength", "double", _STRESS),
+    ("shear_strength", "shearStrength", "double", _STRESS),
+    ("radius_ratio", "radiusRatio", "double", _ONE),
+    ("formation_time", "formationTime", "double", _ONE),
 )
 _SCREW_FIELDS: tuple[_FieldSpec, ...] = (
     ("tube_diameter", "tubeDiameter", "double", _LEN),
@@ -385,6 +400,22 @@ def _build_stage(scene: Scene) -> Any:
             [mat_prims[it.material_b].GetPath()]
         )
         _set_fields(ip, it, _INTERACTION_FIELDS)
+        if it.cohesion_energy != 0.0:
+            _set_fields(ip, it, _INTERACTION_COHESION)
+    if scene.bondings:  # parallel bonds (warpscrew/bonds.py); no scope without any
+        UsdGeom.Scope.Define(stage, "/World/Bondings")
+        names = _Names()
+        for bd in scene.bondings:
+            bp = UsdGeom.Scope.Define(
+                stage, f"/World/Bondings/{names(bd.material_a + '__' + bd.material_b)}"
+            ).GetPrim()
+            bp.CreateRelationship(NS + "materialA", custom=True).SetTargets(
+                [mat_prims[bd.material_a].GetPath()]
+            )
+            bp.CreateRelationship(NS + "materialB", custom=True).SetTargets(
+                [mat_prims[bd.material_b].GetPath()]
+            )
+            _set_fields(bp, bd, _BONDING_FIELDS)
 
     # spheres: one Points prim per run of consecutive spheres of one material ---------------
     sph = scene.spheres
@@ -1331,13 +1362,25 @@ class _Reader:
             it = self.fields(
                 ip,
                 Interaction,
-                _INTERACTION_FIELDS,
+                _INTERACTION_FIELDS + _INTERACTION_COHESION,
                 material_a=self.material_ref(ip, NS + "materialA"),
                 material_b=self.material_ref(ip, NS + "materialB"),
             )
             self.check_unknown(ip)
             interactions.append(it)
         kw["interactions"] = tuple(interactions)
+        bondings = []
+        for bp in self.children(world, "Bondings", "Scope"):
+            bd = self.fields(
+                bp,
+                Bonding,
+                _BONDING_FIELDS,
+                material_a=self.material_ref(bp, NS + "materialA"),
+                material_b=self.material_ref(bp, NS + "materialB"),
+            )
+            self.check_unknown(bp)
+            bondings.append(bd)
+        kw["bondings"] = tuple(bondings)
         kw["spheres"] = self.read_spheres(world)
         kw["planes"] = tuple(self.read_plane(p) for p in self.children(world, "Planes", "Plane"))
         kw["tubes"] = tuple(
