@@ -3,6 +3,7 @@
     python -m benchmarks.stress_threads                    # 20 repeats + the pattern runs
     python -m benchmarks.stress_threads --repeats 8 --pattern-iterations 0
     python -m benchmarks.stress_threads --only pattern --pattern-iterations 2000
+    python -m benchmarks.stress_threads --only hammer
 
 Not part of the default test run. It repeats tests/verification/test_step_graphs.py and
 tests/verification/test_threads.py ``--repeats`` times in all (default 20), spread over
@@ -165,7 +166,7 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--repeats", type=int, default=20, help="test-file repeats in all")
     parser.add_argument("--pattern-iterations", type=int, default=300)
-    parser.add_argument("--only", choices=["tests", "pattern"], default=None)
+    parser.add_argument("--only", choices=["tests", "pattern", "hammer"], default=None)
     parser.add_argument("--timeout", type=float, default=900.0, help="per child [s]")
     args = parser.parse_args(argv)
 
@@ -211,15 +212,21 @@ def main(argv: list[str] | None = None) -> int:
                 record("one_process", threads, in_one, rc, wall, log)
                 runs[-1]["repeats_finished"] = done
 
-    if args.only in (None, "pattern") and args.pattern_iterations > 0:
+    if args.only != "tests" and args.pattern_iterations > 0:
         for name, source in (("pattern", PATTERN), ("hammer", HAMMER)):
+            if args.only not in (None, name):
+                continue
             for threads in THREADS:
                 env = {**os.environ, "PYTHONUNBUFFERED": "1"}
                 log = out_dir / f"{name}_t{threads}.log"
-                code = textwrap.dedent(
-                    source.format(threads=threads, iterations=args.pattern_iterations)
+                # a file, not ``-c``: Warp reads a kernel's source from its file
+                script = out_dir / f"{name}_t{threads}.py"
+                script.write_text(
+                    textwrap.dedent(
+                        source.format(threads=threads, iterations=args.pattern_iterations)
+                    )
                 )
-                cmd = [python, "-X", "faulthandler", "-c", code]
+                cmd = [python, "-X", "faulthandler", str(script)]
                 rc, wall = _run(cmd, env, log, args.timeout)
                 record(name, threads, args.pattern_iterations, rc, wall, log)
 
