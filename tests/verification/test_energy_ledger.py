@@ -211,17 +211,24 @@ def test_default_screw_short_cpu_run_balances():
         overrides={"settings.energy_ledger": True, "fills.0.count": 300,
                    **RESTITUTION_WITHIN_1_PERCENT},
     )  # fmt: skip
-    _sim, res = run(scene, 0.002)
+    sim, res = run(scene, 0.002)
     assert_balance(res)
+    # the fibres' tube reaches a fibre length past both ends of the periodic section (a tip
+    # bending past an end stays on the wall: docs/energy.md "Fibre-node speeds")
+    tube, fibre_tube = sim.screw.tube, sim.fibres.system.tube
+    reach = max(f.length for f in sim.fibres.fibre_specs)
+    assert fibre_tube.length == pytest.approx(tube.length + 2.0 * reach)
+    axial = np.dot(np.subtract(fibre_tube.origin, tube.origin), tube.axis)
+    assert axial == pytest.approx(-reach)
 
 
 def test_residual_at_the_scene_dt_is_reported():
     """At the drop scene's own dt (restitution within its 5 %) the residual is reported and
-    small against the input: 0.28 % (docs/energy.md), of which the float32 velocities'
-    rounding ``energy_rounding`` and the Hertz spring's discrete work ``energy_hertz_work``
-    account for all but rounding."""
+    small against the input: 0.2 % over the fall, the impact and the rebound (docs/energy.md),
+    of which the float32 velocities' rounding ``energy_rounding`` and the Hertz spring's
+    discrete work ``energy_hertz_work`` account for all but rounding."""
     scene = ws.load_scene("drop", overrides={"settings.energy_ledger": True})
-    _sim, res = run(scene, 0.3)
+    _sim, res = run(scene, 0.2)
     r = ledger_report(res)
     assert r["energy_residual_fraction"] < 0.01
     # residual = -(Hertz elastic work + its potential's change) - rounding
