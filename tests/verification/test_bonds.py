@@ -316,3 +316,27 @@ def test_bond_count_is_a_probe():
     sim.run(duration=2e-4)
     counts = sim.results.series["bond_count"]
     assert counts[0] == 1.0 and counts[-1] == 0.0 == sim.bond_count()
+
+
+def test_cohesion_and_bonds_survive_usd_and_overrides(tmp_path):
+    b = ws.SceneBuilder(gravity=(0.0, 0.0, -9.81))
+    b.add_material("s", youngs_modulus=1e8, poisson_ratio=0.3, density=DENSITY)
+    b.set_interaction("s", "s", restitution=0.5, friction=0.5, cohesion_energy=0.05)
+    b.set_bonding(
+        "s", "s", normal_stiffness_per_area=KN, shear_stiffness_per_area=KS,
+        normal_strength=1e6, shear_strength=2e6, radius_ratio=0.8, formation_time=0.01,
+    )  # fmt: skip
+    b.add_sphere(position=(0, 0, RADIUS), radius=RADIUS, material="s")
+    b.add_plane(point=(0, 0, 0), normal=(0, 0, 1), material="s")
+    scene = b.build()
+    for ext in ("usda", "usdc"):
+        path = str(tmp_path / f"s.{ext}")
+        scene.save(path)
+        assert ws.load_scene(path) == scene
+    over = scene.with_overrides(
+        {"interactions.s/s.cohesion_energy": "0.1", "bonding.s/s.normal_strength": "5e5"}
+    )
+    assert over.interactions[0].cohesion_energy == 0.1
+    assert over.bondings[0].normal_strength == 5e5
+    with pytest.raises(ws.SceneError, match="bonding.s/s|normal_strength"):
+        scene.with_overrides({"bonding.s/s.normal_strength": -1.0})
