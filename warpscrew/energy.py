@@ -1,11 +1,12 @@
 """The energy ledger (``settings.energy_ledger``): where a run's energy comes from and goes.
 
-Off by default, and then nothing of it is compiled or launched. On, the contact kernels are
-built in their ledger variants (kernels/particle_contact.py, particle_pairs.py,
-fibre_coupling.py), which split every contact force into its parts, and
-kernels/energy.py turns the parts into work with the integrator's own velocities; the
-fibres advance through the ledger's fibre kernel (kernels/energy.py ``fibre_advance_ledger``),
-the per-fibre advance with the work of each of its loads summed over the inner steps. The
+Off by default, and then nothing of it is compiled or launched. On, the wall and pair kernels
+are built in their ledger variants (kernels/particle_contact.py, particle_pairs.py), which
+split every contact force into its parts, and kernels/energy.py turns the parts into work with
+the integrator's own velocities; the fibres advance through kernels/energy_fibre.py
+``fibre_advance_ledger``, the per-fibre advance with the work of each of its loads summed over
+the inner steps, and ``particle_fibre_ledger_kernel`` evaluates the particle-fibre contacts of
+each coupling again to split them (kernels/fibre_coupling.py is left as it is). The
 ledger runs the simple paths: the one-pass (gather) pair kernel, not the CPU's batched pass;
 walls and pairs in two launches, not fused; the second half kick of every step launched on
 its own (no kick fusion); one CPU thread (its float64 sums are atomics).
