@@ -423,7 +423,9 @@ class Probes:
         numbers (a resumed run's trajectory starts at the checkpoint's frame)."""
         from .usd_export import UsdTrajectoryWriter
 
-        self.usd_writer = UsdTrajectoryWriter(path, self.sim.scene, first_frame=self.frame)
+        self.usd_writer = UsdTrajectoryWriter(
+            path, self.sim.scene, first_frame=self.frame, walls=self.sim.wall_geometry()
+        )
 
     def _log_sinks(self, values: dict[str, float] | None, v: np.ndarray) -> None:
         sim = self.sim
@@ -444,7 +446,13 @@ class Probes:
                 scalars=scalars,
             )
         if self.usd_writer is not None:
-            self.usd_writer.write_frame(sim.time, x, sim.model.init.radius, fibre_nodes=nodes)
+            self.usd_writer.write_frame(
+                sim.time,
+                x,
+                sim.model.init.radius,
+                fibre_nodes=nodes,
+                shaft_angle=sim.screw.angle_at(sim.time) if sim.screw is not None else None,
+            )
 
     def flush(self) -> None:
         if self.recorder is not None:

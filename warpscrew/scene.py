@@ -11,6 +11,7 @@ Everything is SI (m, kg, s, N, Pa, rad/s) except where a field name says otherwi
 from __future__ import annotations
 
 import dataclasses
+import functools
 import hashlib
 import json
 import math
@@ -938,7 +939,13 @@ class Scene:
 
         def conv(x: Any) -> Any:
             if dataclasses.is_dataclass(x) and not isinstance(x, type):
-                return {f.name: conv(getattr(x, f.name)) for f in dataclasses.fields(x)}
+                floats = _float_fields(type(x))
+                return {
+                    f.name: conv(
+                        _as_float(getattr(x, f.name)) if f.name in floats else getattr(x, f.name)
+                    )
+                    for f in dataclasses.fields(x)
+                }
             if isinstance(x, np.ndarray):
                 return x.tolist()
             if isinstance(x, (list, tuple)):
@@ -985,6 +992,33 @@ class Scene:
         from .usd_io import save_scene
 
         save_scene(self, path)
+
+
+def _as_float(value: Any) -> Any:
+    """An int given for a float field (a builder's ``radius=1``) as the float a file stores
+    (``1.0``), element-wise for a vector; anything else unchanged."""
+    if isinstance(value, (int, np.integer)) and not isinstance(value, bool):
+        return float(value)
+    if isinstance(value, tuple):
+        return tuple(_as_float(v) for v in value)
+    return value
+
+
+@functools.cache
+def _float_fields(cls: type) -> frozenset[str]:
+    """The fields of a scene dataclass typed float, float | None or Vec3: :meth:`Scene.to_dict`
+    writes their ints as floats, so that ``content_hash`` is the same before and after a save
+    and load (USD stores doubles)."""
+    out = set()
+    for name, hint in typing.get_type_hints(cls).items():
+        args = typing.get_args(hint)
+        if hint is float or (
+            typing.get_origin(hint) in (typing.Union, types.UnionType) and float in args
+        ):
+            out.add(name)
+        elif typing.get_origin(hint) is tuple and args and all(a is float for a in args):
+            out.add(name)
+    return frozenset(out)
 
 
 # --------------------------------------------------------------------------------------------

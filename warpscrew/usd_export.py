@@ -8,6 +8,12 @@
 * ``/Trajectory/Fibres`` -- ``UsdGeom.BasisCurves`` (linear, non-periodic), one curve per
   fibre: ``points`` time-sampled, ``curveVertexCounts`` and ``widths`` (the fibre diameter)
   sampled only when they change;
+* ``/Trajectory/Walls/<name>`` -- the walls (``walls``, as
+  :meth:`~warpscrew.Simulation.wall_geometry` gives them): planes as square ``Mesh`` quads,
+  tubes as half-transparent open ``Mesh`` cylinders (``primvars:displayOpacity`` 0.25, so
+  the particles inside stay visible), shafts as opaque ``Mesh`` cylinders whose ``xformOp``
+  rotation about their axis is time-sampled from ``shaft_angle`` when frames give it, rigid
+  flights (``helicoid``: ``vertices``/``triangles``) as meshes turning the same way;
 * ``/Trajectory.warpscrew:simTime`` -- the exact simulated time [s] of each frame (float64,
   time-sampled), since time codes are frame numbers.
 
@@ -29,7 +35,7 @@ from __future__ import annotations
 
 import math
 import os
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -43,6 +49,15 @@ __all__ = ["UsdTrajectoryWriter"]
 ROOT_PATH = "/Trajectory"
 PARTICLES_PATH = "/Trajectory/Particles"
 FIBRES_PATH = "/Trajectory/Fibres"
+WALLS_PATH = "/Trajectory/Walls"
+#: display colours (linear RGB) and the tube's opacity
+_WALL_COLORS = {
+    "plane": (0.7, 0.7, 0.7),
+    "tube": (0.55, 0.63, 0.71),
+    "shaft": (0.82, 0.82, 0.78),
+    "helicoid": (0.78, 0.71, 0.47),
+}
+TUBE_OPACITY = 0.25
 SIM_TIME_ATTR = "warpscrew:simTime"
 
 
@@ -78,6 +93,7 @@ class UsdTrajectoryWriter:
         frame_period: float | None = None,
         fibre_width: float | None = None,
         first_frame: int = 0,
+        walls: list[dict] | None = None,
     ) -> None:
         from pxr import Sdf, Usd, UsdGeom
 
@@ -111,6 +127,66 @@ class UsdTrajectoryWriter:
         self._time_attr = root.GetPrim().CreateAttribute(SIM_TIME_ATTR, Sdf.ValueTypeNames.Double)
         self._points = UsdGeom.Points.Define(stage, PARTICLES_PATH)
         self._curves: UsdGeom.BasisCurves | None = None
+        self._turning: list[tuple[Any, np.ndarray]] = []  # (rotate op, axis) per turning wall
+        for i, wall in enumerate(walls or ()):
+            self._define_wall(i, wall)
+
+    def _define_wall(self, index: int, wall: dict) -> None:
+        """One wall prim under ``WALLS_PATH`` (see the module docstring)."""
+        from pxr import Gf, Vt
+
+        from .recording import _frame, cylinder_mesh
+
+        UsdGeom = self._UsdGeom
+        kind = wall.get("kind")
+        from pxr import Tf
+
+        name = Tf.MakeValidIdentifier(str(wall.get("name", f"{kind}_{index}")))
+        if self._stage.GetPrimAtPath(f"{WALLS_PATH}/{name}"):
+            name = f"{name}_{index}"  # two walls of one name: both shown
+        mesh = UsdGeom.Mesh.Define(self._stage, f"{WALLS_PATH}/{name}")
+        mesh.GetPrim().SetCustomDataByKey("warpscrew:kind", str(kind))
+        origin = np.zeros(3)
+        axis = None
+        if kind == "plane":
+            point = np.asarray(wall["point"], dtype=np.float64).reshape(3)
+            normal = np.asarray(wall["normal"], dtype=np.float64).reshape(3)
+            normal /= np.linalg.norm(normal)
+            u, w = _frame(normal)
+            half = 0.5 * float(wall.get("size", 0.2))
+            verts = point + half * np.array([-u - w, u - w, u + w, -u + w])
+            tris = np.array([[0, 1, 2], [0, 2, 3]])
+        elif kind in ("tube", "shaft"):
+            origin = np.asarray(wall["origin"], dtype=np.float64).reshape(3)
+            axis = np.asarray(wall["axis"], dtype=np.float64).reshape(3)
+            axis = axis / np.linalg.norm(axis)
+            verts, tris = cylinder_mesh(float(wall["radius"]), float(wall["length"]), axis)
+        elif kind == "helicoid":
+            verts = np.asarray(wall["vertices"], dtype=np.float64).reshape(-1, 3)
+            tris = np.asarray(wall.get("triangles", wall.get("indices")), dtype=np.int64)
+            if wall.get("rotates") and "origin" in wall and "axis" in wall:
+                origin = np.asarray(wall["origin"], dtype=np.float64).reshape(3)
+                axis = np.asarray(wall["axis"], dtype=np.float64).reshape(3)
+                axis = axis / np.linalg.norm(axis)
+                verts = verts - origin  # in its own frame, turned about the axis
+        else:
+            mesh.GetPrim().SetActive(False)  # a kind this exporter does not draw
+            return
+        tris = np.asarray(tris, dtype=np.int32).reshape(-1, 3)
+        mesh.CreatePointsAttr(Vt.Vec3fArray.FromNumpy(np.asarray(verts, dtype=np.float32)))
+        mesh.CreateFaceVertexCountsAttr(Vt.IntArray.FromNumpy(np.full(len(tris), 3, np.int32)))
+        mesh.CreateFaceVertexIndicesAttr(Vt.IntArray.FromNumpy(tris.reshape(-1)))
+        mesh.CreateSubdivisionSchemeAttr(UsdGeom.Tokens.none)
+        mesh.CreateDoubleSidedAttr(True)
+        mesh.CreateDisplayColorAttr([Gf.Vec3f(*_WALL_COLORS.get(str(kind), (0.6, 0.6, 0.6)))])
+        if kind == "tube":
+            mesh.CreateDisplayOpacityAttr([TUBE_OPACITY])
+        if kind in ("shaft", "tube") or axis is not None:
+            mesh.AddTranslateOp().Set(Gf.Vec3d(*origin.tolist()))
+        if kind == "shaft" or (kind == "helicoid" and axis is not None):
+            rotate = mesh.AddTransformOp(opSuffix="spin")
+            rotate.Set(Gf.Matrix4d(1.0))
+            self._turning.append((rotate, axis))
 
     def _define_curves(self) -> None:
         UsdGeom = self._UsdGeom
@@ -127,10 +203,13 @@ class UsdTrajectoryWriter:
         radii: np.ndarray,
         fibre_nodes: np.ndarray | None = None,
         velocities: np.ndarray | None = None,
+        shaft_angle: float | None = None,
     ) -> None:
         """Add one frame at simulated ``time`` [s]: ``positions`` (N, 3) [m], ``radii`` (N,)
-        [m], optional ``fibre_nodes`` (n_fibres, n_nodes, 3) [m] and ``velocities`` (N, 3)
-        [m/s]. Arrays are converted once to float32 ``Vt`` arrays (no per-particle loop)."""
+        [m], optional ``fibre_nodes`` (n_fibres, n_nodes, 3) [m], ``velocities`` (N, 3)
+        [m/s] and ``shaft_angle`` [rad] (the shafts' and a rigid flight's turn about their
+        axis, right-hand rule). Arrays are converted once to float32 ``Vt`` arrays (no
+        per-particle loop)."""
         if self._closed:
             raise RuntimeError(f"UsdTrajectoryWriter({self.path!r}) is closed")
         from pxr import Vt
@@ -166,6 +245,13 @@ class UsdTrajectoryWriter:
                 self._last_counts = counts
             curves.GetPointsAttr().Set(Vt.Vec3fArray.FromNumpy(nodes.reshape(-1, 3)), code)
 
+        if shaft_angle is not None and self._turning:
+            from pxr import Gf
+
+            degrees = math.degrees(float(shaft_angle))
+            for op, axis in self._turning:
+                turn = Gf.Matrix4d().SetRotate(Gf.Rotation(Gf.Vec3d(*axis.tolist()), degrees))
+                op.Set(turn, code)
         self._time_attr.Set(float(time), code)
         if self._first_time is None:
             self._first_time = float(time)

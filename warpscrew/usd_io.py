@@ -39,7 +39,7 @@ from typing import Any
 
 import numpy as np
 
-from .errors import SceneError
+from .errors import SceneError, WarpscrewError
 from .scene import (
     Bonding,
     Fibre,
@@ -534,7 +534,9 @@ def _build_stage(scene: Scene) -> Any:
             sp.CreateRelationship(NS + attr, custom=True).SetTargets(
                 [mat_prims[getattr(s, fld)].GetPath()]
             )
-        # display only (regenerated on save, ignored on load): tube and shaft cylinders
+        # display only (regenerated on save, ignored on load): tube and shaft cylinders, the
+        # fibres at t = 0 or the rigid flight, visible prims (the default purpose), so that
+        # the stage shows in a viewer what the run builds
         u = np.asarray(s.axis, dtype=np.float64)
         center = np.asarray(s.origin, dtype=np.float64) + 0.5 * s.length * u
         for child, radius in (("tube", 0.5 * s.tube_diameter), ("shaft", 0.5 * s.shaft_diameter)):
@@ -542,16 +544,118 @@ def _build_stage(scene: Scene) -> Any:
             cyl.CreateAxisAttr(UsdGeom.Tokens.z)
             cyl.CreateRadiusAttr(float(radius))
             cyl.CreateHeightAttr(float(s.length))
-            cyl.CreatePurposeAttr(UsdGeom.Tokens.guide)
+            if child == "tube":  # see-through: the shaft, fibres and fill stay visible
+                cyl.CreateDisplayColorAttr([Gf.Vec3f(0.55, 0.63, 0.71)])
+                cyl.CreateDisplayOpacityAttr([_DISPLAY_OPACITY])
+            else:
+                cyl.CreateDisplayColorAttr([Gf.Vec3f(0.82, 0.82, 0.78)])
             _place(cyl.GetPrim(), center, u)
-            cyl.GetPrim().SetDocumentation(
-                "display only: regenerated from the screw design on save, ignored on load"
-            )
+            cyl.GetPrim().SetDocumentation(_DISPLAY_DOC)
             if child == "shaft":
                 rb = UsdPhysics.RigidBodyAPI.Apply(cyl.GetPrim())
                 rb.CreateKinematicEnabledAttr(True)
                 rb.CreateAngularVelocityAttr(Gf.Vec3f(*(u * 6.0 * s.rpm).tolist()))
+        _display_blade(stage, scene)
+    for i, fill in enumerate(scene.fills):
+        _display_fill_region(stage, scene, i, fill)
     return stage
+
+
+#: the opacity of the display-only see-through prims (tube, fill regions)
+_DISPLAY_OPACITY = 0.25
+_DISPLAY_DOC = "display only: regenerated from the scene on save, ignored on load"
+
+
+def _display_blade(stage: Any, scene: Scene) -> None:
+    """``/World/Screw/fibres`` (BasisCurves: each fibre's nodes at t = 0, pre-bent against
+    the tube as the run starts them, width the fibre diameter) or ``/World/Screw/flight`` (a
+    Mesh of the rigid helicoid's mid-surface), display only."""
+    from pxr import Gf, UsdGeom, Vt
+
+    from .screw import ScrewGeometry
+
+    s = scene.screw
+    try:
+        geometry = ScrewGeometry(scene)
+    except WarpscrewError:  # a design the run would refuse: nothing to show
+        return
+    if s.blade == "fibre" and len(geometry.fibre_nodes0):
+        nodes = np.asarray(geometry.fibre_nodes0, dtype=np.float64)
+        crv = UsdGeom.BasisCurves.Define(stage, "/World/Screw/fibres")
+        crv.CreateTypeAttr(UsdGeom.Tokens.linear)
+        crv.CreateWrapAttr(UsdGeom.Tokens.nonperiodic)
+        crv.CreateCurveVertexCountsAttr(Vt.IntArray([nodes.shape[1]] * nodes.shape[0]))
+        crv.CreatePointsAttr(Vt.Vec3fArray.FromNumpy(nodes.reshape(-1, 3).astype(np.float32)))
+        crv.CreateWidthsAttr(Vt.FloatArray([float(s.fibre_diameter)]))
+        crv.SetWidthsInterpolation(UsdGeom.Tokens.constant)
+        crv.CreateDisplayColorAttr([Gf.Vec3f(0.94, 0.90, 0.78)])
+        crv.GetPrim().SetDocumentation(_DISPLAY_DOC + " (the fibres' nodes at t = 0)")
+    elif s.blade == "rigid":
+        from .rigid_blade import RigidBlade
+
+        try:
+            blade = RigidBlade.from_screw(geometry)
+        except WarpscrewError:
+            return
+        turns = blade.length / abs(blade.lead * 2.0 * math.pi) if blade.lead else 0.0
+        n_theta = max(8, int(math.ceil(48 * turns)))
+        r = np.linspace(blade.r_inner, blade.r_outer, 4)
+        theta = np.linspace(0.0, 2.0 * math.pi * turns, n_theta + 1)
+        if blade.lead < 0:
+            theta = -theta
+        verts, faces = [], []
+        for sheet in range(s.starts):
+            grid = blade.sheet_point(r[None, :], theta[:, None], sheet=sheet)  # (T, R, 3)
+            base = sum(len(v) for v in verts)
+            verts.append(grid.reshape(-1, 3))
+            nr = len(r)
+            for i in range(len(theta) - 1):
+                for j in range(nr - 1):
+                    a = base + i * nr + j
+                    faces.append((a, a + 1, a + nr + 1, a + nr))
+        mesh = UsdGeom.Mesh.Define(stage, "/World/Screw/flight")
+        mesh.CreatePointsAttr(Vt.Vec3fArray.FromNumpy(np.concatenate(verts).astype(np.float32)))
+        mesh.CreateFaceVertexCountsAttr(Vt.IntArray([4] * len(faces)))
+        mesh.CreateFaceVertexIndicesAttr(Vt.IntArray([k for f in faces for k in f]))
+        mesh.CreateSubdivisionSchemeAttr(UsdGeom.Tokens.none)
+        mesh.CreateDoubleSidedAttr(True)
+        mesh.CreateDisplayColorAttr([Gf.Vec3f(0.78, 0.71, 0.47)])
+        mesh.GetPrim().SetDocumentation(_DISPLAY_DOC + " (the flight's mid-surface at t = 0)")
+
+
+def _display_fill_region(stage: Any, scene: Scene, index: int, fill: ParticleFill) -> None:
+    """``/World/Fills/fill<i>/region``: where the fill's particles are placed, display only:
+    the box of ``region="box"`` (a Cube), the annulus between shaft and tube for
+    ``region="screw"`` (a Cylinder of the tube's radius, the length of the screw),
+    see-through."""
+    from pxr import Gf, UsdGeom
+
+    path = f"/World/Fills/fill{index}/region"
+    color = Gf.Vec3f(0.85, 0.55, 0.25)
+    if fill.region == "box":
+        lo = np.asarray(fill.box_lo, dtype=np.float64)
+        hi = np.asarray(fill.box_hi, dtype=np.float64)
+        cube = UsdGeom.Cube.Define(stage, path)
+        cube.CreateSizeAttr(1.0)
+        cube.AddTranslateOp().Set(Gf.Vec3d(*(0.5 * (lo + hi)).tolist()))
+        cube.AddScaleOp().Set(Gf.Vec3f(*(hi - lo).tolist()))
+        prim = cube
+    elif fill.region == "screw" and scene.screw is not None:
+        s = scene.screw
+        u = np.asarray(s.axis, dtype=np.float64)
+        cyl = UsdGeom.Cylinder.Define(stage, path)
+        cyl.CreateAxisAttr(UsdGeom.Tokens.z)
+        cyl.CreateRadiusAttr(0.5 * float(s.tube_diameter))
+        cyl.CreateHeightAttr(float(s.length))
+        _place(cyl.GetPrim(), np.asarray(s.origin, dtype=np.float64) + 0.5 * s.length * u, u)
+        prim = cyl
+    else:
+        return
+    prim.CreateDisplayColorAttr([color])
+    prim.CreateDisplayOpacityAttr([0.15])
+    prim.GetPrim().SetDocumentation(
+        _DISPLAY_DOC + f" (the region fill {index}'s {fill.count} particles are placed in)"
+    )
 
 
 # ============================================================================================
