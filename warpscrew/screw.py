@@ -270,11 +270,15 @@ class ScrewGeometry:
             if not near.any():
                 continue
             sa, sab, sab2 = a[near], ab[near], ab2[near]
-            p = chunk[:, None, :]
-            t = np.clip(np.einsum("pij,ij->pi", p - sa[None], sab) / sab2[None], 0.0, 1.0)
-            closest = sa[None] + t[..., None] * sab[None]
-            dist = np.linalg.norm(p - closest, axis=2).min(axis=1)
-            out[sel] = dist > clearance
+            # points x segments at most 2^20 at once (each pair holds ~10 float64 temporaries):
+            # a screw of many starts has tens of thousands of segments near one slab
+            step = max(1, (1 << 20) // len(sa))
+            for k in range(0, len(sel), step):
+                p = chunk[k : k + step, None, :]
+                t = np.clip(np.einsum("pij,ij->pi", p - sa[None], sab) / sab2[None], 0.0, 1.0)
+                closest = sa[None] + t[..., None] * sab[None]
+                dist = np.linalg.norm(p - closest, axis=2).min(axis=1)
+                out[sel[k : k + step]] = dist > clearance
         return out
 
     def helicoid_distance(self, pts: np.ndarray) -> np.ndarray:
