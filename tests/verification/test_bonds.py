@@ -340,3 +340,51 @@ def test_cohesion_and_bonds_survive_usd_and_overrides(tmp_path):
     assert over.bondings[0].normal_strength == 5e5
     with pytest.raises(ws.SceneError, match="bonding.s/s|normal_strength"):
         scene.with_overrides({"bonding.s/s.normal_strength": -1.0})
+
+
+def agglomerate(*, kn: float, strength: float, speed: float) -> ws.Simulation:
+    """A 3 x 3 x 3 bonded cube of touching spheres flying at ``speed`` into a wall (no
+    gravity), the automatic dt."""
+    b = ws.SceneBuilder(gravity=(0.0, 0.0, 0.0))
+    b.add_material("s", youngs_modulus=1e8, poisson_ratio=0.3, density=DENSITY)
+    b.set_interaction("s", "s", restitution=0.5, friction=0.5)
+    b.set_bonding(
+        "s", "s", normal_stiffness_per_area=kn, shear_stiffness_per_area=0.5 * kn,
+        normal_strength=strength, shear_strength=strength,
+    )  # fmt: skip
+    for i in range(3):
+        for j in range(3):
+            for k in range(3):
+                p = (2 * RADIUS * i, 2 * RADIUS * j, 2 * RADIUS * (k + 1) + 0.1 * RADIUS)
+                b.add_sphere(position=p, radius=RADIUS, material="s", velocity=(0, 0, -speed))
+    b.add_plane(point=(0, 0, 0), normal=(0, 0, 1), material="s")
+    b.set_time_step(max_impact_speed=speed)
+    return ws.Simulation(b.build(), device="cpu")
+
+
+@pytest.mark.parametrize(
+    ("kn", "strength", "speed"),
+    [(1.0e14, STRONG, 1.0), (KN, 1.0e4, 5.0)],
+    ids=["very_stiff_bonds", "agglomerate_breaks_at_5_m_s"],
+)
+def test_bonded_agglomerate_hitting_a_wall_stays_bounded(kn, strength, speed):
+    # stability at the extremes: very stiff bonds at the automatic dt (which includes them), and
+    # an agglomerate at 5 m/s (above the paper's 400 rpm tip speed, 1.5 m/s) that breaks. Bonds
+    # are undamped and the contacts dissipate: the kinetic energy never exceeds the initial
+    # m v^2 / 2 by more than the bonds' elastic energy can hold (here: 1 %), nothing escapes
+    sim = agglomerate(kn=kn, strength=strength, speed=speed)
+    formed = sim.bond_count()
+    assert formed == 54  # 3 x 3 x 2 bonds along each of the three axes
+    ke0 = sim.kinetic_energy()
+    ke_max, touched = ke0, 0
+    end = 3.0 * (0.1 * RADIUS) / speed + 2e-4  # through the gap, the impact and the rebound
+    while sim.time < end:
+        sim.step(100)
+        ke_max = max(ke_max, sim.kinetic_energy())
+        touched = max(touched, sim.contact_count())
+        assert np.isfinite(sim.positions()).all()
+    assert touched > 0  # it did hit the wall
+    assert ke_max <= 1.01 * ke0
+    assert sim.positions()[:, 2].min() > 0.0  # all above the wall
+    if strength < STRONG:
+        assert sim.bond_count() < formed  # the impact broke bonds

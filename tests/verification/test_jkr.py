@@ -263,3 +263,30 @@ def test_cohesion_with_fibres_or_the_ledger_is_refused():
     with pytest.raises(ws.SceneError, match="cohesion_energy"):
         b.set_interaction("starch", "starch", restitution=0.5, friction=0.5, cohesion_energy=-1.0)
         b.build()
+
+
+def test_very_high_surface_energy_impact_stays_bounded():
+    # stability at the extreme: gamma = 200 x the tests' (10 J/m^2), a 1 m/s impact at the
+    # automatic dt. The attraction can do at most F_po over the attractive branch
+    # (delta_c < delta < delta_0, delta_0 = a_0^2 / (3 R) where F = 0, a_0^3 = 9 pi gamma R^2 /
+    # (2 E*)), so KE <= KE_0 + F_po (delta_0 - delta_c); the sphere ends stuck
+    gamma = 200.0 * GAMMA
+    b = ws.SceneBuilder(gravity=(0.0, 0.0, 0.0))
+    b.add_material("starch", youngs_modulus=YOUNGS, poisson_ratio=POISSON, density=DENSITY)
+    b.set_interaction("starch", "starch", restitution=0.5, friction=0.5, cohesion_energy=gamma)
+    b.add_sphere(
+        position=(0.0, 0.0, RADIUS * 1.001), radius=RADIUS, material="starch", velocity=(0, 0, -1)
+    )
+    b.add_plane(point=(0.0, 0.0, 0.0), normal=(0.0, 0.0, 1.0), material="starch")
+    b.set_time_step(max_impact_speed=1.0)
+    sim = ws.Simulation(b.build(), device="cpu")
+    ke0 = sim.kinetic_energy()
+    a_0 = (9.0 * math.pi * gamma * RADIUS**2 / (2.0 * E_STAR)) ** (1.0 / 3.0)
+    bound = ke0 + pull_off(RADIUS, gamma) * (a_0**2 / (3.0 * RADIUS) - separation(RADIUS, gamma))
+    ke_max = ke0
+    for _ in range(100):
+        sim.step(50)
+        ke_max = max(ke_max, sim.kinetic_energy())
+        assert np.isfinite(sim.positions()).all()
+    assert ke_max <= bound
+    assert RADIUS - float(sim.positions()[0, 2]) > separation(RADIUS, gamma)  # stuck
