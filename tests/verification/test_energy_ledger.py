@@ -157,6 +157,47 @@ def test_sliding_sphere_friction_loss_and_sign_every_step():
     assert_balance(res, scale=0.5 * m * v0**2)
 
 
+def test_oblique_impact_in_gross_sliding_matches_impulse_theory():
+    """A glass sphere (r = 10 mm, e = 0.9, mu = 0.3, no gravity) hits a plane at v_n = 1 m/s
+    with v_t = 3 m/s and no spin: v_t / v_n > 7/2 mu (1 + e), so it slides throughout the
+    impact (Chung & Ooi 2011, test 6 regime). With P the normal impulse, rigid-body impulse
+    theory gives v_t' = v_t - mu P / m, w' = 5 mu P / (2 m r), and the slip speed falls
+    linearly with the impulse, v_s(p) = v_t - 7/2 mu p / m, so friction dissipates
+    int mu v_s dp = mu P v_t - 7/4 mu^2 P^2 / m."""
+    drop = ws.load_scene("drop")
+    r = float(drop.spheres.radius[0])
+    v_t, v_n, mu = 3.0, 1.0, 0.3
+    spheres = dataclasses.replace(
+        drop.spheres,
+        position=np.array([[0.0, 0.0, r + 1.0e-4]]),
+        velocity=np.array([[v_t, 0.0, -v_n]]),
+    )
+    scene = dataclasses.replace(drop, spheres=spheres).with_overrides(
+        {"settings.energy_ledger": True, "output.every_steps": 1, "gravity": (0.0, 0.0, 0.0)}
+    )
+    sim, res = run(scene, 1.0e-3)
+    m = float(sim.masses()[0])
+    v = sim.velocities()[0]
+    impulse = m * (v[2] + v_n)  # P = m (v_n' + v_n), the simulated restitution's impulse
+    assert v[0] == pytest.approx(v_t - mu * impulse / m, rel=1e-3)  # v_t' = v_t - mu P / m
+    # w' = 5 mu P / (2 m r); the contact force acts at the arm r - delta, not r
+    # (delta_max / r ~ 0.2 % at 1 m/s: Hertz), hence 0.5 %
+    spin = sim.angular_velocities()[0, 1]
+    assert spin == pytest.approx(5.0 * mu * impulse / (2.0 * m * r), rel=5e-3)
+    friction = res["energy_friction"]
+    # the tangential force's whole loss, D = mu P v_t - 7/4 mu^2 P^2 / m (0.5 %: the arm
+    # r - delta again). It is the slip's loss (friction, 1.021 D here: the cap also frees what
+    # the springs held) and what the springs gave back net (-0.019 D: their stiffness grows
+    # with the overlap at a fixed length, Mindlin's S_t = 8 G* sqrt(R* delta))
+    expected = mu * impulse * v_t - 1.75 * mu**2 * impulse**2 / m
+    tangential = friction[-1] + res["energy_tangential_spring"][-1]
+    assert tangential == pytest.approx(expected, rel=5e-3)
+    # every step: the slip's loss >= 0, and no tangential dashpot (it slides throughout)
+    assert np.all(np.diff(friction) >= 0.0)
+    assert np.all(res["energy_tangential_damping"] == 0.0)
+    assert_balance(res, scale=0.5 * m * (v_t**2 + v_n**2))
+
+
 def open_feed_scene():
     """A rigid-flight screw (a helicoid: a moving wall) with an open feed: glass beads fed at
     0.02 kg/s at the inlet, removed past the outlet (tests/unit/test_feed.py's scene)."""
