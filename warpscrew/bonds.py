@@ -11,6 +11,7 @@ and nothing of it is compiled or launched): bonds form on the host at ``formatio
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from typing import TYPE_CHECKING
 
@@ -109,8 +110,21 @@ class BondSet:
             self.period = wp.vec3(*(a * sim.screw.length).astype(np.float32))
         self._allocate(np.zeros((0, 2), np.int32), np.zeros(0), np.zeros((0, 4)))
         self.critical_dt = self._critical_dt(sim)
-        if sim.scene.time_step.dt is None:  # the automatic policy includes the bonds
-            sim.dt = min(sim.dt, self.critical_dt)
+        if sim.scene.time_step.dt is None and self.critical_dt < sim.dt:
+            # the automatic policy includes the bonds
+            sim.dt = self.critical_dt
+            sim.time_step_report = dataclasses.replace(
+                sim.time_step_report,
+                dt=sim.dt,
+                limit="the parallel bonds (dt <= 0.3 / omega_max, warpscrew/bonds.py)",
+            )
+        elif sim.dt > 2.0 / BOND_DT_FACTOR * self.critical_dt:  # omega dt > 2: unstable
+            raise SceneError(
+                "time_step", "dt", sim.dt,
+                f"at most {2.0 / BOND_DT_FACTOR * self.critical_dt:.3e} s, the stability bound "
+                f"2 / omega_max of the bonds (leave dt unset to let the policy choose "
+                f"{self.critical_dt:.3e} s)",
+            )  # fmt: skip
         if self.formation_time <= 0.0:
             self.form(sim)
 

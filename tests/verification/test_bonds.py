@@ -388,3 +388,12 @@ def test_bonded_agglomerate_hitting_a_wall_stays_bounded(kn, strength, speed):
     assert sim.positions()[:, 2].min() > 0.0  # all above the wall
     if strength < STRONG:
         assert sim.bond_count() < formed  # the impact broke bonds
+
+
+def test_a_fixed_dt_above_the_bonds_stability_bound_is_refused():
+    # velocity Verlet is unstable past omega dt = 2 (omega^2 >= 2 k_n A / m for two spheres)
+    dt = 2.5 / math.sqrt(KN * AREA / M_STAR)
+    with pytest.raises(ws.SceneError, match="time_step"):
+        bonded_pair(gap=0.0, dt=dt)
+    sim = bonded_pair(gap=0.0)
+    assert "parallel bonds" in sim.time_step_report.describe()
