@@ -397,3 +397,33 @@ def test_a_fixed_dt_above_the_bonds_stability_bound_is_refused():
         bonded_pair(gap=0.0, dt=dt)
     sim = bonded_pair(gap=0.0)
     assert "parallel bonds" in sim.time_step_report.describe()
+
+
+def cohesive_bonded_bed(threads: int) -> ws.Simulation:
+    """4 x 4 x 4 touching starch spheres, cohesive and bonded (weak bonds), dropped on a plane."""
+    b = ws.SceneBuilder(gravity=(0.0, 0.0, -9.81))
+    b.add_material("s", youngs_modulus=1e7, poisson_ratio=0.3, density=DENSITY)
+    b.set_interaction("s", "s", restitution=0.3, friction=0.5, rolling_friction=0.01,
+                      cohesion_energy=0.05)  # fmt: skip
+    b.set_bonding(
+        "s", "s", normal_stiffness_per_area=KN, shear_stiffness_per_area=KS,
+        normal_strength=1e3, shear_strength=1e3,
+    )  # fmt: skip
+    for i in range(4):
+        for j in range(4):
+            for k in range(4):
+                p = (2 * RADIUS * i, 2 * RADIUS * j, RADIUS * (2 * k + 1) + 1e-3)
+                b.add_sphere(position=p, radius=RADIUS, material="s", velocity=(0, 0, -2.0))
+    b.add_plane(point=(0, 0, 0), normal=(0, 0, 1), material="s")
+    return ws.Simulation(b.build(), device="cpu", threads=threads)
+
+
+def test_cohesion_and_bonds_are_bitwise_over_cpu_threads():
+    one, two = cohesive_bonded_bed(1), cohesive_bonded_bed(2)
+    assert one.bond_count() == 144  # 4 x 4 x 3 along each axis
+    one.step(1000)
+    two.step(1000)
+    assert one.bond_count() < 144  # the landing broke some
+    assert np.array_equal(one.positions(), two.positions())
+    assert np.array_equal(one.angular_velocities(), two.angular_velocities())
+    assert np.array_equal(one.bonds.intact.numpy(), two.bonds.intact.numpy())
