@@ -245,6 +245,10 @@ def save(sim: Simulation, path: str | os.PathLike[str]) -> None:
         "device": sim.device,
         "time": sim.time,
         "step_count": sim.step_count,
+        # the run's end time [s] (a resume without a duration continues to it) and the
+        # recording it wrote (a resumed recording continues its recording id)
+        "run_target": getattr(sim, "run_target", None),
+        "recording": getattr(sim, "recording", None),
         "rebuild_count": sim.rebuild_count,
         "dt": sim.dt,
         "capacity": sim.state.capacity,
@@ -581,6 +585,9 @@ def load(
     sim.sort_count = 0 if sort_meta is None else int(sort_meta["sort_count"])
     sim.time = float(header["time"])
     sim.step_count = int(header["step_count"])
+    target = header.get("run_target")  # absent in checkpoints of earlier versions
+    sim.run_target = None if target is None else float(target)
+    sim.resumed_recording = header.get("recording")
     sim.rebuild_count = int(header["rebuild_count"])
     if checks and int(checks["check_interval"]) == sim.check_interval:
         sim._steps_to_check = int(checks["steps_to_check"])

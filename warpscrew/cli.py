@@ -9,6 +9,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import os
 import sys
 from typing import Any
 
@@ -255,8 +256,9 @@ def cmd_run(args: argparse.Namespace) -> int:
         )
         scene = sim.scene
         duration = args.duration
-        if duration is None:  # the rest of the scene's duration
-            duration = scene.duration - sim.time
+        if duration is None:  # on to the interrupted run's end time (else the scene's)
+            target = sim.run_target if sim.run_target is not None else scene.duration
+            duration = target - sim.time
         if duration > 0:
             from . import budget
 
@@ -304,6 +306,8 @@ def cmd_run(args: argparse.Namespace) -> int:
                 usd_trajectory=args.usd,
                 checkpoint=checkpoint,
                 checkpoint_every=args.checkpoint_every,
+                # asked to checkpoint: the file holds the end state when the run ends
+                final_checkpoint=args.checkpoint is not None or args.checkpoint_every is not None,
             )
         else:
             results = sim.results
@@ -322,7 +326,10 @@ def cmd_run(args: argparse.Namespace) -> int:
     note = design_note(scene)  # the paper's own default design breaks Eq. 5: a note, not noise
     if note is not None:
         summary.setdefault("notes", []).append(note)
-    for key, path in (("recording", args.record), ("usd", args.usd)):
+    recorded = (getattr(sim, "recording", None) or {}).get("path") if args.record else None
+    if recorded and os.path.abspath(args.record) != recorded:
+        recorded = os.path.relpath(recorded)  # a resumed recording's second part
+    for key, path in (("recording", recorded or args.record), ("usd", args.usd)):
         if path:
             summary[key] = path
     _add_start_up_note(summary, scene)
@@ -443,8 +450,9 @@ def build_parser(argv: list[str] | None = None) -> argparse.ArgumentParser:
         "--checkpoint",
         default=None,
         metavar="PATH",
-        help="checkpoint file written on SIGINT/SIGTERM and by --checkpoint-every "
-        "(default: the --resume PATH, else SCENE_NAME.ckpt)",
+        help="checkpoint file written on SIGINT/SIGTERM, by --checkpoint-every and, when "
+        "either option is given, at the run's end (default: the --resume PATH, else "
+        "SCENE_NAME.ckpt)",
     )
     run.add_argument(
         "--checkpoint-every",
@@ -456,8 +464,10 @@ def build_parser(argv: list[str] | None = None) -> argparse.ArgumentParser:
         "--resume",
         default=None,
         metavar="PATH",
-        help="continue the run saved in this checkpoint (to the scene's duration "
-        "unless --duration); with SCENE, refuse a checkpoint of another scene",
+        help="continue the run saved in this checkpoint, on to that run's end time "
+        "unless --duration; with SCENE, refuse a checkpoint of another scene; with --record, "
+        "the same recording continues (its own file: PATH.part2.rrd when PATH is the "
+        "earlier part)",
     )
     run.add_argument(
         "--strict",

@@ -32,6 +32,8 @@ has no interval behind it: the interval means (``drive_torque``, ``power``,
 from __future__ import annotations
 
 import math
+import os
+import re
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any
 
@@ -412,11 +414,36 @@ class Probes:
         return flow
 
     # ---- sinks ----------------------------------------------------------------------------
-    def attach_recorder(self, path: str) -> None:
+    def attach_recorder(self, path: str) -> str:
+        """Record the frames from now on to ``path``; returns the file written.
+
+        A resumed run's recording continues the checkpointed one: the same Rerun recording
+        id, its ``frame`` and ``sim_time`` timelines going on from the checkpoint. It goes to a
+        second file (Rerun's files are not appendable): ``path`` itself, unless that is the
+        file the checkpointed run recorded to, which is kept and the continuation written
+        beside it as ``<stem>.part2.rrd`` (``part3``, ... on later resumes). Opened together
+        (``rerun run.rrd run.part2.rrd``), the viewer shows them as one recording."""
+        import uuid
+
         from .recording import RerunRecorder
 
-        self.recorder = RerunRecorder(path, self.sim.scene)
+        earlier = getattr(self.sim, "resumed_recording", None) or {}
+        recording_id = earlier.get("recording_id") or str(uuid.uuid4())
+
+        def base(p: str) -> str:  # run.rrd and run.part3.rrd are parts of one recording
+            p = os.path.abspath(p)
+            return re.sub(r"\.part\d+$", "", p[: -len(".rrd")] if p.endswith(".rrd") else p)
+
+        if earlier.get("path") and base(path) == base(earlier["path"]):
+            stem = re.sub(r"\.part\d+$", "", path[:-4] if path.endswith(".rrd") else path)
+            k = 2
+            while os.path.exists(f"{stem}.part{k}.rrd"):
+                k += 1
+            path = f"{stem}.part{k}.rrd"
+        self.recorder = RerunRecorder(path, self.sim.scene, recording_id=recording_id)
         self.recorder.log_geometry(walls=self.sim.wall_geometry())
+        self.sim.recording = {"path": os.path.abspath(path), "recording_id": recording_id}
+        return path
 
     def attach_usd(self, path: str) -> None:
         """Export the frames from now on to ``path``; its time codes continue the frame

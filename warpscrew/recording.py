@@ -561,7 +561,7 @@ class RerunRecorder:
                     static=True,
                 )
                 self._rotating[path] = (origin, axis)
-                self._log_rotation(path, 0.0)
+                self._log_rotation(path, 0.0, initial=True)
             elif kind == "helicoid":
                 verts = np.asarray(wall["vertices"], dtype=np.float64).reshape(-1, 3)
                 tris = np.asarray(
@@ -575,7 +575,7 @@ class RerunRecorder:
                     origin = np.asarray(wall["origin"], dtype=np.float64).reshape(3)
                     self._rotating[path] = (origin, _unit(wall["axis"], ent))
                     verts = verts - origin
-                    self._log_rotation(path, 0.0)
+                    self._log_rotation(path, 0.0, initial=True)
                 self._rec.log(
                     path,
                     rr.Mesh3D(
@@ -589,10 +589,12 @@ class RerunRecorder:
                 raise SceneError(ent, "kind", kind, "one of 'plane', 'tube', 'shaft', 'helicoid'")
         self._flush()
 
-    def _log_rotation(self, path: str, angle: float) -> None:
+    def _log_rotation(self, path: str, angle: float, *, initial: bool = False) -> None:
         # Temporal, never static: static data would shadow the per-frame rotations.
         # Before the first frame the geometry sits on frame 0 / sim_time 0 (the initial state).
-        if self.frames == 0:
+        # Only then: within log_frame the frame's own time is set (a resumed recording's
+        # first frame is not frame 0, and its probes must not land at sim_time 0)
+        if initial and self.frames == 0:
             self._rec.set_time(TIMELINE_TIME, duration=0.0)
             self._rec.set_time(TIMELINE_FRAME, sequence=0)
         rr = self._rr

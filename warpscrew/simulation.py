@@ -155,6 +155,12 @@ class Simulation:
         self.energy = attach_energy(self)
         self.time = 0.0
         self.step_count = 0
+        # the end time [s] of the current (or last) run(): a checkpoint keeps it, so that a
+        # resume without a duration continues to it (warpscrew/checkpoint.py)
+        self.run_target: float | None = None
+        # the Rerun recording being written ({"path", "recording_id"}; a resumed run's
+        # recording continues the same recording id: Probes.attach_recorder)
+        self.recording: dict[str, str] | None = None
         self._build_kernels()
         self._scatter: list[list[wp.array]] = []  # per-thread pair loads (_launch_pairs)
         # the fewest spheres per thread's range of the pair pass (parallel.PAIR_MIN_CHUNK)
@@ -2093,8 +2099,14 @@ class Simulation:
         usd_trajectory: str | None = None,
         checkpoint: str | None = None,
         checkpoint_every: float | None = None,
+        final_checkpoint: bool | None = None,
     ) -> Results:
         """Run for ``duration`` [s] (default: the scene's), optionally recording to ``.rrd``.
+
+        ``final_checkpoint``: also write the checkpoint when the run ends (default: when
+        ``checkpoint_every`` is given), so the file holds the end state, not the last periodic
+        one. Every checkpoint keeps this run's end time (``run_target``), which a resumed
+        run continues to when given no duration (``warpscrew run --resume``).
 
         The recording streams while the run goes; an exception or Ctrl-C leaves a readable
         file with everything up to that point.
@@ -2137,6 +2149,7 @@ class Simulation:
             every = max(1, int(round(ce / self.dt)))
         steps = int(round(duration / self.dt))
         self.probes.end_step = self.step_count + steps  # a frame at the end time
+        self.run_target = self.time + steps * self.dt
         if record is not None:
             self.probes.attach_recorder(record)
         if usd_trajectory is not None:
@@ -2190,6 +2203,11 @@ class Simulation:
         if caught:
             self.save_checkpoint(checkpoint)
             raise RunInterrupted(caught[0], checkpoint, self.time, self.step_count)
+        final = bool(every) if final_checkpoint is None else bool(final_checkpoint)
+        if checkpoint is not None and final and not (every and self.step_count % every == 0):
+            self.save_checkpoint(checkpoint)  # the end state (a periodic one may be older)
+        elif final and checkpoint is None:
+            raise SceneError("run", "final_checkpoint", True, "a checkpoint path as well")
         return self.results
 
     def set_threads(self, threads: int | None) -> None:

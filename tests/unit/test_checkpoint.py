@@ -135,7 +135,10 @@ def test_run_checkpoint_every_and_resume(tmp_path):
     ref.run(duration=200 * dt)
     sim = ws.Simulation(scene)
     path = tmp_path / "every.ckpt"
-    sim.run(duration=120 * dt, checkpoint=str(path), checkpoint_every=50 * dt)
+    # the periodic cadence alone (by default the run's end state is written last: step 120)
+    sim.run(
+        duration=120 * dt, checkpoint=str(path), checkpoint_every=50 * dt, final_checkpoint=False
+    )
     header, _ = ck.read(path)
     assert header["step_count"] == 100  # last multiple of 50 steps within 120 steps
     back = ws.Simulation.resume(str(path))
