@@ -412,6 +412,19 @@ class ScrewDesign:
         )
         _vec3(ent, "origin", self.origin)
         _choice(ent, "feed", self.feed, ("periodic", "closed", "open"))
+        # the flights of the starts lie pitch / starts apart along the axis: closer than one
+        # blade (fibre diameter, flight thickness) they overlap (and a 1000-start screw of
+        # 10^5 fibres takes minutes to generate before its fill is found not to fit)
+        blade = self.fibre_diameter if self.blade == "fibre" else self.blade_thickness
+        if self.helix_pitch / self.starts <= blade:
+            raise SceneError(
+                ent,
+                "starts",
+                self.starts,
+                f"at most {max(1, math.ceil(self.helix_pitch / blade) - 1)} starts: the "
+                f"flights of a {self.helix_pitch:.4g} m pitch more than one blade "
+                f"({blade:g} m) apart along the axis",
+            )
 
 
 @dataclass(frozen=True)
