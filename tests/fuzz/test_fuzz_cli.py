@@ -20,7 +20,7 @@ from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 import pytest
-from hypothesis import HealthCheck, given, settings
+from hypothesis import HealthCheck, Phase, example, given, settings
 from hypothesis import strategies as st
 
 sys.path.insert(0, str(Path(__file__).parent))
@@ -47,8 +47,20 @@ def _sample(cases: list[fc.Case], k: int) -> list[fc.Case]:
 
 
 def _run_all(cases: list[fc.Case], root: Path) -> list[fc.Outcome]:
+    import resource
+    import time
+
+    cpu0 = resource.getrusage(resource.RUSAGE_CHILDREN)
+    t0 = time.perf_counter()
     with ThreadPoolExecutor(max_workers=WORKERS) as pool:
-        return list(pool.map(lambda c: fc.run_case(c, root), cases))
+        out = list(pool.map(lambda c: fc.run_case(c, root), cases))
+    cpu1 = resource.getrusage(resource.RUSAGE_CHILDREN)
+    cpu = (cpu1.ru_utime - cpu0.ru_utime) + (cpu1.ru_stime - cpu0.ru_stime)
+    print(
+        f"{len(cases)} cases in {time.perf_counter() - t0:.1f} s wall, {cpu:.1f} s CPU "
+        f"({cpu / len(cases):.2f} s a case) with {WORKERS} workers"
+    )
+    return out
 
 
 def _report(outcomes: list[fc.Outcome]) -> str:
@@ -104,6 +116,7 @@ def test_fuzz_all(corpus, tmp_path):
 
 # ---- property-based: --set overrides --------------------------------------------------------
 _SET_KEYS = [
+    "name",
     "duration",
     "gravity",
     "screw.length",
@@ -138,9 +151,12 @@ _SET_VALUES = st.one_of(
     max_examples=int(os.environ.get("WARPSCREW_FUZZ_SET_EXAMPLES", "20")),
     deadline=None,
     derandomize=True,
+    # each example is a process: report the failing one as drawn (shrinking took > 5 min)
+    phases=[Phase.explicit, Phase.reuse, Phase.generate],
     suppress_health_check=[HealthCheck.function_scoped_fixture, HealthCheck.too_slow],
 )
 @given(key=st.sampled_from(_SET_KEYS), value=_SET_VALUES)
+@example(key="screw.starts", value="74")  # found by this test: an out-of-memory in the fill
 def test_set_overrides_run_or_refuse_cleanly(tmp_path_factory, key, value):
     root = tmp_path_factory.mktemp("set")
     case = fc.Case("set", {}, "flexible_screw", ["--set", f"{key}={value}"], kind="set")

@@ -922,3 +922,15 @@ def test_scene_named_as_a_path_checkpoints_in_the_working_folder(tmp_path):
     assert sorted(p.name for p in (tmp_path / "work").iterdir()) == ["deep"]
     assert not (tmp_path / "escape").exists()
     assert "plan " in out.stdout and "steps of" in out.stdout  # stated before stepping
+
+
+def test_screw_starts_past_the_pitch_refused():
+    """P = pi D tan(20 deg) = 0.08004 m, fibre d = 1 mm: the flights of N starts lie P / N
+    apart, so N <= ceil(P / d) - 1 = 80; 81 starts (0.988 mm apart) are refused."""
+    p = math.pi * 0.070 * math.tan(math.radians(20.0))
+    limit = math.ceil(p / 0.001) - 1
+    assert limit == 80
+    screw_builder(starts=limit).build()
+    with pytest.raises(ws.SceneError) as ei:
+        screw_builder(starts=limit + 1).build()
+    assert "screw: starts = 81" in _msg(ei) and "at most 80 starts" in _msg(ei)
