@@ -378,11 +378,13 @@ def clear_of_segments(
         return ok
     ab = b - a
     ab2 = np.maximum(np.einsum("ij,ij->i", ab, ab), 1e-30)
-    for start in range(0, len(points), 1024):
-        p = points[start : start + 1024][:, None, :]
+    # points x segments at most 2^20 at once (~10 float64 temporaries each): O(chunk) memory
+    step = max(1, min(1024, (1 << 20) // len(a)))
+    for start in range(0, len(points), step):
+        p = points[start : start + step][:, None, :]
         t = np.clip(np.einsum("pij,ij->pi", p - a[None], ab) / ab2[None], 0.0, 1.0)
         dist = np.linalg.norm(p - (a[None] + t[..., None] * ab[None]), axis=2).min(axis=1)
-        ok[start : start + 1024] = dist > clearance
+        ok[start : start + step] = dist > clearance
     return ok
 
 
