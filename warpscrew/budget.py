@@ -28,7 +28,7 @@ above ``MAX_WALL_S`` = one day, needs ``--allow-long`` (``ALLOW_LONG``,
 ``WARPSCREW_ALLOW_LONG=1``); above ``HARD_MAX_STEPS`` = 1e13 steps, or ``HARD_MAX_WALL_S`` =
 a year, it is refused even so (a 1e300 s duration). The wall time is ``step_seconds``: an
 assumed cost per step (``STEP_COST``: a floor plus a cost per particle and per fibre node, from
-the measured figures in docs/performance.md rounded up), or ``WARPSCREW_STEP_SECONDS``.
+the soak's measured 12.6 ms/step, docs/reliability.md, rounded up), or ``WARPSCREW_STEP_SECONDS``.
 """
 
 from __future__ import annotations
@@ -82,7 +82,7 @@ LATTICE_POINT_BYTES = 200
 FRAME_BYTES = 16 * 32
 #: hash grids (128^3 cells of 2 x int32 on CUDA, 64^3 on the CPU; two more for fibres)
 GRID_BYTES = 3 * 128**3 * 8
-#: what any run needs besides (interpreter, kernels, USD): not counted against the scene
+#: (what any run needs besides, the interpreter, kernels and usd-core, is not counted)
 #: assumed cost of one step [s]: floor + per particle + per fibre node (x ~4 substeps), per
 #: device kind (CPU: one thread; the soak's 10,000 particles and 900 nodes at 12.6 ms/step)
 STEP_COST = {"cpu": (2e-5, 1.2e-6, 1.0e-6), "cuda": (5e-5, 1e-8, 1e-8)}
