@@ -51,6 +51,9 @@ ENTITY_PARTICLES = "world/particles"
 ENTITY_FIBRES = "world/fibres"
 ENTITY_WALLS = "world/walls"
 ENTITY_PROBES = "probes"
+ENTITY_LEGEND = "legend"
+#: the probe series plotted beside the 3D view in the default blueprint, in this order
+MAIN_PLOTS = ("drive_torque", "power", "mass_flow")
 TIMELINE_TIME = "sim_time"
 TIMELINE_FRAME = "frame"
 
@@ -259,6 +262,15 @@ def walls_from_scene(scene: Scene, *, plane_size: float = 0.2) -> list[dict]:
     return wall_dicts(scene.planes, scene.tubes, scene.shafts, plane_size=plane_size)
 
 
+def series_unit(key: str) -> str:
+    """The unit of a probe series (warpscrew.probes.SERIES_UNITS, the energy ledger's
+    UNITS); "" for counts, ratios and unknown keys."""
+    from .energy import UNITS
+    from .probes import SERIES_UNITS
+
+    return SERIES_UNITS.get(key) or UNITS.get(key, "")
+
+
 # --------------------------------------------------------------------------------------------
 # the recorder
 # --------------------------------------------------------------------------------------------
@@ -437,6 +449,13 @@ class RerunRecorder:
         if isinstance(flush_every, bool) or not isinstance(flush_every, int) or flush_every < 1:
             raise SceneError("recorder", "flush_every", flush_every, "an integer >= 1")
         self.flush_every = flush_every
+        # fibres drawn at their true radius [m] (the screw's or the first explicit fibre's)
+        if scene.fibres:
+            self.fibre_radius = 0.5 * float(scene.fibres[0].diameter)
+        elif scene.screw is not None:
+            self.fibre_radius = 0.5 * float(scene.screw.fibre_diameter)
+        else:
+            self.fibre_radius = 5e-4
         self.frames = 0
         self._closed = False
         self._probe_keys: list[str] = []
@@ -468,32 +487,76 @@ class RerunRecorder:
         atexit.register(self._atexit)
         self._rec.send_recording_name(scene.name)
         self._rec.log(ENTITY_WORLD, rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
+        legend = rr.TextDocument(self.legend(), media_type="text/markdown")
+        self._rec.log(ENTITY_LEGEND, legend, static=True)
         self._flush()  # the file's header: a full disk is found here, before any step
+
+    def legend(self) -> str:
+        """The legend (markdown, ``legend``): what the particle colours mean (the fixed
+        speed scale of :func:`speed_colors`), what is drawn, and what the recording is of (the
+        scene, its content hash, the warpscrew and Warp versions)."""
+        import importlib.metadata as md
+
+        from . import __version__
+
+        stops = np.array([0.0, 0.25, 0.5, 0.75, 1.0]) * self.speed_max
+        rgb = speed_colors(stops, self.speed_max)
+        names = ("blue", "cyan", "green", "yellow", "red")
+        rows = "\n".join(
+            f"| {name} | `#{r:02x}{g:02x}{b:02x}` | {v:.3g} |"
+            for name, (r, g, b), v in zip(names, rgb.tolist(), stops)
+        )
+        try:
+            warp_version = md.version("warp-lang")
+        except md.PackageNotFoundError:  # pragma: no cover - a dependency
+            warp_version = "?"
+        return (
+            "### Particle colour: speed |v| [m/s]\n\n"
+            f"A fixed scale from 0 to `output.speed_max` = {self.speed_max:g} m/s, linear between "
+            "the stops; faster saturates red, a non-finite speed is grey.\n\n"
+            "| colour | RGB | speed [m/s] |\n|---|---|---|\n"
+            f"{rows}\n\n"
+            "Particles at their true radius; fibres as lines of their radius "
+            f"({self.fibre_radius * 1e3:g} mm); the tube as a wireframe, the shaft in two "
+            "tones so its turning shows.\n\n"
+            f"Scene `{self.scene.name}`, content hash `{self.scene.content_hash()[:16]}`; "
+            f"warpscrew {__version__}, Warp {warp_version}."
+        )
 
     # -- blueprint ------------------------------------------------------------------------
     def _add_probe_key(self, key: str) -> str:
         path = f"{ENTITY_PROBES}/{self._rr.escape_entity_path_part(str(key))}"
         self._probe_keys.append(str(key))
-        from .energy import UNITS  # the energy ledger's series carry their unit in the name
-
-        if UNITS.get(str(key)):
-            series = self._rr.SeriesLines(names=f"{key} [{UNITS[str(key)]}]")
-            self._rec.log(path, series, static=True)
+        # every series named with its unit (probes.SERIES_UNITS, the energy ledger's UNITS)
+        unit = series_unit(str(key))
+        series = self._rr.SeriesLines(names=f"{key} [{unit}]" if unit else str(key))
+        self._rec.log(path, series, static=True)
         return path
 
     def _blueprint(self) -> Any:
         import rerun.blueprint as rrb
 
         view3d = rrb.Spatial3DView(origin=ENTITY_WORLD, name="screw")
+        legend = rrb.TextDocumentView(origin=ENTITY_LEGEND, name="legend")
         if not self._probe_keys:
-            return rrb.Blueprint(view3d, collapse_panels=False)
-        plots = [
-            rrb.TimeSeriesView(
-                origin=f"{ENTITY_PROBES}/{self._rr.escape_entity_path_part(k)}", name=k
+            return rrb.Blueprint(rrb.Horizontal(view3d, legend, column_shares=[4, 1]))
+
+        def plot(key: str) -> Any:
+            unit = series_unit(key)
+            return rrb.TimeSeriesView(
+                origin=f"{ENTITY_PROBES}/{self._rr.escape_entity_path_part(key)}",
+                name=f"{key} [{unit}]" if unit else key,
             )
-            for k in self._probe_keys
-        ]
-        return rrb.Blueprint(rrb.Horizontal(view3d, rrb.Vertical(*plots), column_shares=[3, 2]))
+
+        # the drive's torque and power and the mass flow beside the 3D view; every other
+        # series one tab below them
+        main = [k for k in MAIN_PLOTS if k in self._probe_keys]
+        rest = [k for k in self._probe_keys if k not in MAIN_PLOTS]
+        column = [plot(k) for k in main]
+        if rest:
+            column.append(rrb.Tabs(*(plot(k) for k in rest), name="other series"))
+        side = rrb.Vertical(*column, legend, row_shares=[3] * len(column) + [2])
+        return rrb.Blueprint(rrb.Horizontal(view3d, side, column_shares=[3, 2]))
 
     # -- static geometry ------------------------------------------------------------------
     def log_geometry(self, *, walls: list[dict]) -> None:
@@ -659,7 +722,10 @@ class RerunRecorder:
                     nodes.shape,
                     "an array of shape (n_fibres, n_nodes, 3)",
                 )
-            rec.log(ENTITY_FIBRES, rr.LineStrips3D(nodes, colors=_FIBRE_COLOR))
+            rec.log(
+                ENTITY_FIBRES,
+                rr.LineStrips3D(nodes, colors=_FIBRE_COLOR, radii=self.fibre_radius),
+            )
 
         if shaft_angle is not None:
             for path in self._rotating:
