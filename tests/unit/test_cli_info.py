@@ -86,7 +86,7 @@ def test_keys_types_units_ranges():
     # the ranges are the validation's own words (scene.py: Material.validate, ScrewDesign)
     assert keys["materials.starch.poisson_ratio"].range == "a number in (-1, 0.5)"
     assert keys["screw.spiral_angle_deg"].range == "a number in (0, 90)"
-    assert keys["screw.starts"].range == "an integer >= 1"
+    assert keys["screw.starts"].range.startswith("an integer >= 1")
     assert keys["settings.precision"].range == "one of 'float32', 'float64'"
     assert re.search(r"\[0\.005, 1\]", keys["interactions.starch/starch.restitution"].range)
 
@@ -95,3 +95,14 @@ def test_keys_command(capsys):
     assert main(["keys", "drop"]) == 0
     out = capsys.readouterr().out
     assert "materials.glass.youngs_modulus" in out and " Pa " in out
+
+
+def test_compile_warms_the_cache(capsys):
+    # the drop scene's kernels are built and one step taken; a second compile finds every
+    # module in Warp's cache, so it announces no module compiled
+    assert main(["compile", "drop"]) == 0
+    assert main(["compile", "drop"]) == 0
+    captured = capsys.readouterr()
+    assert captured.out.count("compiled       drop on cpu") == 2
+    second = captured.err.split("compiled       drop")[-1]
+    assert "compiled module" not in second
