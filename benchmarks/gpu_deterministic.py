@@ -142,6 +142,8 @@ def main() -> None:
     p.add_argument("--warmup", type=int, default=2000)
     p.add_argument("--time-steps", type=int, default=3000)
     p.add_argument("--rounds", type=int, default=4)
+    p.add_argument("--repeat-steps", type=int, default=0, help="screw steps (0: the duration)")
+    p.add_argument("--no-screw", action="store_true", help="the bed alone")
     p.add_argument("--out", default=None)
     a = p.parse_args()
 
@@ -164,12 +166,15 @@ def main() -> None:
             traceback.print_exc()
             out.append({"scene": name, "deterministic": det, "error": repr(err)})
 
-    screw = _screw_scene()
-    dt = ws.Simulation(screw, device=a.device).dt
-    screw_steps = int(round(a.repeat_duration / dt))
-    for det in (False, True):
-        attempt(rows, "screw", det, repeatability, screw, a.device, screw_steps, a.block, det)
-    if a.qs_steps:
+    screw = None if a.no_screw else _screw_scene()
+    if screw is not None:
+        screw_steps = a.repeat_steps
+        if not screw_steps:
+            screw_steps = int(round(a.repeat_duration / ws.Simulation(screw, device=a.device).dt))
+        for det in (False, True):
+            attempt(rows, "screw", det, repeatability, screw, a.device, screw_steps, a.block, det)
+        attempt(costs, "screw", None, cost, screw, a.device, a.warmup, a.time_steps, a.rounds)
+    if a.qs_steps and screw is not None:
         qs = _screw_scene({"fills.0.count": 1000, "settings.fibre_treatment": "quasi_static"})
         for det in (False, True):
             attempt(rows, "screw_qs", det, repeatability, qs, a.device, a.qs_steps, a.block, det)
@@ -177,7 +182,6 @@ def main() -> None:
     if bed is not None:
         for det in (False, True):
             attempt(rows, "bed", det, repeatability, bed, a.device, a.bed_repeat_steps, 500, det)
-    attempt(costs, "screw", None, cost, screw, a.device, a.warmup, a.time_steps, a.rounds)
     if bed is not None:
         attempt(costs, "bed", None, cost, bed, a.device, a.warmup, a.time_steps, a.rounds)
     result["repeatability"] = rows

@@ -99,7 +99,7 @@ run_stage() {
       for flag in "" --deterministic; do  # compile both variants into the cache first
         python3 -m warpscrew.cli run --device cuda:0 --duration 0.01 --quiet $flag > /dev/null 2>&1
       done
-      for round in 1 2 3; do for flag in "" --deterministic; do
+      for round in $(seq "${DET_CLI_ROUNDS:-2}"); do for flag in "" --deterministic; do
         t0=$(date +%s.%N)
         python3 -m warpscrew.cli run --device cuda:0 --duration "${DET_DURATION:-0.2}" --quiet --json \
           $flag > "$OUT/detcli.json" 2> "$OUT/detcli.err"
