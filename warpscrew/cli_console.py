@@ -31,6 +31,7 @@ LEVELS = ("debug", "info", "warning", "error")
 DESIGN_RULE = "design_rule"
 
 _CUDA_DRIVER_LINE = "Could not find or load the NVIDIA CUDA driver"
+_warp_started = False
 
 
 class _StderrHandler(logging.StreamHandler):
@@ -115,8 +116,11 @@ class warnings_to_log:  # noqa: N801 - a context manager used like a function
 
 def init_warp(device: str) -> None:
     """``wp.init()`` with Warp's start-up kept off the console (see the module docstring)."""
+    global _warp_started
     import warp as wp
 
+    if _warp_started:  # wp.init() once per process; later calls return at once
+        return
     if hasattr(wp.config, "log_level"):
         wp.config.log_level = logging.WARNING
     captured = ""
@@ -125,6 +129,7 @@ def init_warp(device: str) -> None:
         saved = os.dup(2)
     except (OSError, ValueError, AttributeError):  # no real fd 2: nothing to capture
         wp.init()
+        _warp_started = True
         return
     import tempfile
 
@@ -135,6 +140,7 @@ def init_warp(device: str) -> None:
         finally:
             os.dup2(saved, 2)
             os.close(saved)
+        _warp_started = True
         tmp.seek(0)
         captured = tmp.read().decode("utf-8", errors="replace")
     on_cuda = str(device).startswith("cuda")

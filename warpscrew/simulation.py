@@ -34,12 +34,12 @@ def grid_cell_factor(device: str) -> float:
     return 1.0 if wp.get_device(device).is_cuda else 2.0
 
 
-def _init_warp() -> None:
-    if hasattr(wp.config, "log_level"):
-        import logging
+def _init_warp(device: str = "cpu") -> None:
+    """``wp.init()`` at log level WARNING, the native library's CUDA-driver line kept off a
+    CPU run's stderr (warpscrew/cli_console.py ``init_warp``)."""
+    from .cli_console import init_warp
 
-        wp.config.log_level = logging.WARNING
-    wp.init()
+    init_warp(device)
 
 
 # run(): the most steps one step() call takes, so that a signal waits at most this long
@@ -95,7 +95,7 @@ class Simulation:
         check_interval: int | None = None,
         deterministic: bool = False,
     ) -> None:
-        _init_warp()
+        _init_warp(str(device))
         if not isinstance(scene, Scene):
             raise SceneError("Simulation", "scene", type(scene).__name__, "a warpscrew.Scene")
         scene.validate()

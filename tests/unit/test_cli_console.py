@@ -153,3 +153,15 @@ def test_fibre_clearance_prune_matches_the_brute_force():
     dist = np.linalg.norm(pts[:, None] - (a[None] + t[..., None] * ab[None]), axis=2).min(1)
     assert (pruned == (dist > clearance)).all()
     assert 0 < (~pruned).sum() < len(pts)  # both outcomes occur
+
+
+def test_python_api_cpu_start_is_quiet(tmp_path):
+    code = (
+        "import warpscrew as ws; sim = ws.Simulation(ws.load_scene('drop')); "
+        "sim.run(duration=0.001); print('ran')"
+    )
+    proc = subprocess.run(
+        [sys.executable, "-c", code], cwd=tmp_path, capture_output=True, text=True, timeout=600
+    )
+    assert proc.returncode == 0 and proc.stdout.strip() == "ran", proc.stderr
+    assert "CUDA driver" not in proc.stderr  # Warp's native line, on a CPU run
