@@ -34,32 +34,37 @@ from warpscrew.kernels.contact_law import (
 )
 
 JKR_HELD_SPRING = wp.constant(1.0e-18)  # [m] the held mark (its square is a normal float32)
-JKR_NEWTON_STEPS = 16  # Newton steps on x = sqrt(a) (monotone from the right; float32)
+# Newton steps on x = sqrt(a) from jkr_root's start: 3-6 reach 1e-7 for delta > 0.9 delta_c,
+# 8 at 0.999 delta_c (a dependent chain: on the CPU the law costs ~4x Hertz-Mindlin)
+JKR_NEWTON_STEPS = 8
 
 
 @wp.func
 def jkr_separation(effective_radius: float, effective_youngs: float, gamma: float) -> float:
     """delta_c = -3/4 (pi^2 gamma^2 R* / E*^2)^(1/3) [m] (<= 0), where a held contact ends."""
     q = wp.pi * gamma / effective_youngs
-    return -0.75 * wp.pow(q * q * effective_radius, 1.0 / 3.0)
+    return -0.75 * wp.cbrt(q * q * effective_radius)
 
 
 @wp.func
 def jkr_root(overlap: float, effective_radius: float, effective_youngs: float, gamma: float):
     """x = sqrt(a) [m^0.5] on the stable branch of delta = x^4 / R* - c x (overlap >= delta_c).
 
-    Start x0 = (2 R* max(delta, 0))^(1/4) + (2 c R*)^(1/3), where delta(x0) >= delta (so the
-    convex Newton iteration descends monotonically to the root), clamped at x_c."""
+    Start x0 = (R* max(delta, 0))^(1/4) + (c R*)^(1/3): delta(x0) >= delta, since
+    (x_h + x_a)^4 >= x_h^4 + 4 x_h x_a^3 + x_a^4 for x_h^4 = R* delta, x_a^3 = c R*, and
+    x0 >= 4^(1/3) x_c; so the convex Newton iteration descends monotonically to the root (x is
+    kept >= x_c against rounding)."""
     c = wp.sqrt(2.0 * wp.pi * gamma / effective_youngs)
-    x_c = wp.pow(0.25 * c * effective_radius, 1.0 / 3.0)
-    x = wp.pow(2.0 * effective_radius * wp.max(overlap, 0.0), 0.25) + wp.pow(
-        2.0 * c * effective_radius, 1.0 / 3.0
-    )
-    for _k in range(JKR_NEWTON_STEPS):
+    x_a = wp.cbrt(c * effective_radius)
+    x_c = 0.6299605249474366 * x_a  # (1/4)^(1/3) x_a
+    x = wp.sqrt(wp.sqrt(effective_radius * wp.max(overlap, 0.0))) + x_a
+    # unrolled and branch-free (a dynamic loop with a branch cost 35 x the whole Hertz law on
+    # the CPU); the slope floor keeps a step from x_c (slope 0) finite, and it goes right
+    floor = 1.0e-3 * c + 1.0e-30
+    for _k in range(wp.static(JKR_NEWTON_STEPS)):
         x3 = x * x * x
-        slope = 4.0 * x3 / effective_radius - c
-        if slope > 0.0:
-            x = wp.max(x - (x3 * x / effective_radius - c * x - overlap) / slope, x_c)
+        slope = wp.max(4.0 * x3 / effective_radius - c, floor)
+        x = wp.max(x - (x3 * x / effective_radius - c * x - overlap) / slope, x_c)
     return x
 
 
