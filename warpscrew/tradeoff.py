@@ -51,6 +51,16 @@ QUANTITY_UNITS = {
     "speed_w1": "m/s",
 }
 
+#: the units of the table's other numeric columns (errors are relative: "")
+_COLUMN_UNITS = {"dt": "s", "simulated_s": "s", "wall_s": "s", "wall_per_sim_s": "s/s"}
+
+
+def column_unit(column: str) -> str:
+    """The unit of a column of the trade-off table ("" for names, counts, ratios and the
+    relative errors)."""
+    return QUANTITY_UNITS.get(column) or _COLUMN_UNITS.get(column, "")
+
+
 REFERENCE = {
     "time_step.rayleigh_fraction": 0.1,
     "time_step.restitution_tolerance": 0.05,
@@ -430,7 +440,16 @@ class TradeoffResult:
                 for k in keys
             }
             pq_path = os.path.join(folder, "tradeoff.parquet")
-            pq.write_table(pa.table(cols), pq_path)
+            table = pa.table(cols)
+            units = {k: column_unit(k) for k in keys}
+            schema = pa.schema(
+                [
+                    f.with_metadata({"unit": units[f.name]}) if units[f.name] else f
+                    for f in table.schema
+                ],
+                metadata={"warpscrew.units": json.dumps(units)},
+            )
+            pq.write_table(table.cast(schema), pq_path)
             paths.append(pq_path)
         png = self.pareto_plot(os.path.join(folder, "tradeoff_pareto.png"))
         if png:

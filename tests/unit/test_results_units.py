@@ -76,3 +76,27 @@ def test_sweep_parquet_carries_units(tmp_path):
     assert units == {"status": "", "screw.rpm": "rpm", "mean_torque": "N m", "wall_time": "s"}
     got = table.column("mean_torque").to_pylist()
     assert got[0] == 0.25 and np.isnan(got[1])  # missing values are NaN, as before
+
+
+def test_tradeoff_parquet_carries_units(tmp_path):
+    pq = pytest.importorskip("pyarrow.parquet")
+    from warpscrew.tradeoff import TradeoffResult
+
+    row = {
+        "variant": "reference",
+        "knob": "",
+        "status": "ok",
+        "dt": 1e-5,
+        "wall_per_sim_s": 30.0,
+        "mean_torque": 0.2,
+        "mean_torque_error": 0.0,
+        "mass_flow": 0.01,
+    }
+    res = TradeoffResult([row], [], {}, {}, 0.01, "s")
+    res.pareto_plot = lambda path: None  # the table only
+    paths = res.write(str(tmp_path))
+    table = pq.read_table(next(p for p in paths if p.endswith(".parquet")))
+    assert table.schema.field("mean_torque").metadata == {b"unit": b"N m"}
+    assert table.schema.field("dt").metadata == {b"unit": b"s"}
+    assert table.schema.field("mean_torque_error").metadata is None  # relative
+    assert json.loads(table.schema.metadata[b"warpscrew.units"])["mass_flow"] == "kg/s"
