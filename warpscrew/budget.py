@@ -214,8 +214,29 @@ def lattice_count(lo: Any, hi: Any, spacing: float) -> float:
         span = float(b) - float(a)
         if not span >= 0.0:
             return 0.0
-        n *= math.floor(span / spacing + 1e-12 / spacing) + 1.0 if spacing > 0 else math.inf
+        # np.arange(lo, hi + 1e-12, spacing) has ceil((span + 1e-12) / spacing) points
+        q = (span + 1e-12) / spacing if spacing > 0 else math.inf
+        if not q < 1e18:  # also inf and nan (a subnormal spacing): more than any budget
+            return math.inf
+        n *= math.ceil(q)
     return n
+
+
+def lattice_key(scene: Scene, fill: ParticleFill, k: int, span: float) -> tuple[str, str, Any]:
+    """(entity, key, value) a fill's lattice count grows with the most, next to a lab-scale
+    fill (a 0.1 m region of 1 mm spheres): its radius, or its region (``box_hi``, or the
+    screw's ``length`` / ``tube_diameter``); ``span`` [m] the region's largest extent."""
+    from .fill import max_radius
+
+    rmax = max_radius(fill)
+    if not (span / 0.1 >= 1e-3 / rmax):  # also a NaN ratio: name the radius
+        return f"fill {k}", "radius", fill.radius
+    if fill.region == "screw" and scene.screw is not None:
+        d = scene.screw
+        if d.length >= d.tube_diameter:
+            return "screw", "length", d.length
+        return "screw", "tube_diameter", d.tube_diameter
+    return f"fill {k}", "box_hi", tuple(fill.box_hi)
 
 
 def _fill_lattice(scene: Scene, fill: ParticleFill, k: int) -> tuple[float, str, str, Any]:
@@ -234,15 +255,11 @@ def _fill_lattice(scene: Scene, fill: ParticleFill, k: int) -> tuple[float, str,
         ext = [0.5 * d.tube_diameter * math.sqrt(max(1.0 - x * x, 0.0)) for x in axis]
         span = [abs(x) * length + 2 * e for x, e in zip(axis, ext)]
         n = lattice_count([0.0] * 3, span, spacing)
-        key, value = (
-            ("length", d.length)
-            if d.length >= d.tube_diameter
-            else ("tube_diameter", d.tube_diameter)
-        )
-        return n, "screw", key, value
+        return (n, *lattice_key(scene, fill, k, max(span)))
     lo = [x + rmax * 1.05 for x in fill.box_lo]
     hi = [x - rmax * 1.05 for x in fill.box_hi]
-    return lattice_count(lo, hi, spacing), f"fill {k}", "box_hi", tuple(fill.box_hi)
+    span = max(b - a for a, b in zip(fill.box_lo, fill.box_hi))
+    return (lattice_count(lo, hi, spacing), *lattice_key(scene, fill, k, span))
 
 
 def screw_fibre_count(scene: Scene) -> tuple[float, float, str, Any]:
@@ -402,7 +419,7 @@ def budget_bytes(device: str = "cpu") -> tuple[float | None, str]:
 def _refuse_memory(est: Estimate, limit: float, where: str) -> None:
     top = est.largest()
     total = est.total
-    share = top.nbytes / total if total > 0 else 1.0
+    share = top.nbytes / total if 0 < total < math.inf else 1.0
     raise SceneError(
         top.entity,
         top.key,

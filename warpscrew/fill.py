@@ -123,18 +123,10 @@ def _expand_fill(
     up = -g / np.linalg.norm(g) if np.linalg.norm(g) > 0 else np.array([0.0, 0.0, 1.0])
     # the lattice is budgeted before it is generated (a 2 km box of 1 mm spheres would ask
     # for exbibytes): warpscrew/budget.py
-    from .budget import check_lattice, lattice_count
+    from .budget import check_lattice, lattice_count, lattice_key
 
-    if region is None:
-        who = (f"fill {index}", "box_hi", tuple(fill.box_hi))
-    else:
-        d = scene.screw
-        who = (
-            ("screw", "length", d.length)
-            if d is not None
-            else (f"fill {index}", "region", fill.region)
-        )
-    check_lattice(*who, lattice_count(lo, hi, spacing))
+    span = float(np.max(np.asarray(hi, dtype=float) - np.asarray(lo, dtype=float)))
+    check_lattice(*lattice_key(scene, fill, index, span), lattice_count(lo, hi, spacing))
     pts = lattice_points(lo, hi, spacing, up)
     if accept is not None and len(pts):
         pts = pts[accept(pts, rmax)]

@@ -157,6 +157,7 @@ _SET_VALUES = st.one_of(
 )
 @given(key=st.sampled_from(_SET_KEYS), value=_SET_VALUES)
 @example(key="screw.starts", value="74")  # found by this test: an out-of-memory in the fill
+@example(key="fills.0.radius", value="5e-324")  # found by this test: an inf lattice count
 def test_set_overrides_run_or_refuse_cleanly(tmp_path_factory, key, value):
     root = tmp_path_factory.mktemp("set")
     case = fc.Case("set", {}, "flexible_screw", ["--set", f"{key}={value}"], kind="set")
