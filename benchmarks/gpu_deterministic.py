@@ -54,22 +54,44 @@ def _arrays(sim) -> dict[str, np.ndarray]:
     return out
 
 
-def repeatability(name: str, scene, device: str, steps: int, block: int, deterministic: bool):
-    """Two runs side by side; the first differing step and the final max |a - b| per array."""
+def _simulation(scene, device: str, deterministic: bool, attrs: dict):
     import warpscrew as ws
 
-    a = ws.Simulation(scene, device=device, deterministic=deterministic)
-    b = ws.Simulation(scene, device=device, deterministic=deterministic)
+    sim = ws.Simulation(scene, device=device, deterministic=deterministic)
+    for path, value in attrs.items():  # e.g. overlap_streams=0, fibres.contact_prefetch=0
+        *owners, attr = path.split(".")
+        obj = sim
+        for o in owners:
+            obj = getattr(obj, o)
+        setattr(obj, attr, type(getattr(obj, attr))(float(value)))
+    return sim
+
+
+def repeatability(
+    name: str, scene, device: str, steps: int, block: int, deterministic: bool, attrs=None
+):
+    """Two runs side by side; the first differing step (positions or fibre nodes, compared
+    every ``block`` steps) and the final max |a - b| per array. A run that stops (a guard)
+    ends the comparison there; the row says where."""
+    a = _simulation(scene, device, deterministic, attrs or {})
+    b = _simulation(scene, device, deterministic, attrs or {})
     first_diff = None
+    stopped = None
     done = 0
     while done < steps:
         k = min(block, steps - done)
-        a.step(k)
-        b.step(k)
+        try:
+            a.step(k)
+            b.step(k)
+        except Exception as err:  # noqa: BLE001  (a guard: report how far the two agreed)
+            stopped = f"step {done + k} block: {type(err).__name__}: {str(err)[:160]}"
+            break
         done += k
         if first_diff is None:
-            xa, xb = a.positions(), b.positions()
-            if not np.array_equal(xa, xb):
+            same = np.array_equal(a.positions(), b.positions())
+            if same and a.fibres is not None:
+                same = np.array_equal(a.fibre_nodes(), b.fibre_nodes())
+            if not same:
                 first_diff = done
     fa, fb = _arrays(a), _arrays(b)
     diffs = {}
@@ -84,9 +106,12 @@ def repeatability(name: str, scene, device: str, steps: int, block: int, determi
         "deterministic": deterministic,
         "steps": steps,
         "simulated_s": steps * a.dt,
+        "attrs": attrs or {},
         "particles": a.model.particle_count,
         "bitwise": bitwise,
-        "first_differing_step": first_diff,  # positions compared every `block` steps
+        "first_differing_step": first_diff,  # compared every `block` steps
+        "compared_steps": done,
+        "stopped": stopped,
         "max_abs_diff": diffs,
     }
     print(json.dumps(row), flush=True)
@@ -144,6 +169,16 @@ def main() -> None:
     p.add_argument("--rounds", type=int, default=4)
     p.add_argument("--repeat-steps", type=int, default=0, help="screw steps (0: the duration)")
     p.add_argument("--no-screw", action="store_true", help="the bed alone")
+    p.add_argument(
+        "--set", action="append", default=[], metavar="KEY=VALUE", help="screw scene override"
+    )
+    p.add_argument(
+        "--attr",
+        action="append",
+        default=[],
+        metavar="PATH=VALUE",
+        help="Simulation attribute for the screw's repeat runs (to bisect), e.g. overlap_streams=0",
+    )
     p.add_argument("--out", default=None)
     a = p.parse_args()
 
@@ -166,13 +201,17 @@ def main() -> None:
             traceback.print_exc()
             out.append({"scene": name, "deterministic": det, "error": repr(err)})
 
-    screw = None if a.no_screw else _screw_scene()
+    overrides = dict(x.split("=", 1) for x in a.set)
+    attrs = dict(x.split("=", 1) for x in a.attr)
+    screw = None if a.no_screw else _screw_scene(overrides)
     if screw is not None:
         screw_steps = a.repeat_steps
         if not screw_steps:
             screw_steps = int(round(a.repeat_duration / ws.Simulation(screw, device=a.device).dt))
         for det in (False, True):
-            attempt(rows, "screw", det, repeatability, screw, a.device, screw_steps, a.block, det)
+            attempt(
+                rows, "screw", det, repeatability, screw, a.device, screw_steps, a.block, det, attrs
+            )
         attempt(costs, "screw", None, cost, screw, a.device, a.warmup, a.time_steps, a.rounds)
     if a.qs_steps and screw is not None:
         qs = _screw_scene({"fills.0.count": 1000, "settings.fibre_treatment": "quasi_static"})
@@ -200,10 +239,11 @@ def main() -> None:
         d = r["max_abs_diff"]
         mode = "deterministic" if r["deterministic"] else "default"
         print(
-            f"{r['scene']:10} {mode:13} {r['steps']:6d} {str(r['bitwise']):>7} "
+            f"{r['scene']:10} {mode:13} {r['compared_steps']:6d} {str(r['bitwise']):>7} "
             f"{str(r['first_differing_step']):>8}  {d['positions']:.3e}     "
             f"{d['velocities']:.3e}       {d.get('fibre_nodes', 0.0):.3e}         "
             f"{d.get('torque_series', 0.0):.3e}"
+            + (f"  stopped: {r['stopped']}" if r["stopped"] else "")
         )
     print(f"\n{'scene':10} {'particles':>9} {'default ms/step':>16} {'determ. ms/step':>16} "
           f"{'ratio':>6}   (medians of {a.rounds} alternating blocks "
