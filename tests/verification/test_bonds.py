@@ -427,3 +427,19 @@ def test_cohesion_and_bonds_are_bitwise_over_cpu_threads():
     assert np.array_equal(one.positions(), two.positions())
     assert np.array_equal(one.angular_velocities(), two.angular_velocities())
     assert np.array_equal(one.bonds.intact.numpy(), two.bonds.intact.numpy())
+
+
+def test_energy_balance_over_a_tensile_break():
+    # the bond is conservative until it breaks, and its break loses its elastic energy:
+    # KE_after = KE_0 - F_b^2 / (2 k_n A), F_b the last intact force (no Hertz contact: the
+    # spheres only part; no rotation: a head-on pull)
+    sigma_c = 1.0e5
+    f_break = sigma_c * AREA
+    v = 0.75 * f_break / math.sqrt(KN * AREA * M_STAR)
+    sim = bonded_pair(gap=0.0, velocity=(0.0, 0.0, v), normal_strength=sigma_c, dt=fine_dt())
+    ke0 = sim.kinetic_energy()
+    h = stress_history(sim, 20000)
+    f_b = -h[h[:, 0] == 1][-1, 1]
+    sim.step(10)
+    expected = ke0 - f_b**2 / (2.0 * KN * AREA)
+    assert abs(sim.kinetic_energy() / expected - 1.0) < 1e-3
