@@ -56,6 +56,17 @@ def cohesion_on(sim: Simulation) -> bool:
                 "0 for a pair with a fibre material (JKR cohesion covers sphere-sphere and "
                 "sphere-wall contact; the particle-fibre coupling has none yet)",
             )
+    rmax = sim.model.particle_radius_max
+    reach = sim.model.pair_table.separation_reach(rmax) if cohesive else 0.0
+    if reach > rmax:  # a neck longer than a radius: outside JKR (and the list would explode)
+        it = max(cohesive, key=lambda it: it.cohesion_energy)
+        raise SceneError(
+            f"interaction {it.material_a!r}/{it.material_b!r}",
+            "cohesion_energy",
+            it.cohesion_energy,
+            f"a surface energy whose JKR separation |delta_c| = {reach:.3g} m stays below the "
+            f"largest particle radius {rmax:.3g} m",
+        )
     if scene.settings.energy_ledger and (cohesive or scene.bondings):
         what = "cohesion_energy > 0" if cohesive else "bondings"
         raise SceneError(

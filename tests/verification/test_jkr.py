@@ -290,3 +290,12 @@ def test_very_high_surface_energy_impact_stays_bounded():
         assert np.isfinite(sim.positions()).all()
     assert ke_max <= bound
     assert RADIUS - float(sim.positions()[0, 2]) > separation(RADIUS, gamma)  # stuck
+
+
+def test_a_surface_energy_beyond_jkr_is_refused():
+    # |delta_c| = 3/4 (pi^2 gamma^2 R / E*^2)^(1/3) > R: gamma > (4/3)^(3/2) E* R / pi
+    gamma = 1.1 * (4.0 / 3.0) ** 1.5 * E_STAR * RADIUS / math.pi
+    sc = sphere_on_plane(normal_z=1.0, z=RADIUS, gravity=-9.81)
+    sc = sc.with_overrides({"interactions.starch/starch.cohesion_energy": gamma})
+    with pytest.raises(ws.SceneError, match="cohesion_energy"):
+        ws.Simulation(sc, device="cpu")
