@@ -16,7 +16,8 @@ References
 Conventions: ``normal`` points from the other body to this one (the force on this body is
 ``+normal`` when repulsive); ``relative_velocity`` is v_this - v_other at the contact point;
 the total normal force is clamped at zero (no attraction), so a contact ends when the overlap
-returns to zero.
+returns to zero. (JKR cohesion, kernels/cohesion.py, compiled in only for cohesive scenes, holds
+a contact past zero overlap; docs/cohesion.md.)
 """
 
 import warp as wp
