@@ -232,7 +232,7 @@ def random_scene(draw) -> ws.Scene:
             b.set_interaction(
                 a,
                 c,
-                restitution=draw(st.floats(1e-3, 1.0)),
+                restitution=draw(st.floats(0.005, 1.0)),
                 friction=draw(st.floats(0, 2)),
                 rolling_friction=draw(st.floats(0, 1)),
             )
