@@ -72,14 +72,16 @@ class Simulation:
         threads: CPU threads for the kernels that are split over index ranges
             (warpscrew/parallel.py); default ``WARPSCREW_THREADS`` or every available core.
             CPU runs are bitwise repeatable for a given thread count. Ignored on CUDA.
-        deterministic: two runs of the same scene on the same GPU are bitwise identical
-            (positions, velocities, fibre nodes, torque). The only float atomics of a CUDA
-            step, the particle-fibre node loads, are compiled as Warp's ordered atomics
+        deterministic: order the float atomics of a CUDA step, so that two runs of the same
+            scene on the same GPU can be compared bit for bit (positions, velocities, fibre
+            nodes, torque). The only ones, the particle-fibre node loads, are compiled as
+            Warp's ordered atomics
             (``DeterministicMode.RUN_TO_RUN``: kernels/fibre_coupling.py, the quasi-static
             contact stiffness in kernels/fibre.py), kernel variants of their own; everything
             else already gathers in a fixed order. A half pair list (``settings.pair_list =
             "half"``, atomics on j) is refused on CUDA. The CPU is repeatable without it,
-            so there it changes nothing. Cost: docs/performance.md "Deterministic GPU runs".
+            so there it changes nothing. What is shown on the GPU, and the cost:
+            docs/performance.md "Deterministic GPU runs".
 
     Attributes: ``screw`` (the generated :class:`~warpscrew.screw.ScrewGeometry`, or None;
     ``screw.length`` [m] is the periodic section, whole pitches, by which particles re-enter;
