@@ -657,16 +657,42 @@ def table(records: list[dict], measured: tuple[int, ...] = (1, 2)) -> str:
             "| mean torque [N m] | mean flow [kg/s] |",
             "|---|---|---|---|---|---|",
         ]
+        levels = []
         for r in sorted(mesh_rows, key=lambda r: -r["mesh_dtheta_deg"]):
             pr = per_revolution(r["series"])
             mt = np.mean([pr["torque"][k] for k in measured])
             mq = np.mean([pr["flow"][k] for k in measured])
+            levels.append((mt, mq))
             lines.append(
                 f"| {r['mesh']} | {r['mesh_dtheta_deg']:g} / {r['mesh_radial']} / "
                 f"{r['mesh_tip']} | {r['triangles']} | {1e6 * r['max_facet_error_m']:.0f} | "
                 f"{mt:.4f} | {mq:.4f} |"
             )
-    ref, cand = "liggghts mesh=medium", "warpscrew"
+        if len(levels) == 3:
+            # Richardson on three levels, each halving the element size: the observed order
+            # p = log2((T1 - T2) / (T2 - T3)) and the limit T3 - (T2 - T3) / (2^p - 1)
+            ext = []
+            for j in (0, 1):
+                t1, t2, t3 = (lv[j] for lv in levels)
+                ratio = (t1 - t2) / (t2 - t3) if t2 != t3 else float("nan")
+                if ratio > 1.0:
+                    order = math.log2(ratio)
+                    ext.append(f"p = {order:.2f}, limit {t3 - (t2 - t3) / (2**order - 1):.4f}")
+                else:
+                    ext.append(f"not monotone in the asymptotic range (ratio {ratio:.2f})")
+            lines.append(f"| Richardson | | | | {ext[0]} | {ext[1]} |")
+    for ref in ("liggghts mesh=medium", "liggghts mesh=fine"):
+        lines += verdict(groups, ref, "warpscrew", measured)
+    return "\n".join(lines)
+
+
+def verdict(groups: dict, ref: str, cand: str, measured: tuple[int, ...]) -> list[str]:
+    """|W - L| / L per measured revolution and for the mean, within max(5 %, 2 x the larger
+    seed spread); a code with one seed contributes no spread."""
+    lines: list[str] = []
+    nrev = REVOLUTIONS
+    cols = [f"rev {k + 1}" for k in measured] + ["mean"]
+    sel = list(measured) + [nrev]
     if ref in groups and cand in groups:
         lines += ["", f"| quantity | {' | '.join(cols)} |", "|---|" + "---|" * len(cols)]
         ok = True
@@ -681,8 +707,11 @@ def table(records: list[dict], measured: tuple[int, ...] = (1, 2)) -> str:
                 cells.append(f"{diff[k]:+.1%} (tol {tol[k]:.1%}) {'ok' if good else 'FAIL'}")
             lines.append(f"| {q}: W vs L | " + " | ".join(cells) + " |")
         lines.append("")
-        lines.append(f"verdict: {'PASS' if ok else 'FAIL'} (warpscrew against {ref})")
-    return "\n".join(lines)
+        nl, nw = len(groups[ref]["seeds"]), len(groups[cand]["seeds"])
+        lines.append(
+            f"verdict: {'PASS' if ok else 'FAIL'} ({cand}, {nw} seeds, against {ref}, {nl} seeds)"
+        )
+    return lines
 
 
 # ---- CLI ---------------------------------------------------------------------------------
