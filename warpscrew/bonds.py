@@ -12,6 +12,7 @@ and nothing of it is compiled or launched): bonds form on the host at ``formatio
 from __future__ import annotations
 
 import dataclasses
+import logging
 import math
 from typing import TYPE_CHECKING
 
@@ -22,6 +23,8 @@ from .errors import SceneError
 
 if TYPE_CHECKING:
     from .simulation import Simulation
+
+log = logging.getLogger("warpscrew.bonds")
 
 # the bonds' time-step bound: dt <= BOND_DT_FACTOR / omega_max (velocity Verlet is stable to
 # omega dt = 2; at 0.3 the oscillation period is resolved by 21 steps and its frequency is
@@ -67,6 +70,8 @@ def cohesion_on(sim: Simulation) -> bool:
             f"a surface energy whose JKR separation |delta_c| = {reach:.3g} m stays below the "
             f"largest particle radius {rmax:.3g} m",
         )
+    if cohesive:
+        _warn_unresolved_neck(sim)
     if scene.settings.energy_ledger and (cohesive or scene.bondings):
         what = "cohesion_energy > 0" if cohesive else "bondings"
         raise SceneError(
@@ -77,6 +82,28 @@ def cohesion_on(sim: Simulation) -> bool:
             "the bonds' elastic energy and break loss yet)",
         )
     return bool(cohesive)
+
+
+def _warn_unresolved_neck(sim: Simulation) -> None:
+    """Warn where an impact at the time-step policy's speed crosses the smallest JKR neck
+    |delta_c| (pairs, R* = r_min / 2) in fewer than 10 steps: the loop's energy (what makes
+    slow impacts stick) is then not resolved (docs/cohesion.md)."""
+    md = sim.model
+    if not md.particle_count:
+        return
+    pt = md.pair_table
+    g = pt.cohesion[pt.cohesion > 0.0]
+    e = pt.youngs[pt.cohesion > 0.0]
+    neck = float((0.75 * np.cbrt((math.pi * g / e) ** 2 * 0.5 * md.particle_radius_min)).min())
+    speed = sim.time_step_report.impact_speed
+    if speed * sim.dt * 10.0 > neck:
+        log.warning(
+            "time_step: dt = %.3g s crosses the smallest JKR neck |delta_c| = %.3g m in %.2g "
+            "steps at the impact speed %.3g m/s; impacts then miss most of the JKR loop's "
+            "energy and stick less than they should (a dt of %.3g s gives 10 steps; "
+            "docs/cohesion.md)",
+            sim.dt, neck, neck / (speed * sim.dt), speed, neck / (10.0 * speed),
+        )  # fmt: skip
 
 
 def attach_bonds(sim: Simulation) -> BondSet | None:

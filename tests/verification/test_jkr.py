@@ -299,3 +299,18 @@ def test_a_surface_energy_beyond_jkr_is_refused():
     sc = sc.with_overrides({"interactions.starch/starch.cohesion_energy": gamma})
     with pytest.raises(ws.SceneError, match="cohesion_energy"):
         ws.Simulation(sc, device="cpu")
+
+
+def test_an_unresolved_neck_is_warned(caplog):
+    # the automatic dt at 1 m/s crosses |delta_c| (0.55 um here) in far fewer than 10 steps
+    sc = sphere_on_plane(normal_z=1.0, z=RADIUS, gravity=-9.81)
+    with caplog.at_level("WARNING", logger="warpscrew.bonds"):
+        ws.Simulation(sc.with_overrides({"time_step.max_impact_speed": 1.0}), device="cpu")
+    assert "JKR neck" in caplog.text
+    caplog.clear()
+    fine = -separation(RADIUS / 2) / (20.0 * 1.0)  # 20 steps across the pair's neck
+    with caplog.at_level("WARNING", logger="warpscrew.bonds"):
+        ws.Simulation(
+            sc.with_overrides({"time_step.max_impact_speed": 1.0, "time_step.dt": fine}), "cpu"
+        )
+    assert "JKR neck" not in caplog.text
