@@ -537,7 +537,8 @@ class Simulation:
         # the list's (and near-wall flags') reach: the skin plus the largest JKR separation
         # |delta_c| (R* <= r_max), so a held pair stays listed while the rebuild rule keeps
         # its half-skin; the skin alone without cohesion
-        self.list_reach = self.skin + self.model.pair_table.separation_reach(rmax)
+        cohesion_reach = self.model.pair_table.separation_reach(rmax) if self.cohesion else 0.0
+        self.list_reach = self.skin + cohesion_reach
         # hash-grid cell = GRID_CELL_FACTOR x the largest query radius: on the CPU a query
         # then visits 2^3 cells instead of 3^3 (fewer, fuller cells: rebuild 33-36 -> 23-27 ms
         # on the 10k bed, benchmarks/README.md); the GPU keeps one query radius (unmeasured)
