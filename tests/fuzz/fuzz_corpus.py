@@ -30,9 +30,10 @@ of its own. The outcome must be one of the two **classes**:
 * ``refused``: exit 2, exactly one non-blank stderr line, starting ``warpscrew: error:`` and
   naming a key and its value (``KEY = VALUE``).
 
-In both: no traceback, nothing left in the working folder, HOME or TMPDIR, and the input
-folder unchanged. Some cases also carry an ``expect`` (the class they must have) and ``words``
-(what the refusal must name).
+In both: no traceback, nothing left in the working folder, HOME or TMPDIR, the input
+folder unchanged, and in ``WARPSCREW_CACHE_DIR`` (a folder of the case's own) nothing but the
+user's cache of calibrated damping ratios (warpscrew/contact.py). Some cases also carry an
+``expect`` (the class they must have) and ``words`` (what the refusal must name).
 """
 
 from __future__ import annotations
@@ -511,8 +512,8 @@ def run_case(case: Case, root: Path, *, check: bool = True) -> Outcome:
     import time
 
     base = root / case.id
-    inputs, work, home, tmp = (base / d for d in ("in", "work", "home", "tmp"))
-    for d in (inputs, work, home, tmp):
+    inputs, work, home, tmp, cache = (base / d for d in ("in", "work", "home", "tmp", "cache"))
+    for d in (inputs, work, home, tmp, cache):
         d.mkdir(parents=True)
     for name, data in case.files.items():
         (inputs / name).write_bytes(data)
@@ -534,6 +535,9 @@ def run_case(case: Case, root: Path, *, check: bool = True) -> Outcome:
         "OMP_NUM_THREADS": "1",
         "MKL_NUM_THREADS": "1",
         "WARPSCREW_THREADS": "1",
+        # the user's cache of calibrated damping ratios (warpscrew/contact.py): the one file
+        # a check may write, in the folder the user's environment names
+        "WARPSCREW_CACHE_DIR": str(cache),
         "LANG": "C.UTF-8",
     }
     if "VIRTUAL_ENV" in os.environ:
@@ -584,6 +588,9 @@ def run_case(case: Case, root: Path, *, check: bool = True) -> Outcome:
         left = _listing(d)
         if left:
             problems.append(f"files left in {d.name}/: {left[:5]}")
+    stray = [n for n in _listing(cache) if not re.fullmatch(r"damping_ratio_\w+\.json", n)]
+    if stray:
+        problems.append(f"files other than the damping-ratio cache in cache/: {stray[:5]}")
     now = _listing(inputs)
     if now != sorted(case.files):
         problems.append(f"the input folder changed: {now[:5]}")
