@@ -150,8 +150,8 @@ class Simulation:
         # without bondings): warpscrew/bonds.py, refused where unsupported
         from .bonds import attach_bonds, cohesion_on
 
+        self.bonds = attach_bonds(self)  # (first: it may lower dt, which cohesion_on reads)
         self.cohesion = cohesion_on(self)
-        self.bonds = attach_bonds(self)
         from .energy import attach_energy  # settings.energy_ledger; None: compiled out
 
         self.energy = attach_energy(self)
