@@ -701,9 +701,11 @@ def run_sweep(
         try:
             point_scene = scene.with_overrides(point)
             # each point's memory budget before anything runs (warpscrew/budget.py)
-            from .budget import check_memory
+            from .budget import check_memory, check_time_step
 
             check_memory(point_scene, kind, duration=duration)
+            if point_scene.time_step.dt is not None:
+                check_time_step(point_scene.time_step.dt)
             point_error = None
         except Exception as err:  # noqa: BLE001  (record any bad value, run the others)
             point_scene, point_error = None, _error_text(err)
