@@ -443,3 +443,14 @@ def test_energy_balance_over_a_tensile_break():
     sim.step(10)
     expected = ke0 - f_b**2 / (2.0 * KN * AREA)
     assert abs(sim.kinetic_energy() / expected - 1.0) < 1e-3
+
+
+def test_formation_finds_pairs_across_a_periodic_seam():
+    # nearest image along the period: spheres at s = 1 mm and s = L - 0.9 mm are 1.9 mm apart
+    from warpscrew.bonds import _close_pairs
+
+    length = 0.16
+    x = np.array([[1e-3, 0, 0], [length - 0.9e-3, 0, 0], [0.05, 0, 0], [0.0515, 0, 0]])
+    pairs = _close_pairs(x, np.full(4, RADIUS), 1.0, np.array([length, 0.0, 0.0]))
+    assert pairs.tolist() == [[0, 1], [2, 3]]
+    assert _close_pairs(x, np.full(4, RADIUS), 1.0, np.zeros(3)).tolist() == [[2, 3]]
