@@ -320,8 +320,13 @@ def wasserstein1(hist_a: np.ndarray, hist_b: np.ndarray, edges: np.ndarray) -> f
     return float(np.sum(np.abs(fa - fb)[:-1] * np.diff(edges)[:-1]))
 
 
+def _number(value: object) -> float:
+    """A summary value as a float: a mean the run had too few frames for (None) is NaN."""
+    return math.nan if value is None else float(value)
+
+
 def _values(rec: RunRecord) -> dict[str, float]:
-    return {q: float(rec.summary.get(q, math.nan)) for q in QUANTITIES if q != "speed_w1"}
+    return {q: _number(rec.summary.get(q)) for q in QUANTITIES if q != "speed_w1"}
 
 
 def compare(rec: RunRecord, ref: RunRecord) -> dict[str, float]:
@@ -331,7 +336,7 @@ def compare(rec: RunRecord, ref: RunRecord) -> dict[str, float]:
     for q in a:
         denom = abs(b[q])
         out[q] = abs(a[q] - b[q]) / denom if denom > 0 else (0.0 if a[q] == b[q] else math.inf)
-    mean_speed = float(ref.summary.get("mean_mean_speed", math.nan))
+    mean_speed = _number(ref.summary.get("mean_mean_speed"))
     if rec.histogram is not None and ref.histogram is not None and mean_speed > 0:
         out["speed_w1"] = wasserstein1(rec.histogram, ref.histogram, ref.edges) / mean_speed
     else:
