@@ -135,6 +135,9 @@ def test_no_eval(tmp_path, monkeypatch):
     def boom(*a, **k):
         raise AssertionError("eval called")
 
+    # the loader imports some modules lazily, and an import runs the module's code through
+    # exec: load a valid scene first so that only the hostile string's load is watched
+    load_scene(write(tmp_path / "warm.usda", MM_SCENE))
     monkeypatch.setattr(builtins, "eval", boom)
     monkeypatch.setattr(builtins, "exec", boom)
     text = MM_SCENE.replace(
