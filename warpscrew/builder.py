@@ -13,6 +13,7 @@ from .scene import (
     Fibre,
     Interaction,
     Material,
+    MeshWall,
     Output,
     ParticleFill,
     Plane,
@@ -60,6 +61,7 @@ class SceneBuilder:
         self._planes: list[Plane] = []
         self._tubes: list[Tube] = []
         self._shafts: list[Shaft] = []
+        self._meshes: list[MeshWall] = []
         self._fibres: list[Fibre] = []
         self._fills: list[ParticleFill] = []
         self._screw: ScrewDesign | None = None
@@ -250,6 +252,44 @@ class SceneBuilder:
         )
         return self
 
+    def add_mesh(
+        self,
+        vertices: Any,
+        triangles: Any,
+        *,
+        material: str,
+        name: str | None = None,
+        axis_point: Vec3 = (0.0, 0.0, 0.0),
+        axis: Vec3 = (0.0, 0.0, 1.0),
+        angular_velocity: float = 0.0,
+        rpm: float | None = None,
+        velocity: Vec3 = (0.0, 0.0, 0.0),
+        start_time: float = 0.0,
+        closed: bool = False,
+    ) -> SceneBuilder:
+        """A triangle-mesh wall (:class:`~warpscrew.scene.MeshWall`): ``vertices`` (V, 3) [m],
+        ``triangles`` (T, 3) indices; optional rotation about ``axis`` through ``axis_point``
+        (``rpm`` overrides ``angular_velocity`` [rad/s]) and translation ``velocity`` [m/s]
+        from ``start_time`` [s]; ``closed`` demands a closed manifold."""
+        if rpm is not None:
+            angular_velocity = 2.0 * math.pi * rpm / 60.0
+        name = name or f"mesh{len(self._meshes)}"
+        wall = MeshWall(
+            np.array(vertices, dtype=np.float64),
+            np.array(triangles, dtype=np.int64),
+            material,
+            name,
+            tuple(float(x) for x in axis_point),  # type: ignore[arg-type]
+            tuple(float(x) for x in axis),  # type: ignore[arg-type]
+            float(angular_velocity),
+            tuple(float(x) for x in velocity),  # type: ignore[arg-type]
+            float(start_time),
+            bool(closed),
+        )
+        wall.validate()  # on entry: the index of a bad triangle is named here
+        self._meshes.append(wall)
+        return self
+
     # fibres and screws ------------------------------------------------------------------
     def add_fibre(
         self,
@@ -333,6 +373,7 @@ class SceneBuilder:
             planes=tuple(self._planes),
             tubes=tuple(self._tubes),
             shafts=tuple(self._shafts),
+            meshes=tuple(self._meshes),
             fibres=tuple(self._fibres),
             fills=tuple(self._fills),
             screw=self._screw,

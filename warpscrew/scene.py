@@ -254,6 +254,52 @@ class Shaft:
         _finite(ent, "angular_velocity", self.angular_velocity)
 
 
+@dataclass(frozen=True, eq=False)
+class MeshWall:
+    """A triangle-mesh wall: ``vertices`` (V, 3) [m] at ``start_time``, ``triangles`` (T, 3)
+    vertex indices (either side is a contact side). Static unless moving: from ``start_time``
+    [s] it turns at ``angular_velocity`` [rad/s] (right-hand rule) about ``axis`` through
+    ``axis_point`` [m] and translates at ``velocity`` [m/s] (the axis moves with it).
+    ``closed=True`` demands a closed, consistently oriented manifold (warpscrew/mesh_io.py).
+    Contact: kernels/mesh_contact.py."""
+
+    vertices: np.ndarray
+    triangles: np.ndarray
+    material: str
+    name: str = "mesh"
+    axis_point: Vec3 = (0.0, 0.0, 0.0)
+    axis: Vec3 = (0.0, 0.0, 1.0)
+    angular_velocity: float = 0.0
+    velocity: Vec3 = (0.0, 0.0, 0.0)
+    start_time: float = 0.0
+    closed: bool = False
+
+    def __eq__(self, other: object) -> bool:
+        if not isinstance(other, MeshWall):
+            return NotImplemented
+        return all(
+            np.array_equal(getattr(self, f.name), getattr(other, f.name))
+            for f in dataclasses.fields(self)
+        )
+
+    __hash__ = None  # type: ignore[assignment]
+
+    @property
+    def moving(self) -> bool:
+        return self.angular_velocity != 0.0 or any(v != 0.0 for v in self.velocity)
+
+    def validate(self) -> None:
+        ent = f"mesh {self.name!r}"
+        from .mesh_io import validate_mesh
+
+        validate_mesh(ent, self.vertices, self.triangles, closed=bool(self.closed))
+        _vec3(ent, "axis_point", self.axis_point)
+        _vec3(ent, "axis", self.axis, unit=True)
+        _finite(ent, "angular_velocity", self.angular_velocity)
+        _vec3(ent, "velocity", self.velocity)
+        _non_negative(ent, "start_time", self.start_time)
+
+
 @dataclass(frozen=True)
 class Fibre:
     """A flexible cantilever (nylon fibre) clamped at ``root`` and pointing along ``direction``.
@@ -770,6 +816,7 @@ class Scene:
     planes: tuple[Plane, ...] = ()
     tubes: tuple[Tube, ...] = ()
     shafts: tuple[Shaft, ...] = ()
+    meshes: tuple[MeshWall, ...] = ()
     fibres: tuple[Fibre, ...] = ()
     fills: tuple[ParticleFill, ...] = ()
     screw: ScrewDesign | None = None
@@ -819,7 +866,7 @@ class Scene:
         if self.screw is not None and self.screw.feed == "open" and self.screw.feed_material:
             particle.add(self.screw.feed_material)  # the open feed inserts this material
         walls = {p.material for p in self.planes} | {t.material for t in self.tubes}
-        walls |= {s.material for s in self.shafts}
+        walls |= {s.material for s in self.shafts} | {m.material for m in self.meshes}
         fibres = {f.material for f in self.fibres}
         # fibres touch the tube wall (the analytic cylinder), not the shaft they are clamped in
         fibre_walls = {t.material for t in self.tubes[:1]}
@@ -903,11 +950,11 @@ class Scene:
             if mname not in names:
                 known(f"sphere {i}", mname)
                 break
-        for coll in (self.planes, self.tubes, self.shafts):
+        for coll in (self.planes, self.tubes, self.shafts, self.meshes):
             for w in coll:
                 w.validate()
                 known(f"{type(w).__name__.lower()} {w.name!r}", w.material)
-        wall_names = [w.name for w in (*self.planes, *self.tubes, *self.shafts)]
+        wall_names = [w.name for w in (*self.planes, *self.tubes, *self.shafts, *self.meshes)]
         if len(set(wall_names)) != len(wall_names):
             dup = next(n for n in wall_names if wall_names.count(n) > 1)
             raise SceneError(f"wall {dup!r}", "name", dup, "a unique wall name")
@@ -980,6 +1027,8 @@ class Scene:
         # so such a scene keeps the hash it had before they existed (sweep rows, checkpoints)
         if not content.get("bondings"):
             content.pop("bondings", None)
+        if not content.get("meshes"):
+            content.pop("meshes", None)
         for it in content.get("interactions", []):
             if isinstance(it, dict) and it.get("cohesion_energy") == 0.0:
                 it.pop("cohesion_energy")
