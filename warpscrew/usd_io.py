@@ -45,6 +45,7 @@ from .scene import (
     Fibre,
     Interaction,
     Material,
+    MeshWall,
     Output,
     ParticleFill,
     Plane,
@@ -489,6 +490,31 @@ def _build_stage(scene: Scene) -> Any:
                 )
                 _set(cp, "angularVelocity", "double", c.angular_velocity)
                 cyl_prims[c.name] = cp
+
+    if scene.meshes:  # UsdGeom.Mesh; the float64 points twice (the schema's are float32)
+        UsdGeom.Scope.Define(stage, "/World/Meshes")
+    names = _Names()
+    for m in scene.meshes:
+        mesh = UsdGeom.Mesh.Define(stage, f"/World/Meshes/{names(m.name)}")
+        mesh.CreatePointsAttr(Vt.Vec3fArray.FromNumpy(m.vertices.astype(np.float32)))
+        mesh.CreateFaceVertexCountsAttr(
+            Vt.IntArray.FromNumpy(np.full(len(m.triangles), 3, np.int32))
+        )
+        mesh.CreateFaceVertexIndicesAttr(
+            Vt.IntArray.FromNumpy(m.triangles.astype(np.int32).ravel())
+        )
+        mp = mesh.GetPrim()
+        mp.CreateAttribute(NS + "points", Sdf.ValueTypeNames.Double3Array, custom=True).Set(
+            Vt.Vec3dArray.FromNumpy(m.vertices)
+        )
+        _set(mp, "name", "string", m.name)
+        _set(mp, "axisPoint", "point3d", m.axis_point)
+        _set(mp, "axis", "vector3d", m.axis)
+        _set(mp, "angularVelocity", "double", m.angular_velocity)
+        _set(mp, "velocity", "vector3d", m.velocity)
+        _set(mp, "startTime", "double", m.start_time)
+        _set(mp, "closed", "bool", m.closed)
+        _bind(mp, mat_prims[m.material])
 
     # fibres ------------------------------------------------------------------------------
     if scene.fibres:
@@ -1493,6 +1519,7 @@ class _Reader:
         kw["shafts"] = tuple(
             self.read_cylinder(p, Shaft) for p in self.children(world, "Shafts", "Cylinder")
         )
+        kw["meshes"] = tuple(self.read_mesh(p) for p in self.children(world, "Meshes", "Mesh"))
         screw_prim = world.GetChild("Screw")
         kw["fibres"] = tuple(
             self.read_fibre(p, screw_prim) for p in self.children(world, "Fibres", "BasisCurves")
@@ -1617,6 +1644,80 @@ class _Reader:
         plane = Plane(point, normal, self.bound_material(pp), self.name(pp))
         self.check_unknown(pp)
         return plane
+
+    def read_mesh(self, mp: Any) -> MeshWall:
+        """A UsdGeom.Mesh under /World/Meshes (points, faceVertexCounts, faceVertexIndices;
+        polygons fan-triangulated) or, with ``warpscrew:meshFile``, an STL / OBJ file in the
+        scene file's folder tree (resolved relative to it; anything outside is refused). Both
+        are in the stage's length unit, which must then be authored (USD's fallback, 0.01 m,
+        would silently scale a CAD file in metres or millimetres). No xformOps: the points
+        are the geometry (warpscrew/mesh_io.py)."""
+        from pxr import UsdGeom
+
+        from .mesh_io import read_mesh_file, triangulate
+
+        ent = f"mesh <{mp.GetPath()}>"
+        if not UsdGeom.StageHasAuthoredMetersPerUnit(self.stage):
+            raise SceneError(
+                "stage", "metersPerUnit", None,
+                "an authored metersPerUnit in a scene with meshes (mesh points and STL/OBJ "
+                "files carry no unit; USD's fallback of 0.01 m would scale them silently)",
+            )  # fmt: skip
+        if UsdGeom.Xformable(mp).GetOrderedXformOps():
+            raise self.err(mp, "xformOpOrder", "<authored>", "no transform (bake it into points)")
+        attr = self._attr(mp, NS + "meshFile")
+        if attr is not None:
+            asset = attr.Get()
+            rel = getattr(asset, "path", asset)
+            if not isinstance(rel, str) or not rel:
+                raise self.err(mp, NS + "meshFile", rel, "an asset path to a .stl or .obj file")
+            folder = Path(self.source).resolve().parent
+            path = (folder / rel).resolve()
+            if not path.is_relative_to(folder):
+                raise self.err(
+                    mp, NS + "meshFile", rel, f"a file inside the scene's folder {folder}"
+                )
+            vertices_u, triangles = read_mesh_file(str(path), ent)
+            vertices = self.units.scale_array(vertices_u, _LEN)
+        else:
+            vertices = self.get_array(mp, "points", 3, double=False, dim=_LEN)
+            exact = self.get_array(mp, NS + "points", 3, double=True, dim=_LEN)
+            if exact is not None:  # the writer's float64 twin wins (module docstring)
+                if vertices is None or exact.shape != vertices.shape:
+                    raise self.err(mp, NS + "points", exact.shape, "the shape of points")
+                vertices = exact
+            counts = self._attr(mp, "faceVertexCounts")
+            indices = self._attr(mp, "faceVertexIndices")
+            if vertices is None or counts is None or indices is None:
+                raise self.err(
+                    mp, "points", None,
+                    "authored points, faceVertexCounts and faceVertexIndices (or "
+                    "warpscrew:meshFile)",
+                )  # fmt: skip
+            triangles = triangulate(np.asarray(counts.Get()), np.asarray(indices.Get()), ent)
+        omega = self.get(mp, NS + "angularVelocity", "double", required=False, default=0.0)
+        rpm = self.get(mp, NS + "rpm", "double", required=False)
+        if rpm is not None:
+            omega = 2.0 * math.pi * rpm / 60.0
+        mesh = MeshWall(
+            vertices=np.asarray(vertices, dtype=np.float64),
+            triangles=np.asarray(triangles, dtype=np.int64),
+            material=self.bound_material(mp),
+            name=self.name(mp),
+            axis_point=self.get(
+                mp, NS + "axisPoint", "double3", required=False, default=(0.0, 0.0, 0.0), dim=_LEN
+            ),
+            axis=self.get(mp, NS + "axis", "double3", required=False, default=(0.0, 0.0, 1.0)),
+            angular_velocity=omega,
+            velocity=self.get(
+                mp, NS + "velocity", "double3", required=False, default=(0.0, 0.0, 0.0), dim=_LEN
+            ),
+            start_time=self.get(mp, NS + "startTime", "double", required=False, default=0.0),
+            closed=self.get(mp, NS + "closed", "bool", required=False, default=False),
+        )
+        self.check_unknown(mp)
+        mesh.validate()  # names the bad triangle by index
+        return mesh
 
     def read_cylinder(self, cp: Any, cls: type) -> Tube | Shaft:
         origin_u = self.get(cp, NS + "origin", "double3")
