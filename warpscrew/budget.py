@@ -275,7 +275,12 @@ def screw_fibre_count(scene: Scene) -> tuple[float, float, str, Any]:
     spacing = d.fibre_diameter + d.fibre_gap
     per_turn_len = math.hypot(2.0 * math.pi * 0.5 * d.shaft_diameter, pitch)
     per_turn = max(1.0, math.floor(per_turn_len / spacing))
-    count = d.starts * (per_turn * length / pitch + 1.0)
+    # per start, as root_angles counts them: a periodic screw leaves out the root at the
+    # seam (it is the first root of the next period), an open or closed one keeps both ends
+    along = per_turn * length / pitch
+    if math.isfinite(along) and along < 1e18:
+        along = math.floor(along + 1e-9) if d.feed == "periodic" else math.floor(along) + 1.0
+    count = d.starts * along
     nodes = count * (d.fibre_segments + 1)
     base = ScrewDesign()
     ratios = {
