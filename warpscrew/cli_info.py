@@ -23,6 +23,7 @@ from typing import Any
 #: probe values per field type: each is tried as an override and the validation's
 #: "expected ..." text of the first refusal is the key's range
 _FLOAT_PROBES = ("-1e300", "1e300", "-1", "0")
+_EXTREME_PROBES = ("-1e300", "1e300", "-1000000000", "1000000000")
 _INT_PROBES = ("-1000000000", "0", "1000000000")
 _VEC_PROBES = ("nan,0,0", "0,0,0")
 _TOKEN_PROBE = "?"
@@ -148,6 +149,10 @@ def _probe_range(scene: Any, key: str, kind: str, choices_only: bool = False) ->
             text = err.expected or err.message
             # a refusal by another field (a cross-check) names that field
             if err.field not in (None, key.rsplit(".", 1)[-1]) and err.expected:
+                if probe in _EXTREME_PROBES:
+                    # the other field's bound at this absurd value (a 1e300 m fibre leaves
+                    # "at most 1 start"), not a range of this key
+                    continue
                 text = f"{text} ({err.field})"
             if text not in found:
                 found.append(text)
