@@ -155,6 +155,9 @@ class Simulation:
         from .energy import attach_energy  # settings.energy_ledger; None: compiled out
 
         self.energy = attach_energy(self)
+        from .mesh import attach_meshes  # triangle-mesh walls; None: compiled out
+
+        self.meshes = attach_meshes(self)
         self.time = 0.0
         self.step_count = 0
         # the end time [s] of the current (or last) run(): a checkpoint keeps it, so that a
@@ -208,6 +211,7 @@ class Simulation:
             and n > 0
             and (self.fibres is None or self.fibres.system.graphable)
             and not self._hash_grid_descriptors_alias()
+            and not scene.meshes  # a moving mesh's refit is a host call (warpscrew/mesh.py)
         )
         # the CPU: steps replayed from CPU graphs with lagged host checks by default
         # (check_interval 16, as on CUDA), where a step can be captured at all. Where two CPU
@@ -378,7 +382,8 @@ class Simulation:
         if choice == "auto":
             big = self.model.particle_count >= SORT_MIN_PARTICLES
             # bonds hold particle indices: no sort renumbers them (warpscrew/bonds.py)
-            return "cells" if big and self.feed is None and not self.scene.bondings else "off"
+            free = self.feed is None and not self.scene.bondings and not self.scene.meshes
+            return "cells" if big and free else "off"
         if choice != "off" and self.feed is not None:
             raise SceneError(
                 "settings",
@@ -1224,6 +1229,8 @@ class Simulation:
             )
             if self.bonds is not None:
                 self.bonds.add_loads(self, dt)
+            if self.meshes is not None:  # the mesh walls, added last (warpscrew/mesh.py)
+                self.meshes.add_loads(self, dt)
             return
 
         def walls() -> None:
@@ -1261,6 +1268,8 @@ class Simulation:
             walls()
         if n and self.bonds is not None:  # the parallel bonds, added last (warpscrew/bonds.py)
             self.bonds.add_loads(self, dt)
+        if n and self.meshes is not None:  # the mesh walls, after them (warpscrew/mesh.py)
+            self.meshes.add_loads(self, dt)
 
     def _resolve_pair_pass(self, cuda: bool) -> bool:
         """Whether the sphere pairs run batched (``settings.pair_pass``,

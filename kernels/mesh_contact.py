@@ -1,0 +1,324 @@
+"""Sphere-triangle contact against triangle-mesh walls (a ``wp.Mesh`` BVH), Hertz-Mindlin with
+per-contact tangential history; launched only for scenes with meshes (warpscrew/mesh.py).
+
+Per sphere i (one thread) and one mesh:
+
+1. Candidates: the triangles whose bounding boxes overlap the sphere's box (``mesh_query_aabb``,
+   CPU and CUDA alike); for each, the closest point c on the triangle and its region -- face,
+   edge or vertex -- (Ericson, *Real-Time Collision Detection*, 2005, sec. 5.1.5). A face
+   contact's gap is the plane distance |(x - a) . n_f| with the face normal n_f (the formula of
+   an analytic plane, kernels/particle_contact.py ``plane_overlap``, so a flat mesh gives the
+   plane's contact); an edge or vertex contact's gap is |x - c| along n = (x - c) / |x - c|.
+   Touching: gap < r.
+2. One contact per flat or convex patch: a touching triangle t is dropped when its contact point
+   c_t lies on another touching triangle u (distance from c_t to u below ``PATCH_TOLERANCE`` r)
+   whose gap is smaller, or equal with u < t. On a flat patch the face contact wins over the
+   neighbours' edge and vertex contacts (they lie on its boundary), and across a convex edge or
+   vertex, where every triangle there reports the same point, the lowest index wins. This is
+   LIGGGHTS' rule (``fix wall/gran``, tri_mesh_I.h ``resolveTriSphereContactBary`` and its edge /
+   corner de-duplication) without the neighbour lists: "adjacent" is "the point lies on it".
+   Concave contacts (a sphere in a groove: two faces) stay two contacts.
+3. History: ``MESH_SLOTS`` (triangle, spring) slots per sphere per mesh, double-buffered
+   (read ``slot_*_in``, write ``slot_*_out``). A kept contact on triangle t takes the spring of
+   the old slot of t; if none, the spring of an old slot whose triangle u is no longer a contact
+   and lies within ``CARRY_DISTANCE`` r of c_t (the contact moved onto a neighbour of the same
+   patch: rolling across an edge keeps its spring; hertz_mindlin rotates it into the new
+   tangent plane). Contacts beyond ``MESH_SLOTS`` get a zero spring each step and are counted in
+   ``overflow[0]``.
+4. Loads: the Hertz-Mindlin law of the walls (kernels/contact_law.py, R* = r, m* = m), the
+   wall's velocity at c from its prescribed motion, v_w = omega a x (c - o(t)) + v, and the
+   moment of the reaction about the mesh's axis, ((c - o) x (-F)) . a [N m], into
+   ``mesh_torque[i]`` (float64; summed on the host for the drive-torque probe).
+
+Forces, torques, rolling budgets and contact counts are *added* to the per-particle sums (the
+wall kernel assigns them, the pair kernel and this one add).
+"""
+
+import functools
+
+import warp as wp
+from warpscrew.kernels.contact_law import hertz_coulomb, hertz_mindlin
+from warpscrew.kernels.particle_contact import PairParams, plane_overlap
+from warpscrew.kernels.precision import position_vector
+
+MESH_SLOTS = 6
+PATCH_TOLERANCE = wp.constant(1.0e-4)
+CARRY_DISTANCE = wp.constant(0.5)
+
+
+@wp.struct
+class MeshParams:
+    """One mesh wall: ``mesh`` the wp.Mesh id; ``points`` (V,) vec3 [m] at the current time and
+    ``indices`` (3 T,) int (the wp.Mesh's own arrays); ``material`` index; motion: a point
+    ``origin`` o_0 [m] of the rotation axis at ``start_time`` t_0 [s], unit ``axis``, ``omega``
+    [rad/s], ``velocity`` v [m/s]; at time t the axis passes o_0 + v max(0, t - t_0), and the
+    wall is at rest before t_0."""
+
+    mesh: wp.uint64
+    points: wp.array(dtype=wp.vec3)
+    indices: wp.array(dtype=int)
+    material: int
+    origin: wp.vec3
+    axis: wp.vec3
+    omega: float
+    velocity: wp.vec3
+    start_time: float
+
+
+@wp.func
+def triangle_closest(p: wp.vec3, a: wp.vec3, b: wp.vec3, c: wp.vec3):
+    """(closest point on triangle abc to p [m], region: 0 face, 1 edge, 2 vertex), Ericson
+    (2005) sec. 5.1.5 ``ClosestPtPointTriangle`` (Voronoi regions by barycentric signs)."""
+    ab = b - a
+    ac = c - a
+    ap = p - a
+    d1 = wp.dot(ab, ap)
+    d2 = wp.dot(ac, ap)
+    if d1 <= 0.0 and d2 <= 0.0:
+        return a, 2
+    bp = p - b
+    d3 = wp.dot(ab, bp)
+    d4 = wp.dot(ac, bp)
+    if d3 >= 0.0 and d4 <= d3:
+        return b, 2
+    vc = d1 * d4 - d3 * d2
+    if vc <= 0.0 and d1 >= 0.0 and d3 <= 0.0:
+        return a + (d1 / (d1 - d3)) * ab, 1
+    cp = p - c
+    d5 = wp.dot(ab, cp)
+    d6 = wp.dot(ac, cp)
+    if d6 >= 0.0 and d5 <= d6:
+        return c, 2
+    vb = d5 * d2 - d1 * d6
+    if vb <= 0.0 and d2 >= 0.0 and d6 <= 0.0:
+        return a + (d2 / (d2 - d6)) * ac, 1
+    va = d3 * d6 - d5 * d4
+    if va <= 0.0 and (d4 - d3) >= 0.0 and (d5 - d6) >= 0.0:
+        return b + ((d4 - d3) / ((d4 - d3) + (d5 - d6))) * (c - b), 1
+    denom = 1.0 / (va + vb + vc)
+    return a + ab * (vb * denom) + ac * (vc * denom), 0
+
+
+@wp.func
+def mesh_triangle_gap(mp: MeshParams, t: int, x: wp.vec3):
+    """(gap [m], unit normal from the wall to the centre, contact point [m], region: 0 face,
+    1 edge, 2 vertex) of a centre x against triangle t (module docstring, step 1)."""
+    a = mp.points[mp.indices[3 * t]]
+    b = mp.points[mp.indices[3 * t + 1]]
+    c = mp.points[mp.indices[3 * t + 2]]
+    q, region = triangle_closest(x, a, b, c)
+    if region == 0:
+        n = wp.normalize(wp.cross(b - a, c - a))
+        side = wp.dot(x - a, n)
+        if side < 0.0:
+            n = -n
+        return wp.abs(side), n, q, region
+    d = x - q
+    dist = wp.length(d)
+    n = wp.vec3(0.0)
+    if dist > 0.0:
+        n = d / dist
+    return dist, n, q, region
+
+
+@wp.func
+def triangle_distance(mp: MeshParams, u: int, q: wp.vec3) -> float:
+    """Distance [m] from a point q to triangle u."""
+    a = mp.points[mp.indices[3 * u]]
+    b = mp.points[mp.indices[3 * u + 1]]
+    c = mp.points[mp.indices[3 * u + 2]]
+    p, _region = triangle_closest(q, a, b, c)
+    return wp.length(q - p)
+
+
+@wp.func
+def mesh_contact_kept(mp: MeshParams, x: wp.vec3, r: float, t: int, gap_t: float, q_t: wp.vec3):
+    """Whether triangle t's contact (gap_t, point q_t) is the one of its patch (step 2)."""
+    lo = x - wp.vec3(r)
+    hi = x + wp.vec3(r)
+    query = wp.mesh_query_aabb(mp.mesh, lo, hi)
+    u = int(0)
+    kept = bool(True)
+    while wp.mesh_query_aabb_next(query, u):
+        if u != t:
+            gap_u, _n, _q, _r = mesh_triangle_gap(mp, u, x)
+            if gap_u < r and (gap_u < gap_t or (gap_u == gap_t and u < t)):
+                if triangle_distance(mp, u, q_t) < PATCH_TOLERANCE * r:
+                    kept = False
+    return kept
+
+
+@functools.cache
+def make_mesh_contact_kernel(tangential: str, rolling: bool, precision: str = "float32"):
+    """The mesh-wall kernel of one physics variant (cached): adds each sphere's loads from one
+    mesh (module docstring). ``precision`` "float64": the face gap is formed in float64 from
+    the vec3d centre (plane_overlap's overload) and rounded once; the triangle search runs on
+    the centre rounded to float32 (the mesh's points are float32)."""
+    position_vec = position_vector(precision)
+    pair_law = hertz_mindlin if tangential == "mindlin" else hertz_coulomb
+
+    @wp.func(module="unique")
+    def contact_loads(
+        mp: MeshParams,
+        pairs: PairParams,
+        t: int,
+        xi: position_vec,
+        vi: wp.vec3,
+        wi: wp.vec3,
+        ri: float,
+        mi: float,
+        mat_i: int,
+        spring: wp.vec3,
+        time: float,
+        dt: float,
+    ):
+        """(force [N], torque [N m], rolling budget [N m], new spring [m], axis moment [N m])
+        of sphere i against triangle t."""
+        x = wp.vec3(xi)
+        gap, n, _q, region = mesh_triangle_gap(mp, t, x)
+        overlap = ri - gap
+        if region == 0:  # a face: the plane's own overlap formula, in the scene's precision
+            overlap = plane_overlap(xi, mp.points[mp.indices[3 * t]], n, ri)
+        arm = ri - overlap
+        v_wall = wp.vec3(0.0)
+        origin = mp.origin + mp.velocity * wp.max(time - mp.start_time, 0.0)
+        lever = (x - arm * n) - origin
+        if time >= mp.start_time:
+            v_wall = wp.cross(mp.omega * mp.axis, lever) + mp.velocity
+        v_rel = vi + wp.cross(wi, -arm * n) - v_wall
+        p = mat_i * pairs.material_count + mp.material
+        cf = pair_law(
+            overlap, n, v_rel, spring, ri, mi, pairs.youngs[p], pairs.shear[p],
+            pairs.damping[p], pairs.friction[p], dt,
+        )  # fmt: skip
+        budget = float(0.0)
+        if wp.static(rolling):
+            budget = pairs.rolling[p] * cf.normal_force * arm
+        moment = wp.dot(wp.cross(lever, -cf.force), mp.axis)
+        return cf.force, wp.cross(-arm * n, cf.force), budget, cf.spring, moment
+
+    @wp.kernel(module="unique")
+    def mesh_contact(
+        # model
+        particle_radius: wp.array(dtype=float),
+        particle_mass: wp.array(dtype=float),
+        particle_material: wp.array(dtype=int),
+        pairs: PairParams,
+        mp: MeshParams,
+        # state in
+        particle_position: wp.array(dtype=position_vec),
+        particle_velocity: wp.array(dtype=wp.vec3),
+        particle_angular_velocity: wp.array(dtype=wp.vec3),
+        time: wp.array(dtype=wp.float64),
+        slot_triangle_in: wp.array(dtype=int),
+        slot_spring_in: wp.array(dtype=wp.vec3),
+        # parameters
+        dt: float,
+        # outputs (slots written, loads added, mesh_torque assigned)
+        slot_triangle_out: wp.array(dtype=int),
+        slot_spring_out: wp.array(dtype=wp.vec3),
+        particle_force: wp.array(dtype=wp.vec3),
+        particle_torque: wp.array(dtype=wp.vec3),
+        particle_rolling: wp.array(dtype=float),
+        particle_contacts: wp.array(dtype=int),
+        mesh_torque: wp.array(dtype=wp.float64),
+        overflow: wp.array(dtype=int),
+    ):
+        i = wp.tid()
+        xi = particle_position[i]
+        x = wp.vec3(xi)
+        ri = particle_radius[i]
+        vi = particle_velocity[i]
+        wi = particle_angular_velocity[i]
+        mi = particle_mass[i]
+        mat_i = particle_material[i]
+        now = float(time[0])
+        base = i * MESH_SLOTS
+        force = wp.vec3(0.0)
+        torque = wp.vec3(0.0)
+        budget = float(0.0)
+        moment = wp.float64(0.0)
+        count = int(0)
+        # pass 1: the kept contacts' triangles into the new slots (beyond them: no history)
+        query = wp.mesh_query_aabb(mp.mesh, x - wp.vec3(ri), x + wp.vec3(ri))
+        t = int(0)
+        while wp.mesh_query_aabb_next(query, t):
+            gap, _n, q, _r = mesh_triangle_gap(mp, t, x)
+            if gap < ri and gap > 0.0:
+                if mesh_contact_kept(mp, x, ri, t, gap, q):
+                    if count < MESH_SLOTS:
+                        slot_triangle_out[base + count] = t
+                    else:
+                        f, tq, b, _s, m = contact_loads(
+                            mp, pairs, t, xi, vi, wi, ri, mi, mat_i, wp.vec3(0.0), now, dt
+                        )
+                        force += f
+                        torque += tq
+                        budget += b
+                        moment += wp.float64(m)
+                        wp.atomic_add(overflow, 0, 1)
+                    count += 1
+        kept = wp.min(count, MESH_SLOTS)
+        # pass 2: each kept contact with its spring (same triangle, else carried: step 3)
+        for k in range(kept):
+            t = slot_triangle_out[base + k]
+            spring = wp.vec3(0.0)
+            found = int(0)
+            for j in range(MESH_SLOTS):
+                if found == 0 and slot_triangle_in[base + j] == t:
+                    spring = slot_spring_in[base + j]
+                    found = 1
+            if found == 0:
+                _g, _n, q, _r = mesh_triangle_gap(mp, t, x)
+                for j in range(MESH_SLOTS):
+                    u = slot_triangle_in[base + j]
+                    still = int(0)
+                    for m2 in range(kept):
+                        if slot_triangle_out[base + m2] == u:
+                            still = 1
+                    if found == 0 and u >= 0 and still == 0:
+                        if triangle_distance(mp, u, q) < CARRY_DISTANCE * ri:
+                            spring = slot_spring_in[base + j]
+                            found = 1
+            f, tq, b, s, m = contact_loads(mp, pairs, t, xi, vi, wi, ri, mi, mat_i, spring, now, dt)
+            slot_spring_out[base + k] = s
+            force += f
+            torque += tq
+            budget += b
+            moment += wp.float64(m)
+        for k in range(kept, MESH_SLOTS):
+            slot_triangle_out[base + k] = -1
+            slot_spring_out[base + k] = wp.vec3(0.0)
+        if count > 0:
+            particle_force[i] = particle_force[i] + force
+            particle_torque[i] = particle_torque[i] + torque
+            particle_rolling[i] = particle_rolling[i] + budget
+            particle_contacts[i] = particle_contacts[i] + count
+        mesh_torque[i] = moment
+
+    return mesh_contact
+
+
+@wp.kernel
+def mesh_move_points(
+    rest_points: wp.array(dtype=wp.vec3d),
+    origin: wp.vec3d,
+    axis: wp.vec3d,
+    omega: wp.float64,
+    velocity: wp.vec3d,
+    start_time: wp.float64,
+    time: wp.array(dtype=wp.float64),
+    points: wp.array(dtype=wp.vec3),
+):
+    """points[j] <- o + v s + R(a, omega s) (p_j - o), s = max(0, t - t0) [s]: the prescribed
+    rigid motion of a mesh's rest points (V,) [m], in float64 (Rodrigues' rotation formula)
+    and rounded once; the caller refits the BVH (wp.Mesh.refit)."""
+    j = wp.tid()
+    s = wp.max(time[0] - start_time, wp.float64(0.0))
+    theta = omega * s
+    d = rest_points[j] - origin
+    cos_t = wp.cos(theta)
+    sin_t = wp.sin(theta)
+    along = axis * (wp.dot(axis, d) * (wp.float64(1.0) - cos_t))
+    rotated = d * cos_t + wp.cross(axis, d) * sin_t + along
+    points[j] = wp.vec3(origin + velocity * s + rotated)
