@@ -8,10 +8,14 @@ Per sphere i (one thread) and one mesh:
    edge or vertex -- (Ericson, *Real-Time Collision Detection*, 2005, sec. 5.1.5). A face
    contact's gap is the plane distance |(x - a) . n_f| with the face normal n_f (the formula of
    an analytic plane, kernels/particle_contact.py ``plane_overlap``, so a flat mesh gives the
-   plane's contact); an edge or vertex contact's gap is |x - c| along n = (x - c) / |x - c|.
+   plane's contact); a centre over the triangle's boundary (x - c within ``FACE_TOLERANCE`` of
+   the face normal, relative to the gap plus an edge length: float32 round-off on a flat
+   patch's shared edge or vertex) is a face contact too; an edge or vertex contact's gap is
+   |x - c| along n = (x - c) / |x - c|.
    Touching: gap < r.
 2. One contact per flat or convex patch: a touching triangle t is dropped when its contact point
-   c_t lies on another touching triangle u (distance from c_t to u below ``PATCH_TOLERANCE`` r)
+   c_t lies on another touching triangle u (distance from c_t to u at most ``PATCH_TOLERANCE`` r
+   plus twice step 1's face band)
    whose gap is smaller, or equal with u < t. On a flat patch the face contact wins over the
    neighbours' edge and vertex contacts (they lie on its boundary), and across a convex edge or
    vertex, where every triangle there reports the same point, the lowest index wins. This is
@@ -43,6 +47,7 @@ from warpscrew.kernels.precision import position_vector
 
 MESH_SLOTS = 6
 PATCH_TOLERANCE = wp.constant(1.0e-4)
+FACE_TOLERANCE = wp.constant(1.0e-6)
 CARRY_DISTANCE = wp.constant(0.5)
 
 
@@ -100,6 +105,12 @@ def triangle_closest(p: wp.vec3, a: wp.vec3, b: wp.vec3, c: wp.vec3):
 
 
 @wp.func
+def triangle_size(a: wp.vec3, b: wp.vec3, c: wp.vec3) -> float:
+    """|b - a| + |c - a| [m]: the length scale of a triangle's float32 round-off."""
+    return wp.length(b - a) + wp.length(c - a)
+
+
+@wp.func
 def mesh_triangle_gap(mp: MeshParams, t: int, x: wp.vec3):
     """(gap [m], unit normal from the wall to the centre, contact point [m], region: 0 face,
     1 edge, 2 vertex) of a centre x against triangle t (module docstring, step 1)."""
@@ -107,9 +118,16 @@ def mesh_triangle_gap(mp: MeshParams, t: int, x: wp.vec3):
     b = mp.points[mp.indices[3 * t + 1]]
     c = mp.points[mp.indices[3 * t + 2]]
     q, region = triangle_closest(x, a, b, c)
+    n = wp.normalize(wp.cross(b - a, c - a))
+    side = wp.dot(x - a, n)
+    if region != 0:
+        # the centre over the triangle's boundary (a flat patch's shared edge or vertex,
+        # within round-off): a face contact, so that the normal is the face's exactly
+        d = x - q
+        along = wp.dot(d, n)
+        if wp.length(d - along * n) <= FACE_TOLERANCE * (wp.abs(along) + triangle_size(a, b, c)):
+            region = 0
     if region == 0:
-        n = wp.normalize(wp.cross(b - a, c - a))
-        side = wp.dot(x - a, n)
         if side < 0.0:
             n = -n
         return wp.abs(side), n, q, region
@@ -122,13 +140,13 @@ def mesh_triangle_gap(mp: MeshParams, t: int, x: wp.vec3):
 
 
 @wp.func
-def triangle_distance(mp: MeshParams, u: int, q: wp.vec3) -> float:
-    """Distance [m] from a point q to triangle u."""
+def triangle_distance(mp: MeshParams, u: int, q: wp.vec3):
+    """(distance [m] from a point q to triangle u, triangle_size of u [m])."""
     a = mp.points[mp.indices[3 * u]]
     b = mp.points[mp.indices[3 * u + 1]]
     c = mp.points[mp.indices[3 * u + 2]]
     p, _region = triangle_closest(q, a, b, c)
-    return wp.length(q - p)
+    return wp.length(q - p), triangle_size(a, b, c)
 
 
 @wp.func
@@ -143,7 +161,9 @@ def mesh_contact_kept(mp: MeshParams, x: wp.vec3, r: float, t: int, gap_t: float
         if u != t:
             gap_u, _n, _q, _r = mesh_triangle_gap(mp, u, x)
             if gap_u < r and (gap_u < gap_t or (gap_u == gap_t and u < t)):
-                if triangle_distance(mp, u, q_t) < PATCH_TOLERANCE * r:
+                # on u: within the patch tolerance, or the face band of mesh_triangle_gap
+                dist, size = triangle_distance(mp, u, q_t)
+                if dist <= PATCH_TOLERANCE * r + 2.0 * FACE_TOLERANCE * (r + size):
                     kept = False
     return kept
 
@@ -277,7 +297,8 @@ def make_mesh_contact_kernel(tangential: str, rolling: bool, precision: str = "f
                         if slot_triangle_out[base + m2] == u:
                             still = 1
                     if found == 0 and u >= 0 and still == 0:
-                        if triangle_distance(mp, u, q) < CARRY_DISTANCE * ri:
+                        dist, _size = triangle_distance(mp, u, q)
+                        if dist < CARRY_DISTANCE * ri:
                             spring = slot_spring_in[base + j]
                             found = 1
             f, tq, b, s, m = contact_loads(mp, pairs, t, xi, vi, wi, ri, mi, mat_i, spring, now, dt)
