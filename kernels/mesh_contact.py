@@ -32,7 +32,8 @@ Per sphere i (one thread) and one mesh:
 4. Loads: the Hertz-Mindlin law of the walls (kernels/contact_law.py, R* = r, m* = m), the
    wall's velocity at c from its prescribed motion, v_w = omega a x (c - o(t)) + v, and the
    moment of the reaction about the mesh's axis, ((c - o) x (-F)) . a [N m], into
-   ``mesh_torque[i]`` (float64; summed on the host for the drive-torque probe).
+   ``mesh_torque[i]`` (float64, this pass) and ``mesh_torque_sum[i]`` (added each pass); summed
+   on the host for the drive-torque probe (warpscrew/mesh.py).
 
 Forces, torques, rolling budgets and contact counts are *added* to the per-particle sums (the
 wall kernel assigns them, the pair kernel and this one add).
@@ -234,7 +235,7 @@ def make_mesh_contact_kernel(tangential: str, rolling: bool, precision: str = "f
         slot_spring_in: wp.array(dtype=wp.vec3),
         # parameters
         dt: float,
-        # outputs (slots written, loads added, mesh_torque assigned)
+        # outputs (slots written, loads added, mesh_torque assigned, mesh_torque_sum added)
         slot_triangle_out: wp.array(dtype=int),
         slot_spring_out: wp.array(dtype=wp.vec3),
         particle_force: wp.array(dtype=wp.vec3),
@@ -242,6 +243,7 @@ def make_mesh_contact_kernel(tangential: str, rolling: bool, precision: str = "f
         particle_rolling: wp.array(dtype=float),
         particle_contacts: wp.array(dtype=int),
         mesh_torque: wp.array(dtype=wp.float64),
+        mesh_torque_sum: wp.array(dtype=wp.float64),
         overflow: wp.array(dtype=int),
     ):
         i = wp.tid()
@@ -316,6 +318,7 @@ def make_mesh_contact_kernel(tangential: str, rolling: bool, precision: str = "f
             particle_rolling[i] = particle_rolling[i] + budget
             particle_contacts[i] = particle_contacts[i] + count
         mesh_torque[i] = moment
+        mesh_torque_sum[i] = mesh_torque_sum[i] + moment
 
     return mesh_contact
 

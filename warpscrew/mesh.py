@@ -74,6 +74,7 @@ class MeshSet:
         self.rest: list[wp.array | None] = []
         self.slots: list[list[wp.array]] = []
         self.torque: list[wp.array] = []
+        self.torque_sum: list[wp.array] = []
         with wp.ScopedDevice(sim.device):
             self.overflow = wp.zeros(1, dtype=int)
             for m in scene.meshes:
@@ -103,6 +104,7 @@ class MeshSet:
                     ]
                 )
                 self.torque.append(wp.zeros(max(n, 1), dtype=wp.float64))
+                self.torque_sum.append(wp.zeros(max(n, 1), dtype=wp.float64))
 
     def _place(self, sim: Simulation, k: int) -> None:
         """A moving mesh's points at the state's time, and its BVH refitted."""
@@ -162,6 +164,7 @@ class MeshSet:
                     st.particle_rolling,
                     st.particle_contacts,
                     self.torque[k],
+                    self.torque_sum[k],
                     self.overflow,
                 ],
                 device=sim.device,
@@ -180,6 +183,25 @@ class MeshSet:
         (the shafts' convention: sum over contacts of ((c - o) x (-F)) . a, F the force on the
         sphere), summed in float64 in particle order; the drive must supply its negative."""
         return float(np.sum(self.torque[self.index(name)].numpy(), dtype=np.float64))
+
+    def probe_values(self, steps: int) -> dict[str, float]:
+        """Per turning mesh, ``mesh_drive_torque_<name>`` [N m]: the torque its drive delivers,
+        minus the particles' mean axis moment over the last ``steps`` force passes (the shaft
+        probe's rule, warpscrew/probes.py), in the sense of rotation (a resisting load is
+        positive). The sums restart."""
+        out: dict[str, float] = {}
+        for k, m in enumerate(self.walls):
+            if m.angular_velocity == 0.0:
+                continue
+            key = f"mesh_drive_torque_{m.name}"
+            if not steps:  # the t = 0 frame: no pass averaged yet (as for the shaft)
+                out[key] = 0.0
+                continue
+            acc = float(np.sum(self.torque_sum[k].numpy(), dtype=np.float64))
+            self.torque_sum[k].zero_()
+            sense = 1.0 if m.angular_velocity > 0 else -1.0
+            out[key] = -sense * acc / steps + 0.0
+        return out
 
     def contacts_over_capacity(self) -> int:
         """Contact-steps that found every history slot taken (they ran with zero spring)."""

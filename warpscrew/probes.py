@@ -357,6 +357,8 @@ class Probes:
             values.update(sim.energy.values())
         if getattr(sim, "bonds", None) is not None:  # intact parallel bonds
             values["bond_count"] = float(sim.bond_count())
+        if getattr(sim, "meshes", None) is not None:  # turning mesh walls (warpscrew/mesh.py)
+            values.update(sim.meshes.probe_values(self._steps_since))
         if sim.screw is not None:
             omega = sim.screw.omega_at(sim.time)
             # report the torque in the sense of rotation, so that a resisting load is positive

@@ -5,6 +5,7 @@ and the refusals of bad meshes and files.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import struct
 
@@ -161,7 +162,9 @@ def test_rotating_paddle_moment_is_the_spheres_angular_momentum():
     omega, rho = 2.0, 0.05
     b = builder(gravity=(0.0, 0.0, 0.0))
     b.add_sphere(position=(rho, R + 1.0e-5, 0.0), radius=R, material="g")
-    b.add_mesh(*paddle(), material="g", axis=(0.0, 0.0, 1.0), angular_velocity=omega)
+    b.add_mesh(*paddle(), material="g", axis=(0.0, 0.0, 1.0), angular_velocity=omega,
+               name="paddle")  # fmt: skip
+    b.output = dataclasses.replace(b.output, every_steps=1)  # a probe frame after each step
     sim = ws.Simulation(b.build())
     m = RHO * 4.0 / 3.0 * math.pi * R**3
     inertia = 0.4 * m * R * R
@@ -176,6 +179,11 @@ def test_rotating_paddle_moment_is_the_spheres_angular_momentum():
     assert v[1] > 0.5 * omega * rho  # it was struck (e = 0.5: v ~ (1 + e) omega rho)
     assert moments[-1] == 0.0  # and has left the paddle
     assert impulse == pytest.approx(-angular_momentum, rel=1e-3)
+    # the probe: the drive's torque, -M averaged over each frame's passes (one here; the first
+    # frame's also holds the set-up pass, M = 0 before contact): sum(T) dt = sum(-M) dt = L
+    drive = sim.results.series["mesh_drive_torque_paddle"]
+    assert len(drive) == steps + 1 and drive[0] == 0.0
+    assert sim.dt * sum(drive) == pytest.approx(angular_momentum, rel=1e-3)
 
 
 # ---- refusals -----------------------------------------------------------------------------
