@@ -230,6 +230,11 @@ def _version() -> str:
 
 def save(sim: Simulation, path: str | os.PathLike[str]) -> None:
     """Write ``sim``'s full state to ``path`` atomically (see the module docstring)."""
+    if getattr(sim, "meshes", None) is not None:  # warpscrew/mesh.py
+        raise CheckpointError(
+            "checkpoint: a scene with mesh walls cannot be saved yet (their per-contact history "
+            "and the MeshWall arrays are not written); run it without checkpoints"
+        )
     sim.synchronize()
     arrays: dict[str, np.ndarray] = {}
     for name, a in sim.state.arrays().items():

@@ -311,3 +311,13 @@ def test_usd_faces_are_triangulated_and_short_faces_refused(tmp_path):
 
     with pytest.raises(ws.SceneError, match="face 0"):
         ws.load_scene(usd_scene(tmp_path, short))
+
+
+def test_checkpoint_of_a_mesh_scene_is_refused(tmp_path):
+    from warpscrew.checkpoint import save
+
+    b = builder()
+    b.add_sphere(position=(0.0, 0.0, 0.02), radius=R, material="g")
+    b.add_mesh(*SQUARE, material="g")
+    with pytest.raises(ws.CheckpointError, match="mesh walls cannot be saved yet"):
+        save(ws.Simulation(b.build()), tmp_path / "c.npz")
