@@ -67,7 +67,8 @@ def test_sphere_on_a_flat_mesh_is_bitwise_the_plane(precision):
     # vertex, on z = 0 like the plane's point; n = (0, 0, 1) exactly, the normalised cross
     # product of axis-aligned edges), with the same arm, relative velocity and law: a sphere
     # dropped obliquely (bounce, then sliding to rolling under friction) follows the plane's
-    # trajectory bit for bit, in either precision
+    # trajectory bit for bit, in either precision (the issue asks bitwise in float64; float32
+    # is bitwise too, as the same float32 operations run)
     runs = []
     for mesh in (False, True):
         b = builder(precision=precision)
@@ -80,6 +81,10 @@ def test_sphere_on_a_flat_mesh_is_bitwise_the_plane(precision):
         runs.append(trajectory(b.build(), 300))
     assert np.array_equal(runs[0], runs[1])
     assert runs[0][:, 3].min() < runs[0][0, 3]  # friction acted (the test is not trivial)
+    # and the centre crossed the diagonal x = y, the edge the two triangles share, with its
+    # spring: the contact moved to the neighbour and carried the history (a reset spring
+    # would break the bitwise match)
+    assert runs[0][0, 0] < 0.0023 < runs[0][-1, 0]
 
 
 def static_overlap() -> float:
@@ -321,3 +326,22 @@ def test_checkpoint_of_a_mesh_scene_is_refused(tmp_path):
     b.add_mesh(*SQUARE, material="g")
     with pytest.raises(ws.CheckpointError, match="mesh walls cannot be saved yet"):
         save(ws.Simulation(b.build()), tmp_path / "c.npz")
+
+
+def test_translating_floor_brings_a_sphere_to_two_sevenths_of_its_speed():
+    # a floor moving at u (an inertial frame) under a sphere at rest: in the floor's frame the
+    # sphere slides at -u without spin, and friction brings it to rolling; angular momentum
+    # about the contact point, at a = r - delta below the centre, is conserved:
+    # m u a = m v' a + I v' / a, so v' = u / (1 + I / (m a^2)) (5/7 u for a = r), and in the
+    # lab v = u - v' (2/7 u for a = r)
+    u, delta = 0.1, static_overlap()
+    b = builder()
+    b.add_sphere(position=(0.0, 0.0, R - delta), radius=R, material="g")
+    b.add_mesh(*SQUARE, material="g", velocity=(u, 0.0, 0.0))
+    sim = ws.Simulation(b.build())
+    sim.step(int(0.05 / sim.dt))  # rolling after 2/7 u / (mu g) ~ 0.01 s
+    v, w = sim.velocities()[0], sim.angular_velocities()[0]
+    a = R - delta
+    v_belt = u / (1.0 + 0.4 * (R / a) ** 2)  # I = 2/5 m r^2
+    assert v[0] == pytest.approx(u - v_belt, rel=1e-4)
+    assert v[0] - w[1] * a == pytest.approx(u, rel=1e-5)  # rolling: no slip on the floor
