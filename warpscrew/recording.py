@@ -279,7 +279,13 @@ _TUBE_COLOR = 0x8CA0B4FF  # steel blue-grey lines
 _PLANE_COLOR = 0xB4B4B4FF
 _SHAFT_COLORS = (0xD2D2C8FF, 0x5A5A64FF)  # two tones so the rotation is visible
 _HELICOID_COLOR = 0xC8B478FF
-_FIBRE_COLOR = 0xF0E6C8FF
+# violet: apart from the speed scale's blue-red and from the light walls, so the fibres
+# show between the particles
+_FIBRE_COLOR = 0x8E44ADFF
+
+
+#: the screw's generated walls (ScrewGeometry's Tube and Shaft names)
+_SCREW_WALLS = ("screw_tube", "screw_shaft")
 
 
 class RecordingError(WarpscrewError):
@@ -516,9 +522,9 @@ class RerunRecorder:
             "the stops; faster saturates red, a non-finite speed is grey.\n\n"
             "| colour | RGB | speed [m/s] |\n|---|---|---|\n"
             f"{rows}\n\n"
-            "Particles at their true radius; fibres as lines of their radius "
+            "Particles at their true radius; fibres as violet lines of their radius "
             f"({self.fibre_radius * 1e3:g} mm); the tube as a wireframe, the shaft in two "
-            "tones so its turning shows.\n\n"
+            "tones so its turning shows; a periodic screw over one period.\n\n"
             f"Scene `{self.scene.name}`, content hash `{self.scene.content_hash()[:16]}`; "
             f"warpscrew {__version__}, Warp {warp_version}."
         )
@@ -533,13 +539,55 @@ class RerunRecorder:
         self._rec.log(path, series, static=True)
         return path
 
+    def _screw_cell(self) -> tuple[np.ndarray, np.ndarray, float] | None:
+        """(origin, unit axis, length [m]) of the screw as drawn: a periodic screw's one
+        period (round(L / P) whole pitches, as ScrewGeometry builds it), else its length."""
+        d = self.scene.screw
+        if d is None:
+            return None
+        pitch = d.helix_pitch
+        length = pitch * max(1, round(d.length / pitch)) if d.feed == "periodic" else d.length
+        return np.asarray(d.origin, dtype=np.float64), np.asarray(d.axis), float(length)
+
+    def _eye(self) -> Any:
+        """The 3D view's first camera: on the screw's middle, from its side and a little
+        above, far enough for its whole length (the viewer's own framing takes the walls'
+        bounds, and a periodic screw's contact walls reach a period past each end)."""
+        import rerun.blueprint as rrb
+
+        cell = self._screw_cell()
+        if cell is None:
+            return None
+        origin, axis, length = cell
+        g = np.asarray(self.scene.gravity, dtype=np.float64)
+        up = -g / np.linalg.norm(g) if np.linalg.norm(g) > 0 else np.array([0.0, 0.0, 1.0])
+        side = np.cross(axis, up)
+        if np.linalg.norm(side) < 1e-6:  # a vertical screw: any side
+            side = _frame(axis)[0]
+        side = side / np.linalg.norm(side)
+        centre = origin + 0.5 * length * axis
+        # 30 deg above the horizontal, 20 deg round from the side
+        look = side * math.cos(math.radians(20.0)) + np.cross(up, side) * math.sin(
+            math.radians(20.0)
+        )
+        direction = look * math.cos(math.radians(30.0)) + up * math.sin(math.radians(30.0))
+        reach = max(length, float(self.scene.screw.tube_diameter))  # type: ignore[union-attr]
+        return rrb.EyeControls3D(
+            position=(centre + 1.3 * reach * direction).tolist(),
+            look_target=centre.tolist(),
+            eye_up=up.tolist(),
+        )
+
     def _blueprint(self) -> Any:
         import rerun.blueprint as rrb
 
-        view3d = rrb.Spatial3DView(origin=ENTITY_WORLD, name="screw")
+        view3d = rrb.Spatial3DView(origin=ENTITY_WORLD, name="screw", eye_controls=self._eye())
         legend = rrb.TextDocumentView(origin=ENTITY_LEGEND, name="legend")
+        # the views get the window: the blueprint tree and the selection start folded (a
+        # click opens them), the time panel stays for scrubbing
+        panels = (rrb.BlueprintPanel(state="collapsed"), rrb.SelectionPanel(state="collapsed"))
         if not self._probe_keys:
-            return rrb.Blueprint(rrb.Horizontal(view3d, legend, column_shares=[4, 1]))
+            return rrb.Blueprint(rrb.Horizontal(view3d, legend, column_shares=[4, 1]), *panels)
 
         def plot(key: str) -> Any:
             unit = series_unit(key)
@@ -549,14 +597,15 @@ class RerunRecorder:
             )
 
         # the drive's torque and power and the mass flow beside the 3D view; every other
-        # series one tab below them
+        # series one tab below them; the legend a column of its own (under the plots it was
+        # cut to its title)
         main = [k for k in MAIN_PLOTS if k in self._probe_keys]
         rest = [k for k in self._probe_keys if k not in MAIN_PLOTS]
         column = [plot(k) for k in main]
         if rest:
             column.append(rrb.Tabs(*(plot(k) for k in rest), name="other series"))
-        side = rrb.Vertical(*column, legend, row_shares=[3] * len(column) + [2])
-        return rrb.Blueprint(rrb.Horizontal(view3d, side, column_shares=[3, 2]))
+        side = rrb.Vertical(*column)
+        return rrb.Blueprint(rrb.Horizontal(view3d, side, legend, column_shares=[3, 2, 1]), *panels)
 
     # -- static geometry ------------------------------------------------------------------
     def log_geometry(self, *, walls: list[dict]) -> None:
@@ -571,9 +620,15 @@ class RerunRecorder:
         ``Transform3D`` per frame from ``log_frame(shaft_angle=...)``.
         """
         rr = self._rr
+        cell = self._screw_cell()
+        periodic = self.scene.screw is not None and self.scene.screw.feed == "periodic"
         for i, wall in enumerate(walls):
             kind = wall.get("kind")
             name = str(wall.get("name", f"{kind}_{i}"))
+            if periodic and cell is not None and name in _SCREW_WALLS and kind in ("tube", "shaft"):
+                # a periodic screw's tube and shaft reach a period past each end (the
+                # contacts of the images); drawn over the one period the particles live in
+                wall = {**wall, "origin": tuple(cell[0]), "length": cell[2]}
             path = f"{ENTITY_WALLS}/{rr.escape_entity_path_part(name)}"
             ent = f"wall {name!r}"
             if kind == "plane":
@@ -741,7 +796,9 @@ class RerunRecorder:
                 path = f"{ENTITY_PROBES}/{rr.escape_entity_path_part(key)}"
                 rec.log(path, rr.Scalars(np.float64(value)))
             if new:
-                rec.send_blueprint(self._blueprint(), make_active=False, make_default=True)
+                # made active too: as a default only, the viewer kept the first blueprint
+                # (3D view and legend, sent before any series) and showed no plot
+                rec.send_blueprint(self._blueprint(), make_active=True, make_default=True)
 
         self.frames += 1
         if self.frames % self.flush_every == 0:
