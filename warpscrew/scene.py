@@ -127,6 +127,8 @@ class Material:
 
 #: the smallest coefficient of restitution accepted (the lowest row of timestep.py's table)
 RESTITUTION_MIN = 0.005
+#: the smallest time_step.restitution_tolerance accepted (1 %: the search costs < 1 s a pair)
+RESTITUTION_TOLERANCE_MIN = 0.01
 
 
 @dataclass(frozen=True)
@@ -541,13 +543,15 @@ class TimeStep:
         if not isinstance(self.force, bool):
             raise SceneError(ent, "force", self.force, "true or false")
         if self.restitution_tolerance is not None:
+            # below RESTITUTION_TOLERANCE_MIN the policy's search for the restitution step
+            # (timestep.py) takes seconds to hours: a 1e-300 tolerance never ended
             _in_range(
                 ent,
                 "restitution_tolerance",
                 self.restitution_tolerance,
-                0.0,
+                RESTITUTION_TOLERANCE_MIN,
                 1.0,
-                lo_open=True,
+                lo_open=False,
                 hi_open=False,
             )
 

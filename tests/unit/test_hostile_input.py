@@ -934,3 +934,16 @@ def test_screw_starts_past_the_pitch_refused():
     with pytest.raises(ws.SceneError) as ei:
         screw_builder(starts=limit + 1).build()
     assert "screw: starts = 81" in _msg(ei) and "at most 80 starts" in _msg(ei)
+
+
+@pytest.mark.parametrize("tol", [1e-300, 0.001, 0.0])
+def test_restitution_tolerance_floor(tol):
+    """time_step.restitution_tolerance below 1 % is refused: the restitution step search of
+    e = 0.005 took 27 s at 1e-3 and never ended at 1e-300 (found by the fuzz harness)."""
+    b = builder()
+    b.set_time_step(restitution_tolerance=tol)
+    with pytest.raises(ws.SceneError) as ei:
+        b.build()
+    assert "time_step: restitution_tolerance" in _msg(ei) and "[0.01, 1]" in _msg(ei)
+    b.set_time_step(restitution_tolerance=0.01)
+    assert b.build().time_step.restitution_tolerance == 0.01
