@@ -5,7 +5,7 @@ Per sphere i (one thread) and one mesh:
 
 1. Candidates: the triangles whose bounding boxes overlap the sphere's box (``mesh_query_aabb``,
    CPU and CUDA alike); for each, the closest point c on the triangle and its region -- face,
-   edge or vertex -- (Ericson, *Real-Time Collision Detection*, 2005, sec. 5.1.5). A face
+   edge or vertex -- by edge functions (:func:`triangle_closest`; robust for slivers). A face
    contact's gap is the plane distance |(x - a) . n_f| with the face normal n_f (the formula of
    an analytic plane, kernels/particle_contact.py ``plane_overlap``, so a flat mesh gives the
    plane's contact); a centre over the triangle's boundary (x - c within ``FACE_TOLERANCE`` of
@@ -15,9 +15,9 @@ Per sphere i (one thread) and one mesh:
    Touching: gap < r.
 2. One contact per flat or convex patch: a touching triangle t is dropped when its contact point
    c_t lies on another touching triangle u (distance from c_t to u at most ``PATCH_TOLERANCE`` r
-   plus twice step 1's face band)
-   whose gap is smaller, or equal with u < t. On a flat patch the face contact wins over the
-   neighbours' edge and vertex contacts (they lie on its boundary), and across a convex edge or
+   plus twice step 1's face band) that ranks above it: a face contact above an edge or vertex
+   contact, else the smaller gap, a tie by the lower index. On a flat patch the face contact wins
+   over the neighbours' edge and vertex contacts (they lie on its boundary); across a convex edge or
    vertex, where every triangle there reports the same point, the lowest index wins. This is
    LIGGGHTS' rule (``fix wall/gran``, tri_mesh_I.h ``resolveTriSphereContactBary`` and its edge /
    corner de-duplication) without the neighbour lists: "adjacent" is "the point lies on it".
@@ -72,37 +72,45 @@ class MeshParams:
 
 
 @wp.func
+def segment_closest(p: wp.vec3, a: wp.vec3, b: wp.vec3):
+    """(closest point on segment ab to p [m], its parameter t in [0, 1])."""
+    e = b - a
+    t = wp.clamp(wp.dot(p - a, e) / wp.dot(e, e), 0.0, 1.0)
+    return a + t * e, t
+
+
+@wp.func
 def triangle_closest(p: wp.vec3, a: wp.vec3, b: wp.vec3, c: wp.vec3):
-    """(closest point on triangle abc to p [m], region: 0 face, 1 edge, 2 vertex), Ericson
-    (2005) sec. 5.1.5 ``ClosestPtPointTriangle`` (Voronoi regions by barycentric signs)."""
-    ab = b - a
-    ac = c - a
-    ap = p - a
-    d1 = wp.dot(ab, ap)
-    d2 = wp.dot(ac, ap)
-    if d1 <= 0.0 and d2 <= 0.0:
-        return a, 2
-    bp = p - b
-    d3 = wp.dot(ab, bp)
-    d4 = wp.dot(ac, bp)
-    if d3 >= 0.0 and d4 <= d3:
-        return b, 2
-    vc = d1 * d4 - d3 * d2
-    if vc <= 0.0 and d1 >= 0.0 and d3 <= 0.0:
-        return a + (d1 / (d1 - d3)) * ab, 1
-    cp = p - c
-    d5 = wp.dot(ab, cp)
-    d6 = wp.dot(ac, cp)
-    if d6 >= 0.0 and d5 <= d6:
-        return c, 2
-    vb = d5 * d2 - d1 * d6
-    if vb <= 0.0 and d2 >= 0.0 and d6 <= 0.0:
-        return a + (d2 / (d2 - d6)) * ac, 1
-    va = d3 * d6 - d5 * d4
-    if va <= 0.0 and (d4 - d3) >= 0.0 and (d5 - d6) >= 0.0:
-        return b + ((d4 - d3) / ((d4 - d3) + (d5 - d6))) * (c - b), 1
-    denom = 1.0 / (va + vb + vc)
-    return a + ab * (vb * denom) + ac * (vc * denom), 0
+    """(closest point on triangle abc to p [m], region: 0 face, 1 edge, 2 vertex).
+
+    p projects into the face when the three edge functions (e_k x (p - v_k)) . n are >= 0 (each
+    twice a sub-triangle's area: accurate in float32 for slivers too, where the barycentric
+    products of Ericson's ``ClosestPtPointTriangle``, *Real-Time Collision Detection*, 2005,
+    sec. 5.1.5, cancel); else the nearest of the three edges' closest points, an edge region
+    inside a segment and a vertex region at its end."""
+    n = wp.cross(b - a, c - a)
+    ea = wp.dot(wp.cross(b - a, p - a), n)
+    eb = wp.dot(wp.cross(c - b, p - b), n)
+    ec = wp.dot(wp.cross(a - c, p - c), n)
+    if ea >= 0.0 and eb >= 0.0 and ec >= 0.0:
+        u = wp.normalize(n)
+        return p - wp.dot(p - a, u) * u, 0
+    q, t = segment_closest(p, a, b)
+    best = wp.length_sq(p - q)
+    q2, t2 = segment_closest(p, b, c)
+    d2 = wp.length_sq(p - q2)
+    if d2 < best:
+        q = q2
+        t = t2
+        best = d2
+    q3, t3 = segment_closest(p, c, a)
+    if wp.length_sq(p - q3) < best:
+        q = q3
+        t = t3
+    region = 1
+    if t <= 0.0 or t >= 1.0:
+        region = 2
+    return q, region
 
 
 @wp.func
@@ -151,8 +159,14 @@ def triangle_distance(mp: MeshParams, u: int, q: wp.vec3):
 
 
 @wp.func
-def mesh_contact_kept(mp: MeshParams, x: wp.vec3, r: float, t: int, gap_t: float, q_t: wp.vec3):
-    """Whether triangle t's contact (gap_t, point q_t) is the one of its patch (step 2)."""
+def mesh_contact_kept(
+    mp: MeshParams, x: wp.vec3, r: float, t: int, gap_t: float, q_t: wp.vec3, region_t: int
+):
+    """Whether triangle t's contact (gap_t, point q_t, region) is the one of its patch (step 2):
+    not when q_t lies on a touching u that ranks above it. A face contact ranks above an edge
+    or vertex contact (a point of u's face is at least as near as any other point of u, so the
+    rank is the geometric one without comparing gaps at round-off); within a kind the smaller
+    gap ranks above, a tie by the lower index."""
     lo = x - wp.vec3(r)
     hi = x + wp.vec3(r)
     query = wp.mesh_query_aabb(mp.mesh, lo, hi)
@@ -160,12 +174,18 @@ def mesh_contact_kept(mp: MeshParams, x: wp.vec3, r: float, t: int, gap_t: float
     kept = bool(True)
     while wp.mesh_query_aabb_next(query, u):
         if u != t:
-            gap_u, _n, _q, _r = mesh_triangle_gap(mp, u, x)
-            if gap_u < r and (gap_u < gap_t or (gap_u == gap_t and u < t)):
-                # on u: within the patch tolerance, or the face band of mesh_triangle_gap
-                dist, size = triangle_distance(mp, u, q_t)
-                if dist <= PATCH_TOLERANCE * r + 2.0 * FACE_TOLERANCE * (r + size):
-                    kept = False
+            gap_u, _n, _q, region_u = mesh_triangle_gap(mp, u, x)
+            if gap_u < r and gap_u > 0.0:
+                above = gap_u < gap_t or (gap_u == gap_t and u < t)
+                if region_t != 0 and region_u == 0:
+                    above = True
+                if region_t == 0 and region_u != 0:
+                    above = False
+                if above:
+                    # on u: within the patch tolerance, or the face band of mesh_triangle_gap
+                    dist, size = triangle_distance(mp, u, q_t)
+                    if dist <= PATCH_TOLERANCE * r + 2.0 * FACE_TOLERANCE * (r + size):
+                        kept = False
     return kept
 
 
@@ -265,9 +285,9 @@ def make_mesh_contact_kernel(tangential: str, rolling: bool, precision: str = "f
         query = wp.mesh_query_aabb(mp.mesh, x - wp.vec3(ri), x + wp.vec3(ri))
         t = int(0)
         while wp.mesh_query_aabb_next(query, t):
-            gap, _n, q, _r = mesh_triangle_gap(mp, t, x)
+            gap, _n, q, region = mesh_triangle_gap(mp, t, x)
             if gap < ri and gap > 0.0:
-                if mesh_contact_kept(mp, x, ri, t, gap, q):
+                if mesh_contact_kept(mp, x, ri, t, gap, q, region):
                     if count < MESH_SLOTS:
                         slot_triangle_out[base + count] = t
                     else:

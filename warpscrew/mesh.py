@@ -52,7 +52,36 @@ def attach_meshes(sim: Simulation) -> MeshSet | None:
     if not sim.scene.meshes:
         return None
     _refuse(sim)
+    _check_wall_speed(sim)
     return MeshSet(sim)
+
+
+def _check_wall_speed(sim: Simulation) -> None:
+    """A moving mesh's fastest point, |omega| rho_max + |v| [m/s] (rho_max: the farthest vertex
+    from the axis, the axis moving with v), may move at most MAX_STEP_FRACTION of the smallest
+    sphere radius per step, the rule the particles' own guard applies (Simulation): a faster
+    wall (a thin paddle at a high tip speed) could pass through a sphere within a step."""
+    from .simulation import MAX_STEP_FRACTION
+
+    if not sim.model.particle_count:
+        return
+    r_min = float(sim.model.particle_radius_min)
+    for m in sim.scene.meshes:
+        if not m.moving:
+            continue
+        a = np.asarray(m.axis, dtype=np.float64)
+        rel = m.vertices - np.asarray(m.axis_point, dtype=np.float64)
+        rho = float(np.linalg.norm(rel - np.outer(rel @ a, a), axis=1).max())
+        speed = abs(m.angular_velocity) * rho + float(np.linalg.norm(m.velocity))
+        if speed * sim.dt > MAX_STEP_FRACTION * r_min:
+            raise SceneError(
+                f"mesh {m.name!r}", "angular_velocity" if m.angular_velocity else "velocity",
+                m.angular_velocity if m.angular_velocity else m.velocity,
+                f"a wall speed (here {speed:.3g} m/s at its fastest point) that moves at most "
+                f"{MAX_STEP_FRACTION} of the smallest radius {r_min:.3g} m per step of "
+                f"{sim.dt:.3g} s, so that no sphere tunnels through it: lower time_step.dt "
+                f"below {MAX_STEP_FRACTION * r_min / speed:.3g} s",
+            )  # fmt: skip
 
 
 class MeshSet:
