@@ -564,12 +564,13 @@ def _build_stage(scene: Scene) -> Any:
         # fibres at t = 0 or the rigid flight, visible prims (the default purpose), so that
         # the stage shows in a viewer what the run builds
         u = np.asarray(s.axis, dtype=np.float64)
-        center = np.asarray(s.origin, dtype=np.float64) + 0.5 * s.length * u
+        built = _built_length(s)
+        center = np.asarray(s.origin, dtype=np.float64) + 0.5 * built * u
         for child, radius in (("tube", 0.5 * s.tube_diameter), ("shaft", 0.5 * s.shaft_diameter)):
             cyl = UsdGeom.Cylinder.Define(stage, f"/World/Screw/{child}")
             cyl.CreateAxisAttr(UsdGeom.Tokens.z)
             cyl.CreateRadiusAttr(float(radius))
-            cyl.CreateHeightAttr(float(s.length))
+            cyl.CreateHeightAttr(float(built))
             if child == "tube":  # see-through: the shaft, fibres and fill stay visible
                 cyl.CreateDisplayColorAttr([Gf.Vec3f(0.55, 0.63, 0.71)])
                 cyl.CreateDisplayOpacityAttr([_DISPLAY_OPACITY])
@@ -585,6 +586,13 @@ def _build_stage(scene: Scene) -> Any:
     for i, fill in enumerate(scene.fills):
         _display_fill_region(stage, scene, i, fill)
     return stage
+
+
+def _built_length(s: Any) -> float:
+    """The screw section the run builds [m] (ScrewGeometry.length): a periodic screw's
+    round(L / P) whole pitches, else L; the fibres' and flight's display spans it too."""
+    pitch = s.helix_pitch
+    return pitch * max(1, round(s.length / pitch)) if s.feed == "periodic" else float(s.length)
 
 
 #: the opacity of the display-only see-through prims (tube, fill regions)
@@ -652,7 +660,7 @@ def _display_blade(stage: Any, scene: Scene) -> None:
 def _display_fill_region(stage: Any, scene: Scene, index: int, fill: ParticleFill) -> None:
     """``/World/Fills/fill<i>/region``: where the fill's particles are placed, display only:
     the box of ``region="box"`` (a Cube), the annulus between shaft and tube for
-    ``region="screw"`` (a Cylinder of the tube's radius, the length of the screw),
+    ``region="screw"`` (a Cylinder of the tube's radius over the section the run builds),
     see-through."""
     from pxr import Gf, UsdGeom
 
@@ -672,8 +680,9 @@ def _display_fill_region(stage: Any, scene: Scene, index: int, fill: ParticleFil
         cyl = UsdGeom.Cylinder.Define(stage, path)
         cyl.CreateAxisAttr(UsdGeom.Tokens.z)
         cyl.CreateRadiusAttr(0.5 * float(s.tube_diameter))
-        cyl.CreateHeightAttr(float(s.length))
-        _place(cyl.GetPrim(), np.asarray(s.origin, dtype=np.float64) + 0.5 * s.length * u, u)
+        built = _built_length(s)
+        cyl.CreateHeightAttr(float(built))
+        _place(cyl.GetPrim(), np.asarray(s.origin, dtype=np.float64) + 0.5 * built * u, u)
         prim = cyl
     else:
         return
