@@ -184,6 +184,9 @@ def scene_from_dict(data: dict[str, Any]) -> Scene:
                 for k in ("position", "velocity", "angular_velocity"):
                     kwargs[k] = np.asarray(value[k], dtype=np.float64).reshape(-1, 3)
                 kwargs["radius"] = np.asarray(value["radius"], dtype=np.float64).reshape(-1)
+            if tp is scene_mod.MeshWall:  # triangle indices stay integers
+                kwargs["vertices"] = np.asarray(value["vertices"], np.float64).reshape(-1, 3)
+                kwargs["triangles"] = np.asarray(value["triangles"], np.int64).reshape(-1, 3)
             return tp(**kwargs)
         if origin is tuple:
             if len(args) == 2 and args[1] is Ellipsis:
@@ -230,11 +233,6 @@ def _version() -> str:
 
 def save(sim: Simulation, path: str | os.PathLike[str]) -> None:
     """Write ``sim``'s full state to ``path`` atomically (see the module docstring)."""
-    if getattr(sim, "meshes", None) is not None:  # warpscrew/mesh.py
-        raise CheckpointError(
-            "checkpoint: a scene with mesh walls cannot be saved yet (their per-contact history "
-            "and the MeshWall arrays are not written); run it without checkpoints"
-        )
     sim.synchronize()
     arrays: dict[str, np.ndarray] = {}
     for name, a in sim.state.arrays().items():
@@ -335,6 +333,9 @@ def save(sim: Simulation, path: str | os.PathLike[str]) -> None:
     if getattr(sim, "bonds", None) is not None:  # the bond list and its state (bonds.py)
         for name, a in sim.bonds.state_arrays().items():
             arrays[f"bonds/{name}"] = a
+    if getattr(sim, "meshes", None) is not None:  # mesh walls' history slots (mesh.py)
+        for name, a in sim.meshes.state_arrays().items():
+            arrays[f"meshes/{name}"] = a
     blob = json.dumps(header, default=_json_default).encode()
     arrays["header"] = np.frombuffer(blob, dtype=np.uint8)
 
@@ -584,6 +585,9 @@ def load(
     if sim.bonds is not None:  # the bond list as saved (formed or not, broken bonds kept)
         names = [f"bond_{k}" for k in ("formed", "pair", "radius", "law", *sim.bonds.STATE)]
         sim.bonds.load_arrays(sim, {k: _entry(arrays, f"bonds/{k}", p) for k in names})
+    if sim.meshes is not None:  # the mesh walls' history slots as saved
+        names = list(sim.meshes.state_arrays())
+        sim.meshes.load_arrays({k: _entry(arrays, f"meshes/{k}", p) for k in names})
     sort_meta = header.get("particle_sort")  # absent in checkpoints of earlier versions
     last = -1 if sort_meta is None else int(sort_meta["last_sort_step"])
     sim._last_sort_step = None if last < 0 else last

@@ -7,8 +7,9 @@ each mesh's contact kernel adds its loads and swaps its history slots.
 
 Not yet supported with meshes (refused with a SceneError): an open feed, a particle sort that
 renumbers particles (``settings.particle_sort`` other than off/auto; auto is off), the energy
-ledger, JKR cohesion on a mesh's material pair, checkpoints (the slots are not saved). CUDA /
-CPU step graphs are off in a scene with meshes (the refit is a host call).
+ledger, JKR cohesion on a mesh's material pair. Checkpoints carry the history slots
+(:meth:`MeshSet.state_arrays`). CUDA / CPU step graphs are off in a scene with meshes (the
+refit is a host call).
 """
 
 from __future__ import annotations
@@ -231,6 +232,26 @@ class MeshSet:
             sense = 1.0 if m.angular_velocity > 0 else -1.0
             out[key] = -sense * acc / steps + 0.0
         return out
+
+    def state_arrays(self) -> dict[str, np.ndarray]:
+        """What a checkpoint needs to resume bitwise: each mesh's current history slots
+        (triangle, spring), its last axis moments and their frame sum, and the overflow count."""
+        out = {"overflow": self.overflow.numpy()}
+        for k in range(len(self.meshes)):
+            out[f"mesh{k}_triangle"] = self.slots[k][0].numpy()
+            out[f"mesh{k}_spring"] = self.slots[k][1].numpy()
+            out[f"mesh{k}_torque"] = self.torque[k].numpy()
+            out[f"mesh{k}_torque_sum"] = self.torque_sum[k].numpy()
+        return out
+
+    def load_arrays(self, arrays: dict[str, np.ndarray]) -> None:
+        """Restore :meth:`state_arrays` (a moving mesh's points follow at the next force pass)."""
+        self.overflow.assign(np.asarray(arrays["overflow"]))
+        for k in range(len(self.meshes)):
+            self.slots[k][0].assign(np.asarray(arrays[f"mesh{k}_triangle"]))
+            self.slots[k][1].assign(np.asarray(arrays[f"mesh{k}_spring"]))
+            self.torque[k].assign(np.asarray(arrays[f"mesh{k}_torque"]))
+            self.torque_sum[k].assign(np.asarray(arrays[f"mesh{k}_torque_sum"]))
 
     def contacts_over_capacity(self) -> int:
         """Contact-steps that found every history slot taken (they ran with zero spring)."""

@@ -318,14 +318,29 @@ def test_usd_faces_are_triangulated_and_short_faces_refused(tmp_path):
         ws.load_scene(usd_scene(tmp_path, short))
 
 
-def test_checkpoint_of_a_mesh_scene_is_refused(tmp_path):
-    from warpscrew.checkpoint import save
+def test_checkpoint_resume_of_a_mesh_scene_is_bitwise(tmp_path):
+    # a turning paddle strikes a sphere on a floor mesh (contact over steps 6-25), with
+    # friction: 40 steps straight equal 12 steps, a checkpoint mid-strike, a load and 28 more,
+    # bit for bit (the history slots of both meshes and the moments travel)
+    from warpscrew.checkpoint import load, save
 
     b = builder()
-    b.add_sphere(position=(0.0, 0.0, 0.02), radius=R, material="g")
-    b.add_mesh(*SQUARE, material="g")
-    with pytest.raises(ws.CheckpointError, match="mesh walls cannot be saved yet"):
-        save(ws.Simulation(b.build()), tmp_path / "c.npz")
+    b.add_sphere(position=(0.05, R + 1.0e-4, R - static_overlap()), radius=R, material="g")
+    b.add_mesh(*SQUARE, material="g", name="floor")
+    b.add_mesh(*paddle(), material="g", angular_velocity=2.0, name="paddle")
+    scene = b.build()
+    straight = ws.Simulation(scene)
+    straight.step(40)
+    first = ws.Simulation(scene)
+    first.step(12)
+    assert first.meshes.axis_moment("paddle") != 0.0  # saved mid-strike: the test is not idle
+    save(first, tmp_path / "c.npz")
+    resumed = load(tmp_path / "c.npz")
+    resumed.step(28)
+    assert straight.velocities()[0][1] > 0.0  # it was struck
+    np.testing.assert_array_equal(straight.positions(), resumed.positions())
+    np.testing.assert_array_equal(straight.velocities(), resumed.velocities())
+    assert straight.meshes.axis_moment("paddle") == resumed.meshes.axis_moment("paddle")
 
 
 def test_translating_floor_brings_a_sphere_to_two_sevenths_of_its_speed():
