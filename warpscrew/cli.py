@@ -302,7 +302,8 @@ def cmd_run(args: argparse.Namespace) -> int:
             results = sim.run(
                 duration=duration,
                 record=args.record,
-                progress=not args.quiet,
+                # -q (warnings and errors only) drops the bar too, as run --quiet does
+                progress=not (args.quiet or getattr(args, "log_quiet", False)),
                 usd_trajectory=args.usd,
                 checkpoint=checkpoint,
                 checkpoint_every=args.checkpoint_every,
@@ -327,8 +328,11 @@ def cmd_run(args: argparse.Namespace) -> int:
     if note is not None:
         summary.setdefault("notes", []).append(note)
     recorded = (getattr(sim, "recording", None) or {}).get("path") if args.record else None
-    if recorded and os.path.abspath(args.record) != recorded:
-        recorded = os.path.relpath(recorded)  # a resumed recording's second part
+    if recorded and os.path.abspath(args.record) != recorded:  # a resumed recording's part
+        # written as the user wrote --record: relative to the working folder, or absolute
+        recorded = recorded if os.path.isabs(args.record) else os.path.relpath(recorded)
+    elif recorded:
+        recorded = args.record  # the path as given (the resumed part is printed alike)
     for key, path in (("recording", recorded or args.record), ("usd", args.usd)):
         if path:
             summary[key] = path
@@ -394,7 +398,7 @@ def build_parser(argv: list[str] | None = None) -> argparse.ArgumentParser:
         "-q",
         dest="log_quiet",
         action="store_true",
-        help="fewer messages: warnings and errors only (log level WARNING)",
+        help="fewer messages: warnings and errors only (log level WARNING), no progress bar",
     )
     parser.add_argument(
         "--log-level",
