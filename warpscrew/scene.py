@@ -1160,7 +1160,8 @@ def _apply_override(scene: Scene, key: str, value: Any) -> Scene:
             if m.name == parts[1]:
                 mats[i] = _replace_field(m, f"material {m.name!r}", parts[2], value)
                 return dataclasses.replace(scene, materials=tuple(mats))
-        raise SceneError("override", key, parts[1], "the name of a material in the scene")
+        names = ", ".join(m.name for m in mats)
+        raise SceneError("override", key, parts[1], f"the name of a material in the scene: {names}")
     if head == "interactions" and len(parts) == 3:
         pair = tuple(sorted(parts[1].split("/")))
         its = list(scene.interactions)
@@ -1168,7 +1169,8 @@ def _apply_override(scene: Scene, key: str, value: Any) -> Scene:
             if it.key == pair:
                 its[i] = _replace_field(it, f"interaction {parts[1]!r}", parts[2], value)
                 return dataclasses.replace(scene, interactions=tuple(its))
-        raise SceneError("override", key, parts[1], "a defined pair 'a/b' of materials")
+        pairs = ", ".join(f"{it.material_a}/{it.material_b}" for it in its) or "none defined"
+        raise SceneError("override", key, parts[1], f"a defined pair 'a/b' of materials: {pairs}")
     if head == "bonding" and len(parts) == 3:
         pair = tuple(sorted(parts[1].split("/")))
         bds = list(scene.bondings)
@@ -1176,7 +1178,8 @@ def _apply_override(scene: Scene, key: str, value: Any) -> Scene:
             if bd.key == pair:
                 bds[i] = _replace_field(bd, f"bonding {parts[1]!r}", parts[2], value)
                 return dataclasses.replace(scene, bondings=tuple(bds))
-        raise SceneError("override", key, parts[1], "a bonded pair 'a/b' of materials")
+        pairs = ", ".join(f"{bd.material_a}/{bd.material_b}" for bd in bds) or "none bonded"
+        raise SceneError("override", key, parts[1], f"a bonded pair 'a/b' of materials: {pairs}")
     if head in ("planes", "tubes", "shafts", "fills", "fibres") and len(parts) == 3:
         coll = list(getattr(scene, head))
         for i, item in enumerate(coll):
