@@ -38,6 +38,12 @@ def hertz(delta: float) -> float:
     return 4.0 / 3.0 * effective_youngs() * math.sqrt(R) * delta**1.5
 
 
+def round_off(span: float, delta: float) -> float:
+    """Relative float32 round-off of F = 4/3 E* sqrt(R) delta^(3/2) when the gap is formed from
+    coordinates of size ``span`` [m]: d delta ~ eps32 span, d F / F = 1.5 d delta / delta."""
+    return 1.5 * float(np.finfo(np.float32).eps) * span / delta
+
+
 def fan(k: int = 8) -> tuple[list, list]:
     """k triangles around a centre vertex at the origin (a flat vertex of valence k)."""
     rim = [[math.cos(2 * math.pi * j / k), math.sin(2 * math.pi * j / k), 0.0] for j in range(k)]
@@ -137,7 +143,32 @@ def test_convex_edge_and_corner_give_one_hertz_contact():
         sim = ws.Simulation(b.build())  # the set-up force pass, springs not advanced
         f = sim.state.particle_force.numpy()[0].astype(float)
         assert int(sim.state.particle_contacts.numpy()[0]) == 1
-        np.testing.assert_allclose(f, hertz(delta) * u, rtol=2e-3, atol=1e-9)
+        # to float32 round-off: the gap is formed from a vertex up to 0.15 m away
+        tol = round_off(0.15, delta) * hertz(delta)
+        np.testing.assert_allclose(f, hertz(delta) * u, rtol=0.0, atol=tol)
+
+
+def test_a_concave_groove_keeps_both_contacts():
+    # a 90 deg V-groove z = |y| (two planes at 45 deg, 4 triangles): a sphere at
+    # z0 = sqrt(2) (R - delta) on the groove's axis overlaps each face by delta, and the two
+    # face contacts are kept (neither point lies on the other face), so the force is
+    # 2 F(delta) cos 45 deg along z with F = 4/3 E* sqrt(R) delta^(3/2); each gap is formed in
+    # float32 from a vertex |x - a| <= 0.1 m away, so it carries ~ eps32 0.1 m of round-off,
+    # 1.5 eps32 0.1 / delta of F: the y components cancel to that
+    delta, h = 2.0e-4, 0.05
+    v = (
+        h * np.array([[-1, -1, 1], [1, -1, 1], [1, 0, 0], [-1, 0, 0], [1, 1, 1], [-1, 1, 1]])
+    ).tolist()
+    t = [[0, 1, 2], [0, 2, 3], [3, 2, 4], [3, 4, 5]]
+    b = builder(gravity=(0.0, 0.0, 0.0))
+    b.add_sphere(position=(0.0013, 0.0, math.sqrt(2.0) * (R - delta)), radius=R, material="g")
+    b.add_mesh(v, t, material="g")
+    sim = ws.Simulation(b.build())
+    f = sim.state.particle_force.numpy()[0].astype(float)
+    assert int(sim.state.particle_contacts.numpy()[0]) == 2
+    expected = 2.0 * hertz(delta) * math.cos(math.pi / 4.0)
+    tol = round_off(0.1, delta) * hertz(delta)
+    np.testing.assert_allclose(f, [0.0, 0.0, expected], rtol=0.0, atol=tol)
 
 
 def paddle(length: float = 0.1, half_height: float = 0.05) -> tuple[list, list]:
@@ -156,7 +187,10 @@ def test_paddle_axis_moment_static_closed_form():
     b.add_sphere(position=(rho, R - delta, 0.0), radius=R, material="g")
     b.add_mesh(*paddle(), material="g", axis=(0.0, 0.0, 1.0))
     sim = ws.Simulation(b.build())
-    assert sim.meshes.axis_moment(0) == pytest.approx(-rho * hertz(delta), rel=2e-3)
+    # to float32 round-off: the gap is formed from a vertex up to 0.1 m away
+    assert sim.meshes.axis_moment(0) == pytest.approx(
+        -rho * hertz(delta), rel=round_off(0.1, delta)
+    )
 
 
 def test_rotating_paddle_moment_is_the_spheres_angular_momentum():
@@ -183,12 +217,14 @@ def test_rotating_paddle_moment_is_the_spheres_angular_momentum():
     impulse = sim.dt * (sum(moments) - 0.5 * (moments[0] + moments[-1]))
     assert v[1] > 0.5 * omega * rho  # it was struck (e = 0.5: v ~ (1 + e) omega rho)
     assert moments[-1] == 0.0  # and has left the paddle
-    assert impulse == pytest.approx(-angular_momentum, rel=1e-3)
+    # exact in continuous time; velocity Verlet's positions and velocities at the step ends
+    # leave an O(dt^2) remainder in m x x v, far below 1e-5 over a 20-step contact
+    assert impulse == pytest.approx(-angular_momentum, rel=1e-5)
     # the probe: the drive's torque, -M averaged over each frame's passes (one here; the first
     # frame's also holds the set-up pass, M = 0 before contact): sum(T) dt = sum(-M) dt = L
     drive = sim.results.series["mesh_drive_torque_paddle"]
     assert len(drive) == steps + 1 and drive[0] == 0.0
-    assert sim.dt * sum(drive) == pytest.approx(angular_momentum, rel=1e-3)
+    assert sim.dt * sum(drive) == pytest.approx(angular_momentum, rel=1e-5)
 
 
 # ---- refusals -----------------------------------------------------------------------------
