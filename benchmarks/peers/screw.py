@@ -645,28 +645,28 @@ def table(records: list[dict], measured: tuple[int, ...] = (1, 2)) -> str:
     mesh_rows = [
         r
         for r in records
-        if r["code"] == "liggghts"
-        and r["seed"] == 0
-        and r.get("limit_force", True)
-        and r.get("map_damping", True)
+        if r["code"] == "liggghts" and r.get("limit_force", True) and r.get("map_damping", True)
     ]
-    if len(mesh_rows) > 1:
+    meshes = sorted({r["mesh"] for r in mesh_rows}, key=lambda m: -MESHES[m][0])
+    if len(meshes) > 1:
         lines += [
             "",
-            "| LIGGGHTS mesh (seed 0) | deg / radial / tip | flight triangles | facet error [um] "
-            "| mean torque [N m] | mean flow [kg/s] |",
-            "|---|---|---|---|---|---|",
+            "| LIGGGHTS mesh | deg / radial / tip | flight triangles | facet error [um] "
+            "| seeds | mean torque [N m] | mean flow [kg/s] |",
+            "|---|---|---|---|---|---|---|",
         ]
         levels = []
-        for r in sorted(mesh_rows, key=lambda r: -r["mesh_dtheta_deg"]):
-            pr = per_revolution(r["series"])
-            mt = np.mean([pr["torque"][k] for k in measured])
-            mq = np.mean([pr["flow"][k] for k in measured])
+        for mesh in meshes:
+            rows = [r for r in mesh_rows if r["mesh"] == mesh]
+            prs = [per_revolution(r["series"]) for r in rows]
+            mt = np.mean([np.mean([pr["torque"][k] for k in measured]) for pr in prs])
+            mq = np.mean([np.mean([pr["flow"][k] for k in measured]) for pr in prs])
             levels.append((mt, mq))
+            r = rows[0]
             lines.append(
-                f"| {r['mesh']} | {r['mesh_dtheta_deg']:g} / {r['mesh_radial']} / "
+                f"| {mesh} | {r['mesh_dtheta_deg']:g} / {r['mesh_radial']} / "
                 f"{r['mesh_tip']} | {r['triangles']} | {1e6 * r['max_facet_error_m']:.0f} | "
-                f"{mt:.4f} | {mq:.4f} |"
+                f"{', '.join(str(x['seed']) for x in rows)} | {mt:.4f} | {mq:.4f} |"
             )
         if len(levels) == 3:
             # Richardson on three levels, each halving the element size: the observed order
@@ -680,7 +680,7 @@ def table(records: list[dict], measured: tuple[int, ...] = (1, 2)) -> str:
                     ext.append(f"p = {order:.2f}, limit {t3 - (t2 - t3) / (2**order - 1):.4f}")
                 else:
                     ext.append(f"not monotone in the asymptotic range (ratio {ratio:.2f})")
-            lines.append(f"| Richardson | | | | {ext[0]} | {ext[1]} |")
+            lines.append(f"| Richardson | | | | | {ext[0]} | {ext[1]} |")
     for ref in ("liggghts mesh=medium", "liggghts mesh=fine"):
         lines += verdict(groups, ref, "warpscrew", measured)
     return "\n".join(lines)
