@@ -366,3 +366,23 @@ def mesh_move_points(
     along = axis * (wp.dot(axis, d) * (wp.float64(1.0) - cos_t))
     rotated = d * cos_t + wp.cross(axis, d) * sin_t + along
     points[j] = wp.vec3(origin + velocity * s + rotated)
+
+
+@wp.kernel
+def mesh_start_overlap(
+    mesh: wp.uint64,
+    particle_position: wp.array(dtype=wp.vec3),
+    particle_radius: wp.array(dtype=float),
+    overlap_fraction: wp.array(dtype=float),
+):
+    """overlap_fraction[i] <- (r_i - d_i) / r_i, d_i the distance [m] from centre i to the mesh
+    (``mesh_query_point_no_sign`` within 2 r_i; -1 where none is that near): the preflight's
+    test of spheres that start inside a mesh wall (warpscrew/mesh.py)."""
+    i = wp.tid()
+    x = particle_position[i]
+    r = particle_radius[i]
+    q = wp.mesh_query_point_no_sign(mesh, x, 2.0 * r)
+    overlap_fraction[i] = -1.0
+    if q.result:
+        d = wp.length(x - wp.mesh_eval_position(mesh, q.face, q.u, q.v))
+        overlap_fraction[i] = (r - d) / r

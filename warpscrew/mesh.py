@@ -135,6 +135,40 @@ class MeshSet:
                 )
                 self.torque.append(wp.zeros(max(n, 1), dtype=wp.float64))
                 self.torque_sum.append(wp.zeros(max(n, 1), dtype=wp.float64))
+                self._check_start(sim, m.name, mesh)
+
+    def _check_start(self, sim: Simulation, name: str, mesh: wp.Mesh) -> None:
+        """Refuse spheres (explicit or filled) that start more than the preflight's
+        OVERLAP_TOLERANCE of their radius into a mesh, naming the worst one."""
+        from .kernels.mesh_contact import mesh_start_overlap
+        from .preflight import OVERLAP_TOLERANCE
+
+        init = sim.model.init
+        n = len(init.radius)
+        if not n:
+            return
+        frac = wp.zeros(n, dtype=float)
+        wp.launch(
+            mesh_start_overlap,
+            n,
+            inputs=[
+                mesh.id,
+                wp.array(init.position.astype(np.float32), dtype=wp.vec3),
+                wp.array(init.radius.astype(np.float32), dtype=float),
+            ],
+            outputs=[frac],
+        )
+        f = frac.numpy()
+        bad = np.flatnonzero(f > OVERLAP_TOLERANCE)
+        if bad.size:
+            i = int(bad[np.argmax(f[bad])])
+            raise SceneError(
+                f"sphere {i}", "position", tuple(float(v) for v in init.position[i]),
+                f"a sphere clear of the walls (at most {OVERLAP_TOLERANCE:.0%} of its radius "
+                f"in contact); it starts {f[i]:.1%} of its radius {float(init.radius[i]):.3g} m "
+                f"into mesh {name!r} ({bad.size} such sphere(s); move them, or keep fills "
+                "clear of the mesh)",
+            )  # fmt: skip
 
     def _place(self, sim: Simulation, k: int) -> None:
         """A moving mesh's points at the state's time, and its BVH refitted."""

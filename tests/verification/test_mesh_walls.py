@@ -396,3 +396,16 @@ def test_translating_floor_brings_a_sphere_to_two_sevenths_of_its_speed():
     v_belt = u / (1.0 + 0.4 * (R / a) ** 2)  # I = 2/5 m r^2
     assert v[0] == pytest.approx(u - v_belt, rel=1e-4)
     assert v[0] - w[1] * a == pytest.approx(u, rel=1e-5)  # rolling: no slip on the floor
+
+
+def test_a_sphere_starting_inside_a_mesh_is_refused():
+    # 10 % of the radius into the floor is past the preflight's 5 % tolerance; 1 % passes
+    for depth, refused in ((0.1, True), (0.01, False)):
+        b = builder()
+        b.add_sphere(position=(0.0, 0.0, R * (1.0 - depth)), radius=R, material="g")
+        b.add_mesh(*SQUARE, material="g", name="floor")
+        if refused:
+            with pytest.raises(ws.SceneError, match=r"sphere 0.*10\.0% of its radius.*'floor'"):
+                ws.Simulation(b.build())
+        else:
+            ws.Simulation(b.build())
