@@ -522,12 +522,27 @@ class RerunRecorder:
             "the stops; faster saturates red, a non-finite speed is grey.\n\n"
             "| colour | RGB | speed [m/s] |\n|---|---|---|\n"
             f"{rows}\n\n"
-            "Particles at their true radius; fibres as violet lines of their radius "
-            f"({self.fibre_radius * 1e3:g} mm); the tube as a wireframe, the shaft in two "
-            "tones so its turning shows; a periodic screw over one period.\n\n"
+            f"{self._drawn()}\n\n"
             f"Scene `{self.scene.name}`, content hash `{self.scene.content_hash()[:16]}`; "
             f"warpscrew {__version__}, Warp {warp_version}."
         )
+
+    def _drawn(self) -> str:
+        """The legend's sentence on what is drawn: only what this scene has."""
+        sc = self.scene
+        screw = sc.screw
+        parts = ["Particles at their true radius"]
+        if sc.fibres or (screw is not None and screw.blade == "fibre"):
+            parts.append(f"fibres as violet lines of their radius ({self.fibre_radius * 1e3:g} mm)")
+        if screw is not None or sc.tubes:
+            parts.append("tubes as wireframes")
+        if screw is not None or sc.shafts:
+            parts.append("shafts in two tones so their turning shows")
+        if sc.planes:
+            parts.append("planes as squares around the scene (they are infinite)")
+        if screw is not None and screw.feed == "periodic":
+            parts.append("the periodic screw over one period")
+        return "; ".join(parts) + "."
 
     # -- blueprint ------------------------------------------------------------------------
     def _add_probe_key(self, key: str) -> str:
@@ -581,7 +596,11 @@ class RerunRecorder:
     def _blueprint(self) -> Any:
         import rerun.blueprint as rrb
 
-        view3d = rrb.Spatial3DView(origin=ENTITY_WORLD, name="screw", eye_controls=self._eye())
+        view3d = rrb.Spatial3DView(
+            origin=ENTITY_WORLD,
+            name="screw" if self.scene.screw is not None else self.scene.name,
+            eye_controls=self._eye(),
+        )
         legend = rrb.TextDocumentView(origin=ENTITY_LEGEND, name="legend")
         # the views get the window: the blueprint tree and the selection start folded (a
         # click opens them), the time panel stays for scrubbing

@@ -94,3 +94,19 @@ def test_periodic_tube_drawn_over_one_period(tmp_path):
     L = 2 * math.pi * 0.07 * math.tan(math.radians(20.0))
     assert z
     np.testing.assert_allclose([min(z), max(z)], [0.0, L], atol=1e-7)
+
+
+def test_legend_names_only_what_the_scene_draws(tmp_path):
+    bed = RerunRecorder(str(tmp_path / "bed.rrd"), ws.load_scene("settling_bed"))
+    text = bed.legend()
+    bed.close()
+    # settling_bed: spheres in a box of planes, no screw, fibres, tubes or shafts
+    assert "planes" in text
+    for absent in ("fibre", "tube", "shaft", "periodic"):
+        assert absent not in text
+    screw = RerunRecorder(str(tmp_path / "screw.rrd"), ws.load_scene("flexible_screw"))
+    text = screw.legend()
+    screw.close()
+    # the default screw's fibres: d_s = 1 mm, drawn at their 0.5 mm radius
+    assert "fibres as violet lines of their radius (0.5 mm)" in text
+    assert "periodic screw over one period" in text
