@@ -7,7 +7,7 @@ import string
 
 import numpy as np
 import pytest
-from hypothesis import HealthCheck, given, settings
+from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
 
 import warpscrew as ws
@@ -269,7 +269,7 @@ def random_scene(draw) -> ws.Scene:
     if has_screw:
         D = draw(st.floats(0.01, 1.0))
         dz = D * draw(st.floats(0.05, 0.9))
-        b.add_screw(
+        screw = dict(
             tube_diameter=D,
             shaft_diameter=dz,
             length=draw(pos),
@@ -293,6 +293,13 @@ def random_scene(draw) -> ws.Scene:
             shaft_material=draw(mat),
             fibre_material=draw(mat),
         )
+        # starts whose flights would touch (pitch / starts within one blade) are refused by
+        # the validation: keep the most that fit, as a user would
+        blade = screw["fibre_diameter"] if screw["blade"] == "fibre" else screw["blade_thickness"]
+        pitch = screw["pitch"] or math.pi * D * math.tan(math.radians(screw["spiral_angle_deg"]))
+        assume(pitch > blade)
+        screw["starts"] = min(screw["starts"], max(1, math.ceil(pitch / blade) - 1))
+        b.add_screw(**screw)
     carriers = [None] + [f"shaft{i}" for i in range(n_shafts)] + (["screw"] if has_screw else [])
     for _ in range(draw(st.integers(0, 3))):
         b.add_fibre(
