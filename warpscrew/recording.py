@@ -276,7 +276,7 @@ def series_unit(key: str) -> str:
 # --------------------------------------------------------------------------------------------
 
 _TUBE_COLOR = 0x8CA0B4FF  # steel blue-grey lines
-_PLANE_COLOR = 0xB4B4B4FF
+_PLANE_COLOR = 0xB4B4B460  # see-through: a box of planes hid the bed it holds
 _SHAFT_COLORS = (0xD2D2C8FF, 0x5A5A64FF)  # two tones so the rotation is visible
 _HELICOID_COLOR = 0xC8B478FF
 # violet: apart from the speed scale's blue-red and from the light walls, so the fibres
@@ -539,7 +539,7 @@ class RerunRecorder:
         if screw is not None or sc.shafts:
             parts.append("shafts in two tones so their turning shows")
         if sc.planes:
-            parts.append("planes as squares around the scene (they are infinite)")
+            parts.append("planes as see-through squares around the scene (they are infinite)")
         if screw is not None and screw.feed == "periodic":
             parts.append("the periodic screw over one period")
         return "; ".join(parts) + "."
