@@ -540,7 +540,11 @@ def main(argv: list[str] | None = None) -> int:
     if not args.debug:
         # numpy's floating-point warnings on hostile values (an overflow in a norm of 1e300s):
         # the validators test finiteness themselves and say what is wrong in one line
-        warnings.filterwarnings("ignore", category=RuntimeWarning, module=r"numpy(\..*)?$")
+        warnings.filterwarnings(
+            "ignore",
+            message=r"(overflow|invalid value|divide by zero|underflow) encountered",
+            category=RuntimeWarning,
+        )
     try:
         with warnings_to_log():
             return int(args.func(args) or 0)
