@@ -831,7 +831,9 @@ def cmd_tradeoff(args: argparse.Namespace) -> int:
     import warpscrew as ws
 
     from .cli import DEFAULT_SCENE, parse_overrides
+    from .paths import check_output_dir
 
+    check_output_dir("--out", args.out, may_create=True)  # before any work
     scene = ws.load_scene(args.scene or DEFAULT_SCENE)
     overrides = parse_overrides(args.set)
     if overrides:

@@ -138,3 +138,17 @@ def test_packaged_variant_is_the_packaged_scene() -> None:
     for key, value in PACKAGED.items():
         section, name = key.split(".")
         assert scene[section][name] == value, key
+
+
+@pytest.mark.parametrize("where", ["a_file", "a_file/sub", "missing/sub"])
+def test_cli_tradeoff_out_checked_before_any_work(tmp_path, capsys, where):
+    """``tradeoff --out`` in a file's place or under a missing folder: one line, exit 2, and no
+    scene read nor run (the check comes first)."""
+    from warpscrew.cli import main
+
+    (tmp_path / "a_file").write_text("x")
+    rc = main(["tradeoff", "no_such_scene", "--out", str(tmp_path / where)])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert rc == 2
+    assert len(err) == 1 and err[0].startswith("warpscrew: error: --out")
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["a_file"]
