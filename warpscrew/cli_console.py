@@ -10,15 +10,17 @@ Warp's own start-up chatter is kept out: its log level is WARNING, and the nativ
 stderr from C, is captured while Warp initialises and dropped when the run asks for the CPU
 (logged at DEBUG); for a CUDA device it is a warning. Kernel compilation, which takes tens of
 seconds the first time a scene's kernel variants are built and nothing afterwards (Warp's
-kernel cache), is announced with one line per module compiled.
+kernel cache), is announced with one line per module compiled: Warp's messages come through
+its public logger protocol (``wp.set_logger``), its module loads reported at its INFO level, and
+nothing of Warp's private modules is used.
 """
 
 from __future__ import annotations
 
 import logging
 import os
+import re
 import sys
-import time
 import warnings
 from typing import Any
 
@@ -153,42 +155,53 @@ def init_warp(device: str) -> None:
             log.warning("%s", line.strip())
 
 
+#: Warp's module-load line, e.g. "Module warpscrew.kernels.fibre 85b9f3f load on device 'cpu'
+#: took 1950.00 ms  (compiled)" (the hash is left out when strip_hash is set)
+_MODULE_LOAD = re.compile(
+    r"^\s*Module (\S+) .*load on device '([^']+)' took ([0-9.]+) ms\s+\((compiled|cached)\)"
+)
+
+
+class _WarpLogger:
+    """Warp's messages through the ``warpscrew`` logger (``wp.set_logger``, Warp's public
+    logger protocol): a module compiled is a progress line, the first one on a device also says
+    that the kernels are being compiled; a module loaded from the cache and Warp's other info
+    and debug lines go to DEBUG; warnings and errors stay warnings and errors."""
+
+    def __init__(self) -> None:
+        self.compiled = 0
+        self.devices: set[str] = set()
+
+    def debug(self, message: str) -> None:
+        log.debug("%s", message)
+
+    def info(self, message: str) -> None:
+        match = _MODULE_LOAD.match(message)
+        if match is None or match.group(4) != "compiled":
+            log.debug("%s", message.strip())
+            return
+        name, device, ms = match.group(1), match.group(2), float(match.group(3))
+        if device not in self.devices:
+            self.devices.add(device)
+            log.info("compiling kernels for %s (first run, cached afterwards)", device)
+        self.compiled += 1
+        log.info("  compiled module %d: %s (%.1f s)", self.compiled, name, ms / 1000.0)
+
+    def warning(self, message: str, category: Any = None, stacklevel: int = 1) -> None:
+        log.warning("%s", message)
+
+    def error(self, message: str) -> None:
+        log.error("%s", message)
+
+
 def announce_compiles() -> None:
-    """Log "compiling kernels for DEVICE (first run, cached afterwards)" before the first
-    module that is not in Warp's kernel cache is compiled, then one line per compiled module
-    with its time: the progress of a first run, which otherwise is silent for a minute."""
-    try:
-        from warp._src.context import Module
-    except ImportError:  # pragma: no cover - another Warp layout: no announcement
-        return
-    original = Module._compile
-    if getattr(original, "_warpscrew", False):
-        return
-    state = {"count": 0, "devices": set()}
+    """One line per kernel module that Warp compiles (not found in its kernel cache), the first
+    on each device preceded by "compiling kernels for DEVICE (first run, cached afterwards)": the
+    progress of a first run, which otherwise is silent for a minute. Warp reports a module load
+    when it ends, at its INFO level, through the logger installed here."""
+    import warp as wp
 
-    def _compile(self: Any, device: Any = None, output_dir: Any = None, output_name: Any = None,
-                 *args: Any, **kwargs: Any) -> Any:  # fmt: skip
-        try:
-            cached = os.path.exists(os.path.join(output_dir, output_name))
-        except TypeError:
-            cached = False
-        if cached:
-            return original(self, device, output_dir, output_name, *args, **kwargs)
-        label = str(device) if device is not None else "the device"
-        if label not in state["devices"]:
-            state["devices"].add(label)
-            log.info("compiling kernels for %s (first run, cached afterwards)", label)
-        start = time.perf_counter()
-        result = original(self, device, output_dir, output_name, *args, **kwargs)
-        if result:
-            state["count"] += 1
-            log.info(
-                "  compiled module %d: %s (%.1f s)",
-                state["count"],
-                self.name,
-                time.perf_counter() - start,
-            )
-        return result
-
-    _compile._warpscrew = True  # type: ignore[attr-defined]
-    Module._compile = _compile
+    if isinstance(wp.get_logger(), _WarpLogger):
+        return
+    wp.set_logger(_WarpLogger())
+    wp.config.log_level = wp.LOG_INFO
