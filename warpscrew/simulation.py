@@ -1218,20 +1218,26 @@ class Simulation:
             self.fibres.couple(self, history_dt=dt)
 
     def _particle_forces(self, history_dt: float | None = None) -> None:
-        """Wall and sphere-pair forces (the particle arrays only; see _compute_forces)."""
+        """Wall and sphere-pair forces (the particle arrays only; see _compute_forces), then
+        the parallel bonds' and the mesh walls' loads added to them."""
         dt = self.dt if history_dt is None else history_dt
-        st, md = self.state, self.model
-        n = md.particle_count
+        n = self.model.particle_count
         if n and self.fuse_wall_pairs and self._k_wall_pairs is not None:
             inputs, outputs = self._wall_pair_arguments(dt)
             self.launcher.launch(
                 self._k_wall_pairs, n, inputs=inputs, outputs=outputs, block_dim=self.pair_block_dim
             )
-            if self.bonds is not None:
-                self.bonds.add_loads(self, dt)
-            if self.meshes is not None:  # the mesh walls, added last (warpscrew/mesh.py)
-                self.meshes.add_loads(self, dt)
-            return
+        else:
+            self._wall_and_pair_forces(dt)
+        if n and self.bonds is not None:  # the parallel bonds, added last (warpscrew/bonds.py)
+            self.bonds.add_loads(self, dt)
+        if n and self.meshes is not None:  # the mesh walls, after them (warpscrew/mesh.py)
+            self.meshes.add_loads(self, dt)
+
+    def _wall_and_pair_forces(self, dt: float) -> None:
+        """The wall kernel, then the sphere pairs added to its sums (two launches)."""
+        st, md = self.state, self.model
+        n = md.particle_count
 
         def walls() -> None:
             self.launcher.launch(
@@ -1266,10 +1272,6 @@ class Simulation:
             self._launch_pairs(dt, walls)
         else:
             walls()
-        if n and self.bonds is not None:  # the parallel bonds, added last (warpscrew/bonds.py)
-            self.bonds.add_loads(self, dt)
-        if n and self.meshes is not None:  # the mesh walls, after them (warpscrew/mesh.py)
-            self.meshes.add_loads(self, dt)
 
     def _resolve_pair_pass(self, cuda: bool) -> bool:
         """Whether the sphere pairs run batched (``settings.pair_pass``,
